@@ -1,0 +1,20 @@
+"""All parameters of the model, typed, with units and provenance (see ``base.param``)."""
+
+from mm_drake.params.base import provenance, validate
+from mm_drake.params.robot import (
+    MacroParams,
+    MicroParams,
+    RobotParams,
+    ToolParams,
+    WorkpieceParams,
+)
+
+__all__ = [
+    "MacroParams",
+    "MicroParams",
+    "RobotParams",
+    "ToolParams",
+    "WorkpieceParams",
+    "provenance",
+    "validate",
+]

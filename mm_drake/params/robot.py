@@ -1,0 +1,257 @@
+"""Parameters of the mechanism: the micro manipulator, its tool, the macro arm, the work pieces.
+
+Frames (Drake monogram notation):
+  W  world, z up.
+  F  macro flange frame, z_F along the macro's last (wrist) axis of approach, pointing out of
+     the flange towards the tool.
+  M  micro frame: origin at the micro's workspace centre (the tip position at theta = 0),
+     rigidly fixed to F, with z_M = z_F (the tool axis) and x_M, y_M the other two micro axes.
+
+Micro geometry (paper §1.1, Figures 3 and 4), one branch k per axis e_k of M:
+  the actuator arm of length A_k turns about a pivot C_k by theta_k; its end is
+      P_k(theta_k) = C_k + A_k (sin(theta_k) e_k + cos(theta_k) r_k),
+  where r_k is the arm's direction at theta_k = 0. A link of length L_k joins P_k to the tip
+  (universal joint at P_k, ball joint at the tip), lying along e_k at the centre:
+      P_k(0) = -L_k e_k,  so  C_k = -L_k e_k - A_k r_k.
+  The tip translates at constant orientation (the parallel 5-bar); see
+  ``mm_drake.kinematics.micro_geometry`` for the vectors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from mm_drake.params.base import FINITE, NONNEGATIVE, param
+
+_ASSUMED = "assumption: "
+
+
+@dataclasses.dataclass
+class MicroParams:
+    """The 3-DOF translational closed-chain micro manipulator (paper §1, §1.1, §1.2)."""
+
+    arm_length: list[float] = param(
+        [0.10, 0.10, 0.10], unit="m", size=3,
+        source=_ASSUMED + "A_k of §1.1; 0.10 m makes the 3 kg (29.4 N) capacity need 2.9 N*m "
+        "of direct-drive torque and keeps the branch inside the 19 x 17.8 cm cross-section",
+    )
+    link_length: list[float] = param(
+        [0.15, 0.15, 0.15], unit="m", size=3,
+        source=_ASSUMED + "L_k of §1.1; with links within 10 deg of centre the transverse travel "
+        "is L sin(10 deg) = 26 mm, a 5 cm workspace cube that fits the paper's envelope",
+    )
+    max_link_angle_deg: float = param(
+        10.0, unit="deg", upper=45.0,
+        source="paper §1.1: 'the links rarely rotate beyond 10 degrees from the center position'",
+    )
+    workspace_half_width: float = param(
+        0.025, unit="m",
+        source="derived: L sin(10 deg) = 26 mm rounded down, so every tip in the cube keeps "
+        "each link within about 10 deg of centre (checked by tests/kinematics)",
+    )
+    stage_mass: list[float] = param(
+        [0.02, 0.02, 0.09], unit="kg", size=3,
+        source=_ASSUMED + "masses of the parallel-bar stages carried along x_M, y_M and of the "
+        "tip carriage (z_M); the stacking gives §1.2's 'different masses along each cartesian "
+        "axis', and with the spindle and arms the task-space tip mass is about 250 g (§1)",
+    )
+    arm_inertia: list[float] = param(
+        [9.0e-4, 9.0e-4, 9.0e-4], unit="kg*m^2", size=3,
+        source=_ASSUMED + "I_M of §1.2: direct-drive rotor plus arm about the pivot; reflects "
+        "to I/A^2 = 90 g at the tip, the rest of the 250 g tip inertia of §1",
+    )
+    arm_mass: list[float] = param(
+        [0.35, 0.35, 0.35], unit="kg", size=3,
+        source=_ASSUMED + "moving arm mass; its centre of mass sits at the pivot (a "
+        "counterbalanced arm), so it adds inertia but no gravity torque",
+    )
+    flex_bearing_stiffness: list[float] = param(
+        [2.0, 2.0, 2.0], unit="N*m/rad", size=3,
+        source=_ASSUMED + "K_F of §1.2, limited-angle flex pivot sized for +/-15 deg; "
+        "2 N*m/rad gives 0.5 N*m at full stroke, compensated in the control law (§1)",
+    )
+    flex_bearing_damping: list[float] = param(
+        [2.0e-3, 2.0e-3, 2.0e-3], unit="N*m*s/rad", size=3, check=NONNEGATIVE,
+        source=_ASSUMED + "material damping of a flex pivot; §1 says the bearings have "
+        "'virtually no friction'",
+    )
+    torque_limit: list[float] = param(
+        [5.0, 5.0, 5.0], unit="N*m", size=3,
+        source=_ASSUMED + "peak direct-drive torque; 2.9 N*m for the 3 kg force of §1 plus "
+        "spring, gravity and acceleration headroom",
+    )
+    total_mass: float = param(6.3, unit="kg", source="paper §1: 'the weight is 6.3 kilograms'")
+    envelope: list[float] = param(
+        [0.19, 0.178, 0.355], unit="m", size=3,
+        source="paper §1: 35.5 x 19 x 17.8 cm; the long side taken along the tool axis z_M",
+    )
+    flange_to_centre: float = param(
+        0.20, unit="m",
+        source=_ASSUMED + "distance along z_F from the macro flange to the workspace centre; "
+        "the arms' pivots sit between the flange and the centre",
+    )
+    force_capacity: float = param(
+        29.42, unit="N", source="paper §1: 'a maximum payload (i.e. force exertion) of 3 kg'"
+    )
+
+    def tip_mass_per_axis(self, spindle_mass: float) -> list[float]:
+        """Translational mass carried along x_M, y_M, z_M by the stacked stages, kg."""
+        x, y, z = self.stage_mass
+        return [x + y + z + spindle_mass, y + z + spindle_mass, z + spindle_mass]
+
+    def _validate_extra(self, prefix: str) -> None:
+        for k, (a, link) in enumerate(zip(self.arm_length, self.link_length, strict=True)):
+            if a >= link:
+                raise ValueError(
+                    f"{prefix}arm_length[{k}] = {a} must be < link_length[{k}] = {link} m"
+                )
+        reach = min(self.link_length) * math.sin(math.radians(self.max_link_angle_deg))
+        if self.workspace_half_width > reach:
+            raise ValueError(
+                f"{prefix}workspace_half_width = {self.workspace_half_width} m must be <= "
+                f"L sin(max_link_angle) = {reach:.4f} m"
+            )
+
+
+@dataclasses.dataclass
+class ToolParams:
+    """The spindle at the micro tip: it spins about z_M and carries a spherical pad."""
+
+    spindle_mass: float = param(
+        0.05, unit="kg", source=_ASSUMED + "small polishing spindle rotor and pad holder"
+    )
+    spindle_inertia: float = param(
+        2.0e-5, unit="kg*m^2", source=_ASSUMED + "rotor of 0.05 kg, radius 2.8 cm, about z_M"
+    )
+    tool_length: float = param(
+        0.06, unit="m",
+        source=_ASSUMED + "tip (ball joint centre) to the pad centre along z_M",
+    )
+    pad_radius: float = param(
+        0.010, unit="m", source=_ASSUMED + "spherical polishing pad; a sphere touches a surface "
+        "on the spin axis when the tool is normal to it, so spinning adds no sliding friction",
+    )
+    speed: float = param(
+        50.0, unit="rad/s", check=NONNEGATIVE,
+        source=_ASSUMED + "spindle speed (480 rpm); §1 'the tip of the micro robot spins "
+        "continuously'",
+    )
+    torque_limit: float = param(0.2, unit="N*m", source=_ASSUMED + "small spindle motor")
+
+
+@dataclasses.dataclass
+class MacroParams:
+    """The 5-DOF PUMA-like macro arm (paper §1, Figure 2). Joint order: waist, shoulder, elbow,
+    wrist roll, wrist pitch (the first five PUMA joints, §1)."""
+
+    shoulder_height: float = param(
+        0.66, unit="m", source=_ASSUMED + "PUMA 560 pedestal height (0.66 m) [3]"
+    )
+    shoulder_offset: float = param(
+        0.15, unit="m",
+        source=_ASSUMED + "PUMA-like lateral offset of the shoulder, cancelled at the elbow so "
+        "the wrist centre lies in the waist plane (simple closed-form IK, §1 [4])",
+    )
+    upper_arm_length: float = param(
+        0.45, unit="m", source="paper §1: 1 m reach; split 0.45 / 0.45 / 0.08 m"
+    )
+    forearm_length: float = param(
+        0.45, unit="m", source="paper §1: 1 m reach; elbow to wrist centre"
+    )
+    wrist_roll_offset: float = param(
+        0.30, unit="m", source=_ASSUMED + "position of the wrist roll joint along the forearm"
+    )
+    wrist_to_flange: float = param(
+        0.08, unit="m", source="paper §1: 1 m reach; wrist centre to flange"
+    )
+    link_mass: list[float] = param(
+        [15.0, 10.0, 6.0, 1.5, 1.0], unit="kg", size=5,
+        source=_ASSUMED + "aluminium links sized for the 6.3 kg micro plus 3 kg force at 1 g (§1)",
+    )
+    gear_ratio: list[float] = param(
+        [250.0, 250.0, 250.0, 100.0, 100.0], unit="-", size=5,
+        source=_ASSUMED + "§1: harmonic drive (50:1) x worm gear (5:1) on joints 1-3, "
+        "harmonic drive (100:1) on joints 4-5",
+    )
+    rotor_inertia: list[float] = param(
+        [1.2e-4, 1.2e-4, 1.2e-4, 3.0e-5, 3.0e-5], unit="kg*m^2", size=5,
+        source=_ASSUMED + "servo motor rotor plus harmonic-drive wave generator",
+    )
+    joint_damping: list[float] = param(
+        [8.0, 8.0, 5.0, 0.5, 0.5], unit="N*m*s/rad", size=5, check=NONNEGATIVE,
+        source=_ASSUMED + "viscous friction of the gear trains, output side",
+    )
+    lower_limit: list[float] = param(
+        [-2.79, -2.36, -0.79, -2.97, -1.92], unit="rad", size=5, check=FINITE,
+        source=_ASSUMED + "PUMA 560-like ranges [3], re-centred on this model's zero pose",
+    )
+    upper_limit: list[float] = param(
+        [2.79, 0.79, 2.36, 2.97, 1.92], unit="rad", size=5, check=FINITE,
+        source=_ASSUMED + "PUMA 560-like ranges [3], re-centred on this model's zero pose",
+    )
+    velocity_limit: list[float] = param(
+        [1.25, 1.25, 1.25, 3.1, 3.1], unit="rad/s", size=5,
+        source="derived: motor 3000 rpm (314 rad/s) divided by gear_ratio",
+    )
+    effort_limit: list[float] = param(
+        [250.0, 300.0, 150.0, 30.0, 30.0], unit="N*m", size=5,
+        source="derived: worst-case gravity torque of the links, the micro and 3 kg at 1 g, "
+        "times 1.5 (checked against Pinocchio by tests/test_models.py)",
+    )
+
+    def _validate_extra(self, prefix: str) -> None:
+        for k, (lo, hi) in enumerate(zip(self.lower_limit, self.upper_limit, strict=True)):
+            if not lo < hi:
+                raise ValueError(
+                    f"{prefix}lower_limit[{k}] = {lo} rad must be < upper_limit[{k}] = {hi} rad"
+                )
+
+
+@dataclasses.dataclass
+class WorkpieceParams:
+    """The surfaces the tool works on."""
+
+    kind: str = "flat_plate"
+    position: list[float] = param(
+        [0.75, 0.0, 0.30], unit="m", size=3, check=FINITE,
+        source=_ASSUMED + "centre of the work piece's top surface in W, inside the macro's reach",
+    )
+    friction: float = param(
+        0.3, unit="-", upper=2.0,
+        source=_ASSUMED + "Coulomb friction of a polishing pad on a metal plate",
+    )
+    contact_stiffness: float = param(
+        2.0e4, unit="N/m",
+        source=_ASSUMED + "point-contact stiffness of a compliant polishing pad on the plate",
+    )
+    contact_dissipation: float = param(
+        20.0, unit="s/m", check=NONNEGATIVE,
+        source=_ASSUMED + "Hunt-Crossley dissipation of the pad",
+    )
+    incline_deg: float = param(
+        15.0, unit="deg", check=FINITE, upper=45.0,
+        source=_ASSUMED + "slope of the inclined plate about W's y axis",
+    )
+    curvature_radius: float = param(
+        0.40, unit="m", source=_ASSUMED + "radius of the curved (cylindrical) surface"
+    )
+    burr_height: float = param(
+        0.01, unit="m", source=_ASSUMED + "height of the raised edge on the burr plate"
+    )
+
+    KINDS = ("flat_plate", "inclined_plate", "curved_surface", "burr_plate")
+
+    def _validate_extra(self, prefix: str) -> None:
+        if self.kind not in self.KINDS:
+            raise ValueError(f"{prefix}kind = {self.kind!r}: must be one of {self.KINDS}")
+
+
+@dataclasses.dataclass
+class RobotParams:
+    """Everything mechanical: the macro, the micro, the tool and the work piece."""
+
+    macro: MacroParams = dataclasses.field(default_factory=MacroParams)
+    micro: MicroParams = dataclasses.field(default_factory=MicroParams)
+    tool: ToolParams = dataclasses.field(default_factory=ToolParams)
+    workpiece: WorkpieceParams = dataclasses.field(default_factory=WorkpieceParams)
