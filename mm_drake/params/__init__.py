@@ -1,6 +1,7 @@
 """All parameters of the model, typed, with units and provenance (see ``base.param``)."""
 
 from mm_drake.params.base import provenance, validate
+from mm_drake.params.impedance import ImpedanceParams
 from mm_drake.params.robot import (
     MacroParams,
     MicroParams,
@@ -10,6 +11,7 @@ from mm_drake.params.robot import (
 )
 
 __all__ = [
+    "ImpedanceParams",
     "MacroParams",
     "MicroParams",
     "RobotParams",
