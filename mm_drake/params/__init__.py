@@ -2,6 +2,12 @@
 
 from mm_drake.params.base import provenance, validate
 from mm_drake.params.impedance import ImpedanceParams
+from mm_drake.params.macro_control import (
+    JointServoParams,
+    MacroControlParams,
+    MacroIkParams,
+    MacroTrajectoryParams,
+)
 from mm_drake.params.robot import (
     MacroParams,
     MicroParams,
@@ -12,7 +18,11 @@ from mm_drake.params.robot import (
 
 __all__ = [
     "ImpedanceParams",
+    "JointServoParams",
+    "MacroControlParams",
+    "MacroIkParams",
     "MacroParams",
+    "MacroTrajectoryParams",
     "MicroParams",
     "RobotParams",
     "ToolParams",

@@ -1,0 +1,182 @@
+"""Parameters of the macro arm's controllers (paper Figure 9, unit 4): the macro trajectory
+generator, the macro inverse kinematics and the independent-joint servos.
+
+The paper gives no numbers for these blocks beyond "a simple position controller" per joint
+(§3.0) and "within the macro's limits"; every value below is an assumption with its reason.
+Joint order: waist, shoulder, elbow, wrist roll, wrist pitch (as ``MacroParams``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from mm_drake.params.base import NONNEGATIVE, param
+
+_ASSUMED = "assumption: "
+
+
+@dataclasses.dataclass
+class JointServoParams:
+    """Independent-joint PID servos of the macro (paper §1: "because of the high reduction ratios
+    of the transmissions, independent joint control is adequate").
+
+    Gains are motor-side, on the motor angle theta_m = N q, and act on the motor torque
+    tau_m = tau / N, so the joint-side gain is K_joint = N^2 K_motor (see ``JointServos``).
+    The values give a joint-side PD bandwidth near 8 Hz with a reflected inertia N^2 I_rotor of
+    7.5 kg*m^2 (joints 1-3) and 0.3 kg*m^2 (joints 4-5) plus the link inertia.
+    """
+
+    period: float = param(
+        1.0e-3,
+        unit="s",
+        upper=0.1,
+        source=_ASSUMED + "1 kHz servo rate, typical for harmonic-drive arms and well above the "
+        "8 Hz servo bandwidth; the paper gives no macro servo rate",
+    )
+    kp_motor: list[float] = param(
+        [0.4, 0.4, 0.4, 0.12, 0.12],
+        unit="N*m/rad",
+        size=5,
+        source=_ASSUMED + "motor-side stiffness; N^2 kp = 25 kN*m/rad on joints 1-3 "
+        "(~8 Hz on ~10 kg*m^2) and 1.2 kN*m/rad on joints 4-5 (~8 Hz on ~0.45 kg*m^2)",
+    )
+    kd_motor: list[float] = param(
+        [0.012, 0.012, 0.012, 0.0018, 0.0018],
+        unit="N*m*s/rad",
+        size=5,
+        source=_ASSUMED + "motor-side damping; N^2 kd gives a damping ratio near 0.7-1 "
+        "on the same inertias",
+    )
+    ki_motor: list[float] = param(
+        [1.2, 1.2, 1.2, 0.36, 0.36],
+        unit="N*m/(rad*s)",
+        size=5,
+        check=NONNEGATIVE,
+        source=_ASSUMED + "integral gain ki = kp * 3 rad/s, a zero a decade below the PD "
+        "bandwidth, to remove the static gravity error; 0 disables the integral action",
+    )
+    integral_torque_limit: list[float] = param(
+        [170.0, 200.0, 100.0, 20.0, 20.0],
+        unit="N*m",
+        size=5,
+        check=NONNEGATIVE,
+        source="derived: 2/3 of MacroParams.effort_limit, i.e. the worst-case gravity torque "
+        "(effort_limit is 1.5 x gravity); anti-windup clamp of the integral torque",
+    )
+
+
+@dataclasses.dataclass
+class MacroTrajectoryParams:
+    """The macro trajectory generator: a receding-horizon QP over the macro's tool-space
+    acceleration that keeps the micro at its workspace centre (paper §3.0, Figure 9).
+
+    Cost per axis over the horizon k = 1..N (step = period):
+      w_offset |X_R,k - x_ad,k|^2 + w_velocity |Xd_R,k - xd_ad,k|^2
+        + w_effort |xdd_ad,k-1 - Xdd_0|^2,
+    where X_R,k is the tool position extrapolated with the equilibrium point's velocity and
+    acceleration (the feed-forward), so X_R,k - x_ad,k is the predicted micro offset.
+    """
+
+    period: float = param(
+        5.0e-3,
+        unit="s",
+        upper=0.1,
+        source=_ASSUMED + "200 Hz: the macro's tool motion has a bandwidth of a few Hz, the "
+        "micro reacts within its own workspace in between (§3.0)",
+    )
+    horizon: int = param(
+        20,
+        unit="-",
+        upper=200,
+        source=_ASSUMED + "20 steps of 5 ms = 0.1 s look-ahead: longer than the time to stop "
+        "from the velocity limit at the acceleration limit would cost more (0.25 s), but the "
+        "effort weight keeps the first move well inside the limits; a 60-variable QP",
+    )
+    velocity_limit: float = param(
+        0.5,
+        unit="m/s",
+        source=_ASSUMED + "per-axis tool-space speed limit of the macro; §3.0 only says "
+        "'within the macro's limits'; 0.5 m/s keeps every joint below its velocity_limit "
+        "(1.25 rad/s x 1 m reach) with a margin for the Jacobian's spread",
+    )
+    acceleration_limit: float = param(
+        2.0,
+        unit="m/s^2",
+        source=_ASSUMED + "per-axis tool-space acceleration limit; the macro is designed for "
+        "'1g acceleration' with its payload (§1), 2 m/s^2 per axis stays below 1 g overall "
+        "(2 sqrt(3) = 3.5 m/s^2) while leaving torque for gravity",
+    )
+    weight_offset: float = param(
+        1.0e4,
+        unit="1/m^2",
+        source=_ASSUMED + "cost of the predicted micro offset; 1 mm costs as much as "
+        "0.1 m/s^2 of extra effort at weight_effort",
+    )
+    weight_velocity: float = param(
+        2.0e2,
+        unit="s^2/m^2",
+        source=_ASSUMED + "cost of the velocity mismatch with the tool; damps the centring",
+    )
+    weight_effort: float = param(
+        1.0,
+        unit="s^4/m^2",
+        source=_ASSUMED + "cost of acceleration beyond the equilibrium point's feed-forward",
+    )
+    solver_tolerance: float = param(
+        1.0e-8,
+        unit="m/s^2",
+        upper=1.0e-3,
+        source=_ASSUMED + "OSQP absolute and relative tolerance; polishing makes the active "
+        "set exact",
+    )
+
+    def _validate_extra(self, prefix: str) -> None:
+        if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
+            raise ValueError(f"{prefix}horizon = {self.horizon!r}: must be an int in [1, 200]")
+
+
+@dataclasses.dataclass
+class MacroIkParams:
+    """Inverse kinematics of the macro for a tool position and a tool-axis direction (5 DOF)."""
+
+    period: float = param(
+        5.0e-3,
+        unit="s",
+        upper=0.1,
+        source=_ASSUMED + "same rate as the trajectory generator that feeds it (unit 4)",
+    )
+    position_tolerance: float = param(
+        1.0e-7,
+        unit="m",
+        upper=1.0e-3,
+        source=_ASSUMED + "a tenth of the 1e-6 m the kinematics issue asks of IK then FK",
+    )
+    angle_tolerance: float = param(
+        1.0e-7,
+        unit="rad",
+        upper=1.0e-2,
+        source=_ASSUMED + "a tenth of the 1e-6 rad the kinematics issue asks of IK then FK",
+    )
+    max_restarts: int = param(
+        8,
+        unit="-",
+        check=NONNEGATIVE,
+        upper=100,
+        source=_ASSUMED + "extra starting points tried after the warm start fails, so a "
+        "reachable target far from the guess is still found",
+    )
+
+    def _validate_extra(self, prefix: str) -> None:
+        if not isinstance(self.max_restarts, int) or isinstance(self.max_restarts, bool):
+            raise ValueError(
+                f"{prefix}max_restarts = {self.max_restarts!r}: must be an int in [0, 100]"
+            )
+
+
+@dataclasses.dataclass
+class MacroControlParams:
+    """Everything the macro's controllers need (Figure 9, unit 4)."""
+
+    servo: JointServoParams = dataclasses.field(default_factory=JointServoParams)
+    trajectory: MacroTrajectoryParams = dataclasses.field(default_factory=MacroTrajectoryParams)
+    ik: MacroIkParams = dataclasses.field(default_factory=MacroIkParams)

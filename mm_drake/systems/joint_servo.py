@@ -1,0 +1,124 @@
+"""Independent-joint position servos of the macro arm (paper §1, §3.0, Figure 9)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from mm_drake.params.base import validate
+from mm_drake.params.macro_control import JointServoParams
+from mm_drake.params.robot import MacroParams
+
+NUM_JOINTS = 5
+
+
+class JointServos(LeafSystem):
+    """PID position servo per macro joint, with integral anti-windup and torque limits.
+
+    The paper's macro servo is "a simple position controller without feedback from the micro
+    robot" (§3.0); the high reduction ratios make independent joints adequate (§1).
+
+    Gains are given motor-side: a motor torque tau_m = k_m (theta_md - theta_m) on the motor
+    angle theta_m = N q is a joint torque tau = N tau_m = N^2 k_m (q_d - q), so the joint-side
+    gains are K = N^2 k_m for the proportional, derivative and integral terms alike
+    (N = MacroParams.gear_ratio).
+
+    At each tick t_k (period T = JointServoParams.period), reading the inputs at t_k:
+      e = q_d - q,  e_dot = qd_d - q_dot                                       [rad, rad/s]
+      u = K_p e + K_d e_dot + K_i z_k                                          [N*m]
+      tau = clip(u, -tau_max, tau_max),  tau_max = MacroParams.effort_limit
+      z_k+1 = clip(z_k + T e, -z_max, z_max),  z_max = integral_torque_limit / K_i,
+    and, per joint, z is not integrated while u saturates in the direction of e (clamping
+    anti-windup: conditional integration plus a bound on the integral torque K_i z).
+
+    A non-finite input (any element of any port) sets fault = 1 and tau = 0 for that tick
+    (the worm gears of joints 1-3 are not back-drivable, §1; the amplifiers are disabled), with
+    the integral held; it never becomes a torque.
+
+    Input ports:
+      q_d (5) desired joint angles, rad;  qd_d (5) desired joint rates, rad/s;
+      q (5) joint angles as measured, rad;  q_dot (5) joint rates as estimated, rad/s.
+    Output ports (sampled, from discrete state, no direct feedthrough):
+      tau (5) joint-side torque command for the DAC, N*m;  fault (1) 1.0 on a bad input.
+    Discrete state groups (one periodic update at ``period``):
+      tau (5) N*m;  integral (5) z = integral of e, rad*s;  fault (1).
+    """
+
+    def __init__(
+        self, params: JointServoParams | None = None, macro: MacroParams | None = None
+    ) -> None:
+        super().__init__()
+        self._params = copy.deepcopy(params if params is not None else JointServoParams())
+        self._macro = copy.deepcopy(macro if macro is not None else MacroParams())
+        validate(self._params, prefix="servo.")
+        validate(self._macro, prefix="macro.")
+        n2 = np.asarray(self._macro.gear_ratio) ** 2
+        self.kp = n2 * np.asarray(self._params.kp_motor)
+        self.kd = n2 * np.asarray(self._params.kd_motor)
+        self.ki = n2 * np.asarray(self._params.ki_motor)
+        self.tau_max = np.asarray(self._macro.effort_limit, dtype=float)
+        limit = np.asarray(self._params.integral_torque_limit, dtype=float)
+        self.z_max = np.divide(limit, self.ki, out=np.zeros(NUM_JOINTS), where=self.ki > 0.0)
+        self.period = self._params.period
+
+        self._q_d = self.DeclareVectorInputPort("q_d", NUM_JOINTS)
+        self._qd_d = self.DeclareVectorInputPort("qd_d", NUM_JOINTS)
+        self._q = self.DeclareVectorInputPort("q", NUM_JOINTS)
+        self._q_dot = self.DeclareVectorInputPort("q_dot", NUM_JOINTS)
+        self._tau_state = self.DeclareDiscreteState(NUM_JOINTS)
+        self._integral_state = self.DeclareDiscreteState(NUM_JOINTS)
+        self._fault_state = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("tau", self._tau_state)
+        self.DeclareStateOutputPort("fault", self._fault_state)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+    @property
+    def tau_state_index(self):
+        """Index of the discrete state group holding tau."""
+        return self._tau_state
+
+    @property
+    def integral_state_index(self):
+        """Index of the discrete state group holding the error integral z."""
+        return self._integral_state
+
+    @property
+    def fault_state_index(self):
+        """Index of the discrete state group holding the fault flag."""
+        return self._fault_state
+
+    def control_law(
+        self,
+        q_d: np.ndarray,
+        qd_d: np.ndarray,
+        q: np.ndarray,
+        q_dot: np.ndarray,
+        z: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, bool]:
+        """One tick of the law: returns (tau, z_next, fault) for the given inputs and integral."""
+        inputs = np.concatenate([q_d, qd_d, q, q_dot])
+        if not np.all(np.isfinite(inputs)):
+            return np.zeros(NUM_JOINTS), np.array(z, dtype=float), True
+        e = np.asarray(q_d) - np.asarray(q)
+        e_dot = np.asarray(qd_d) - np.asarray(q_dot)
+        u = self.kp * e + self.kd * e_dot + self.ki * z
+        tau = np.clip(u, -self.tau_max, self.tau_max)
+        winding_up = (np.abs(u) > self.tau_max) & (np.sign(u) == np.sign(e))
+        z_next = np.where(winding_up, z, z + self.period * e)
+        z_next = np.clip(z_next, -self.z_max, self.z_max)
+        return tau, z_next, False
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        z = context.get_discrete_state(self._integral_state).get_value()
+        tau, z_next, fault = self.control_law(
+            self._q_d.Eval(context),
+            self._qd_d.Eval(context),
+            self._q.Eval(context),
+            self._q_dot.Eval(context),
+            z,
+        )
+        discrete_state.get_mutable_vector(self._tau_state).SetFromVector(tau)
+        discrete_state.get_mutable_vector(self._integral_state).SetFromVector(z_next)
+        discrete_state.get_mutable_vector(self._fault_state).SetFromVector([float(fault)])

@@ -1,0 +1,150 @@
+"""Tests of the macro's independent-joint servos (mm_drake.systems.joint_servo)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+
+from mm_drake.params.macro_control import JointServoParams
+from mm_drake.params.robot import MacroParams
+from mm_drake.systems.joint_servo import JointServos
+
+MACRO = MacroParams()
+N = np.array(MACRO.gear_ratio)
+TAU_MAX = np.array(MACRO.effort_limit)
+
+
+def _fix(dut, context, q_d, qd_d, q, q_dot):
+    for name, value in (("q_d", q_d), ("qd_d", qd_d), ("q", q), ("q_dot", q_dot)):
+        dut.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
+
+
+def test_structure():
+    dut = JointServos()
+    assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
+        "q_d",
+        "qd_d",
+        "q",
+        "q_dot",
+    ]
+    assert all(dut.get_input_port(i).size() == 5 for i in range(4))
+    assert dut.GetOutputPort("tau").size() == 5
+    assert dut.GetOutputPort("fault").size() == 1
+    assert dut.num_discrete_state_groups() == 3
+    assert dut.num_continuous_states() == 0
+    assert not dut.HasAnyDirectFeedthrough()
+    assert dut.period == pytest.approx(JointServoParams().period)
+
+
+def test_step_update_by_hand():
+    """One tick with a preset integral, against the law written out with the numbers."""
+    params = JointServoParams(
+        kp_motor=[0.4, 0.4, 0.4, 0.1, 0.1],
+        kd_motor=[0.01, 0.01, 0.01, 0.002, 0.002],
+        ki_motor=[1.0, 1.0, 1.0, 0.5, 0.5],
+    )
+    dut = JointServos(params)
+    context = dut.CreateDefaultContext()
+    q_d = [0.001, -0.002, 0.0005, 0.01, -0.01]
+    qd_d = [0.01, 0.0, 0.0, 0.1, 0.0]
+    q = [0.0, 0.0, 0.0, 0.0, 0.0]
+    q_dot = [0.0, 0.02, 0.0, 0.0, 0.05]
+    z0 = np.array([1e-4, -2e-4, 0.0, 1e-3, 0.0])
+    context.SetDiscreteState(dut.integral_state_index, z0)
+    _fix(dut, context, q_d, qd_d, q, q_dot)
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    # Joint-side gains N^2 k: 62500 * 0.4 = 25000, 62500 * 0.01 = 625, 62500 * 1 = 62500 on
+    # joints 1-3; 10000 * 0.1 = 1000, 10000 * 0.002 = 20, 10000 * 0.5 = 5000 on joints 4-5.
+    expected_tau = np.array(
+        [
+            25000 * 0.001 + 625 * 0.01 + 62500 * 1e-4,
+            25000 * -0.002 + 625 * -0.02 + 62500 * -2e-4,
+            25000 * 0.0005,
+            1000 * 0.01 + 20 * 0.1 + 5000 * 1e-3,
+            1000 * -0.01 + 20 * -0.05,
+        ]
+    )
+    np.testing.assert_allclose(update.get_vector(0).get_value(), expected_tau, rtol=1e-12)
+    expected_z = z0 + 1e-3 * np.array(q_d)
+    np.testing.assert_allclose(update.get_vector(1).get_value(), expected_z, rtol=1e-12)
+    assert update.get_vector(2).get_value()[0] == 0.0
+
+
+def test_saturation_at_effort_limit():
+    dut = JointServos()
+    context = dut.CreateDefaultContext()
+    big = np.array([1.0, -1.0, 1.0, -1.0, 1.0])
+    _fix(dut, context, big, np.zeros(5), np.zeros(5), np.zeros(5))
+    tau = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    np.testing.assert_array_equal(tau, np.sign(big) * TAU_MAX)
+
+
+def test_integral_anti_windup_bound():
+    """A constant error held for 2 s: the integral torque stops at its limit, and no integral
+    accumulates while the output is saturated."""
+    params = JointServoParams()
+    dut = JointServos(params)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    # Small error on joints 1-2 (unsaturated: the integral grows to its clamp), large on 3-5
+    # (saturated from the first tick: conditional integration keeps z at 0).
+    e = np.array([2e-3, -2e-3, 1.0, 1.0, -1.0])
+    _fix(dut, context, e, np.zeros(5), np.zeros(5), np.zeros(5))
+    simulator.AdvanceTo(2.0)
+    z = context.get_discrete_state(dut.integral_state_index).get_value()
+    ki_joint = N**2 * np.array(params.ki_motor)
+    limit = np.array(params.integral_torque_limit)
+    np.testing.assert_allclose(np.abs(ki_joint[:2] * z[:2]), limit[:2], rtol=1e-12)
+    np.testing.assert_array_equal(z[2:], 0.0)
+    tau = context.get_discrete_state(dut.tau_state_index).get_value()
+    kp_joint = N**2 * np.array(params.kp_motor)
+    np.testing.assert_allclose(tau[:2], kp_joint[:2] * e[:2] + np.sign(e[:2]) * limit[:2])
+
+
+@pytest.mark.parametrize("field", ["kp_motor", "kd_motor", "period"])
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan")])
+def test_non_positive_gains_rejected(field, bad):
+    value = bad if field == "period" else [bad, 0.4, 0.4, 0.1, 0.1]
+    params = dataclasses.replace(JointServoParams(), **{field: value})
+    with pytest.raises(ValueError, match=f"servo.{field}"):
+        JointServos(params)
+
+
+def test_negative_integral_gain_rejected():
+    params = JointServoParams(ki_motor=[1.0, -1.0, 1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="servo.ki_motor"):
+        JointServos(params)
+
+
+@pytest.mark.parametrize("port", ["q_d", "qd_d", "q", "q_dot"])
+def test_nan_input_flagged_never_a_torque(port):
+    dut = JointServos()
+    context = dut.CreateDefaultContext()
+    z0 = np.full(5, 1e-4)
+    context.SetDiscreteState(dut.integral_state_index, z0)
+    values = {name: np.full(5, 0.01) for name in ("q_d", "qd_d", "q", "q_dot")}
+    values[port][2] = np.nan
+    _fix(dut, context, *values.values())
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    np.testing.assert_array_equal(update.get_vector(0).get_value(), np.zeros(5))
+    np.testing.assert_array_equal(update.get_vector(1).get_value(), z0)
+    assert update.get_vector(2).get_value()[0] == 1.0
+
+
+finite = st.floats(-10.0, 10.0, allow_nan=False)
+vec5 = st.lists(finite, min_size=5, max_size=5)
+
+
+@settings(max_examples=50, deadline=None)
+@given(q_d=vec5, qd_d=vec5, q=vec5, q_dot=vec5, z=vec5)
+def test_torque_never_exceeds_effort_limit(q_d, qd_d, q, q_dot, z):
+    dut = JointServos()
+    tau, z_next, fault = dut.control_law(
+        np.array(q_d), np.array(qd_d), np.array(q), np.array(q_dot), np.array(z)
+    )
+    assert not fault
+    assert np.all(np.abs(tau) <= TAU_MAX)
+    assert np.all(np.abs(z_next) <= dut.z_max)
