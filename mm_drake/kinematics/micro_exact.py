@@ -1,0 +1,158 @@
+"""Exact forward kinematics of the micro manipulator (paper §1.1, Figure 3): three spheres.
+
+The tip X (in the micro frame M, m) is where the spheres of radius L_k around the arm ends
+P_k(theta_k) = C_k + A_k (sin(theta_k) e_k + cos(theta_k) r_k) meet:
+
+    |X - P_k(theta_k)| = L_k,   k = 0, 1, 2.
+
+Closed-form trilateration. With u = P_1 - P_0, v = P_2 - P_0, n = u x v and w = X - P_0,
+subtracting sphere 0 from spheres 1 and 2 gives two linear equations
+
+    u.w = (|u|^2 + L_0^2 - L_1^2) / 2,   v.w = (|v|^2 + L_0^2 - L_2^2) / 2,
+
+solved for the in-plane part w_p = a u + b v (2 x 2 Gram system); then w = w_p + t n with
+t = +sqrt((L_0^2 - |w_p|^2) / |n|^2). Of the two mirror solutions the real mechanism is the one
+on the +n side of the plane through P_0, P_1, P_2 (n points along +(1, 1, 1) at the centre,
+where the links point along +e_k and the tip sits at the origin).
+
+Jacobian J = dX/dtheta by implicit differentiation of the three sphere equations. With the rows
+d_k = X - P_k (matrix D) and P'_k = dP_k/dtheta_k:
+
+    d_k . (dX - P'_k dtheta_k) = 0   =>   J = D^-1 B,   B = diag(d_k . P'_k).
+
+Its time derivative along theta_dot, with d_k_dot = X_dot - P'_k theta_dot_k and
+P''_k = -(P_k - C_k):
+
+    J_dot = D^-1 (B_dot - D_dot J),   B_dot_kk = d_k_dot . P'_k + d_k . P''_k theta_dot_k.
+
+Every function broadcasts over leading dimensions: theta of shape (..., 3) gives tips of shape
+(..., 3) and Jacobians of shape (..., 3, 3), float64.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mm_drake.kinematics.micro_geometry import MicroGeometry
+
+
+def _as_joint_array(theta: np.ndarray, name: str = "theta") -> np.ndarray:
+    array = np.asarray(theta, dtype=float)
+    if array.ndim == 0 or array.shape[-1] != 3:
+        raise ValueError(f"{name}: expected shape (..., 3), got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} = {array!r}: must be finite")
+    return array
+
+
+def arm_ends(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
+    """P_k(theta_k) as rows, shape (..., 3, 3), m (batched MicroGeometry.arm_ends)."""
+    s, c = np.sin(theta)[..., None], np.cos(theta)[..., None]
+    return geometry.pivot + geometry.A[:, None] * (s * geometry.e + c * geometry.r)
+
+
+def arm_end_derivatives(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
+    """dP_k/dtheta_k as rows, shape (..., 3, 3), m/rad."""
+    s, c = np.sin(theta)[..., None], np.cos(theta)[..., None]
+    return geometry.A[:, None] * (c * geometry.e - s * geometry.r)
+
+
+def _trilaterate(P: np.ndarray, L: np.ndarray) -> np.ndarray:
+    u = P[..., 1, :] - P[..., 0, :]
+    v = P[..., 2, :] - P[..., 0, :]
+    uu = np.einsum("...i,...i", u, u)
+    vv = np.einsum("...i,...i", v, v)
+    uv = np.einsum("...i,...i", u, v)
+    d1 = 0.5 * (uu + L[0] ** 2 - L[1] ** 2)
+    d2 = 0.5 * (vv + L[0] ** 2 - L[2] ** 2)
+    gram = uu * vv - uv**2
+    a = (vv * d1 - uv * d2) / gram
+    b = (uu * d2 - uv * d1) / gram
+    w_p = a[..., None] * u + b[..., None] * v
+    n = np.cross(u, v)
+    t_squared = (L[0] ** 2 - np.einsum("...i,...i", w_p, w_p)) / gram
+    if np.any(t_squared < 0.0):
+        raise ValueError("theta: the three link spheres do not meet (joint angles unreachable)")
+    return P[..., 0, :] + w_p + np.sqrt(t_squared)[..., None] * n
+
+
+def forward_kinematics(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
+    """Exact tip position X(theta) in M, shape (..., 3), m.
+
+    Raises:
+      ValueError: if theta is not finite of shape (..., 3), or the spheres do not meet.
+    """
+    theta = _as_joint_array(theta)
+    return _trilaterate(arm_ends(geometry, theta), geometry.L)
+
+
+def jacobian(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
+    """Exact J = dX/dtheta, shape (..., 3, 3), m/rad."""
+    return evaluate(geometry, theta).J
+
+
+@dataclasses.dataclass(frozen=True)
+class MicroKinematicState:
+    """Tip kinematics at one (or a batch of) joint state(s), all in M.
+
+    tip (..., 3) m; tip_dot (..., 3) m/s; J (..., 3, 3) m/rad; J_dot (..., 3, 3) m/(rad*s).
+    """
+
+    tip: np.ndarray
+    tip_dot: np.ndarray
+    J: np.ndarray
+    J_dot: np.ndarray
+
+
+def evaluate(
+    geometry: MicroGeometry, theta: np.ndarray, theta_dot: np.ndarray | None = None
+) -> MicroKinematicState:
+    """Exact tip, tip velocity, Jacobian and its time derivative at (theta, theta_dot).
+
+    theta_dot defaults to zero (then tip_dot and J_dot are zero).
+    """
+    theta = _as_joint_array(theta)
+    theta_dot = (
+        np.zeros_like(theta) if theta_dot is None else _as_joint_array(theta_dot, "theta_dot")
+    )
+    theta, theta_dot = np.broadcast_arrays(theta, theta_dot)
+    P = arm_ends(geometry, theta)
+    dP = arm_end_derivatives(geometry, theta)
+    X = _trilaterate(P, geometry.L)
+    D = X[..., None, :] - P
+    b = np.einsum("...ki,...ki->...k", D, dP)
+    D_inv = np.linalg.inv(D)
+    J = D_inv * b[..., None, :]
+    X_dot = np.einsum("...ij,...j->...i", J, theta_dot)
+    D_dot = X_dot[..., None, :] - dP * theta_dot[..., None]
+    ddP = -(P - geometry.pivot)
+    b_dot = (
+        np.einsum("...ki,...ki->...k", D_dot, dP)
+        + np.einsum("...ki,...ki->...k", D, ddP) * theta_dot
+    )
+    rhs = b_dot[..., None] * np.eye(3) - D_dot @ J
+    J_dot = D_inv @ rhs
+    return MicroKinematicState(tip=X, tip_dot=X_dot, J=J, J_dot=J_dot)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExactMicroKinematics:
+    """The exact kinematics as an object, interchangeable with ApproxMicroKinematics."""
+
+    geometry: MicroGeometry
+
+    def tip(self, theta: np.ndarray) -> np.ndarray:
+        """X(theta), m."""
+        return forward_kinematics(self.geometry, theta)
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        """dX/dtheta, m/rad."""
+        return jacobian(self.geometry, theta)
+
+    def evaluate(
+        self, theta: np.ndarray, theta_dot: np.ndarray | None = None
+    ) -> MicroKinematicState:
+        """Tip, tip velocity, J and J_dot."""
+        return evaluate(self.geometry, theta, theta_dot)
