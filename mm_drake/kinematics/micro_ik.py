@@ -19,7 +19,9 @@ link k stays within max_link_angle of its centre direction e_k:
 inside). For each link cone it finds the closest point of the surface phi_k = max_link_angle by
 the closest-point iteration on the linearised constraint
 Y <- X - (g(Y) + grad g(Y) . (X - Y)) grad g(Y) / |grad g(Y)|^2, with
-g = cos(max_link_angle) - d_k . e_k / L_k and grad (d_k . e_k) = e_k - (P'_k . e_k) d_k / (d_k . P'_k);
+g = cos(max_link_angle) - d_k . e_k / L_k and
+grad (d_k . e_k) = e_k - (P'_k . e_k) d_k / (d_k . P'_k), started from eight points around each
+link's axis;
 for the cube faces the distance is exact by construction. Inside, the distance to the boundary of
 an intersection is the smallest of the distances to each set's boundary, so the result is exact;
 outside it is the largest single violation, a lower bound of the true distance.
@@ -75,7 +77,8 @@ def inverse_kinematics_unchecked(geometry: MicroGeometry, tip: np.ndarray) -> np
     theta, ratio = _ik_unchecked(geometry, tip)
     if np.any(ratio > 1.0):
         raise ValueError(
-            f"tip {tip.tolist()} m: out of reach of branch(es) {np.argwhere(ratio > 1.0)[:, -1].tolist()}"
+            f"tip {tip.tolist()} m: out of reach of branch(es) "
+            f"{sorted(set(np.argwhere(ratio > 1.0)[:, -1].tolist()))}"
         )
     return theta
 
