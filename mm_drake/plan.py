@@ -1,0 +1,211 @@
+"""The equilibrium-point plan of a task (paper §3.0, Figure 8), as a pure function of time.
+
+The tool tip X_R (the micro tip, paper §3.0) is commanded only through the equilibrium point
+X_0 of the target impedance. For a desired contact force F_des (the force the surface applies to
+the tool, W frame) at a surface point c with outward normal n, the tip rests where
+
+    X_R = c + l n - F_des / k_e        (the pad, l = tool_length + pad_radius beyond the tip,
+                                        pressed into a surface of contact stiffness k_e)
+    X_0 = X_R - K_s^-1 F_des           (the target spring K_s carries F_des at rest),
+
+so the nominal force is the one asked for (§3.0: "by using the spring constant and surface
+location information, it is simple to calculate the equilibrium point's trajectory"). The
+contact stiffness is the pad's, known to the planner as a calibrated tool property
+(assumption: without it, the force would be short by the factor k_e / (k_e + K_s)).
+
+Phases (the ``phase`` index logged with every sample):
+  0 hold at the start point, 1 approach, 2 press (dwell in contact), 3 slide, 4 leave, 5 done.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mm_drake.scenario import Scenario
+from mm_drake.surfaces import Surface
+
+PHASE_NAMES = ("hold", "approach", "press", "slide", "leave", "done")
+HOLD, APPROACH, PRESS, SLIDE, LEAVE, DONE = range(6)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlanSample:
+    """The plan at one instant, W frame, SI units."""
+
+    x: np.ndarray  # X_0, m
+    xd: np.ndarray  # X_0', m/s
+    xdd: np.ndarray  # X_0'', m/s^2
+    o_d: np.ndarray  # desired tool axis (unit), -
+    f_desired: np.ndarray  # nominal force of the surface on the tool, N
+    phase: int
+
+
+def min_jerk(tau: float) -> tuple[float, float, float]:
+    """s, ds/dtau, d2s/dtau2 of the minimum-jerk blend 10 tau^3 - 15 tau^4 + 6 tau^5."""
+    tau = min(max(tau, 0.0), 1.0)
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    ds = 30.0 * tau**2 * (1.0 - tau) ** 2
+    dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
+    return s, ds, dds
+
+
+def cruise(t: float, length: float, speed: float, ramp: float) -> tuple[float, float, float]:
+    """Distance, speed and acceleration along a leg of ``length`` travelled at ``speed`` with
+    smooth-step speed ramps of duration ``ramp`` at both ends (continuous acceleration).
+
+    A leg too short to reach ``speed`` (length < speed * ramp) is travelled at length / ramp.
+    The leg lasts ``leg_duration(length, speed, ramp)`` seconds.
+    """
+    speed = min(speed, length / ramp)
+    total = length / speed + ramp
+    t = min(max(t, 0.0), total)
+
+    def ramp_up(time: float) -> tuple[float, float, float]:
+        tau = time / ramp
+        s = speed * ramp * (tau**3 - 0.5 * tau**4)
+        v = speed * (3.0 * tau**2 - 2.0 * tau**3)
+        a = speed / ramp * (6.0 * tau - 6.0 * tau**2)
+        return s, v, a
+
+    if t < ramp:
+        return ramp_up(t)
+    if t > total - ramp:
+        s, v, a = ramp_up(total - t)
+        return length - s, v, -a
+    return speed * ramp / 2.0 + speed * (t - ramp), speed, 0.0
+
+
+def leg_duration(length: float, speed: float, ramp: float) -> float:
+    """Duration of a :func:`cruise` leg, s."""
+    return length / min(speed, length / ramp) + ramp
+
+
+@dataclasses.dataclass(frozen=True)
+class _Segment:
+    t0: float
+    t1: float
+    phase: int
+    kind: str  # "hold", "blend", "leg"
+    data: dict
+
+
+class EquilibriumPlan:
+    """X_0(t), its derivatives, the tool axis and the nominal force for a scenario's task."""
+
+    def __init__(self, scenario: Scenario):
+        robot, task = scenario.robot, scenario.task
+        self._surface = Surface(robot.workpiece)
+        self._reach = robot.tool.tool_length + robot.tool.pad_radius
+        self._k_contact = robot.workpiece.contact_stiffness
+        self._K_s = np.asarray(scenario.impedance.stiffness, dtype=float)
+        self._task = task
+        self.duration = scenario.duration_s
+        path = [np.asarray(p, dtype=float) for p in task.path_uv]
+        c0, n0 = self._surface.point_and_normal(path[0])
+        self._segments: list[_Segment] = []
+        t = 0.0
+        start = c0 + (self._reach + task.start_height_m) * n0
+        self.start = start
+        self.start_axis = -n0
+        if task.kind == "hold":
+            self._segments.append(_Segment(0.0, np.inf, HOLD, "hold", dict(x=start, n=n0)))
+            return
+        self._add_hold(t, task.start_hold_s, HOLD, start, n0)
+        t += task.start_hold_s
+        press0 = self._rest_point(path[0])
+        self._segments.append(
+            _Segment(t, t + task.approach_s, APPROACH, "blend", dict(a=start, b=press0, n=n0, c=c0))
+        )
+        t += task.approach_s
+        self._add_hold(t, task.press_s, PRESS, press0, n0)
+        t += task.press_s
+        for a, b in zip(path[:-1], path[1:], strict=True):
+            length = float(np.linalg.norm(b - a))
+            if length == 0.0:
+                continue
+            duration = leg_duration(length, task.speed_m_s, task.ramp_s)
+            leg = dict(uv0=a, direction=(b - a) / length, length=length)
+            self._segments.append(_Segment(t, t + duration, SLIDE, "leg", leg))
+            t += duration
+        c1, n1 = self._surface.point_and_normal(path[-1])
+        end = c1 + (self._reach + task.start_height_m) * n1
+        self._segments.append(
+            _Segment(
+                t,
+                t + task.leave_s,
+                LEAVE,
+                "blend",
+                dict(a=self._rest_point(path[-1]), b=end, n=n1, c=c1),
+            )
+        )
+        t += task.leave_s
+        self._segments.append(_Segment(t, np.inf, DONE, "hold", dict(x=end, n=n1)))
+        self.task_end = t
+
+    def _add_hold(self, t: float, duration: float, phase: int, x: np.ndarray, n: np.ndarray):
+        if duration > 0.0:
+            self._segments.append(_Segment(t, t + duration, phase, "hold", dict(x=x, n=n)))
+
+    def _force(self, n: np.ndarray) -> np.ndarray:
+        """F_des: the surface's push F_d n plus, for deburring, the edge's push along -x_W."""
+        force = self._task.desired_force_N * n
+        if self._task.kind == "deburr":
+            force = force - self._task.edge_force_N * np.array([1.0, 0.0, 0.0])
+        return force
+
+    def _offset(self, n: np.ndarray) -> np.ndarray:
+        """X_0 - c at rest in contact: l n - F_des / k_e - K_s^-1 F_des."""
+        force = self._force(n)
+        return self._reach * n - force / self._k_contact - force / self._K_s
+
+    def _rest_point(self, uv: np.ndarray) -> np.ndarray:
+        c, n = self._surface.point_and_normal(uv)
+        return c + self._offset(n)
+
+    def _nominal_force(self, x: np.ndarray, n: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """The force implied by X_0's depth below the touch point, F_des at full depth."""
+        touch = c + self._reach * n
+        full = float(n @ (touch - (c + self._offset(n))))
+        depth = float(n @ (touch - x))
+        fraction = min(max(depth / full, 0.0), 1.0) if full > 0.0 else 0.0
+        return fraction * self._force(n)
+
+    def phase_times(self, phase: int) -> tuple[float, float]:
+        """First start and last end time of a phase (nan, nan if it does not occur)."""
+        times = [(s.t0, s.t1) for s in self._segments if s.phase == phase]
+        if not times:
+            return float("nan"), float("nan")
+        return times[0][0], times[-1][1]
+
+    def evaluate(self, t: float) -> PlanSample:
+        """The plan at time t (s)."""
+        segment = self._segments[-1]
+        for candidate in self._segments:
+            if t < candidate.t1:
+                segment = candidate
+                break
+        d = segment.data
+        zero = np.zeros(3)
+        if segment.kind == "hold":
+            n = d["n"]
+            force = self._force(n) if segment.phase == PRESS else zero
+            return PlanSample(d["x"].copy(), zero, zero, -n, force, segment.phase)
+        if segment.kind == "blend":
+            duration = segment.t1 - segment.t0
+            s, ds, dds = min_jerk((t - segment.t0) / duration)
+            delta = d["b"] - d["a"]
+            x = d["a"] + s * delta
+            force = self._nominal_force(x, d["n"], d["c"])
+            xd, xdd = ds / duration * delta, dds / duration**2 * delta
+            return PlanSample(x, xd, xdd, -d["n"], force, segment.phase)
+        s, v, a = cruise(t - segment.t0, d["length"], self._task.speed_m_s, self._task.ramp_s)
+        sample = self._surface.sample(d["uv0"], d["direction"], s)
+        compliance = 1.0 / self._k_contact + 1.0 / self._K_s
+        x = sample.c + self._offset(sample.n)
+        lever = self._reach - self._task.desired_force_N * compliance
+        dx_ds = sample.dc + lever * sample.dn
+        ddx_ds = sample.ddc + lever * sample.ddn
+        force = self._force(sample.n)
+        return PlanSample(x, dx_ds * v, ddx_ds * v**2 + dx_ds * a, -sample.n, force, SLIDE)

@@ -1,0 +1,212 @@
+"""Scenarios: one YAML file per task, loaded into typed dataclasses.
+
+A scenario is read with Drake's ``yaml_load_typed`` (unknown keys are refused) and every value
+is then validated with an error that names the field. Bundled scenarios live in
+``mm_drake/scenarios/*.yaml``; ``load_scenario`` takes a bundled name or a path, and
+``--set key.path=value`` overrides (``apply_overrides``) go through the same validation.
+"""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+from mm_drake.params import RobotParams, validate
+from mm_drake.params.base import FINITE, NONNEGATIVE, param
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+
+TASK_KINDS = ("approach_slide_leave", "polish", "deburr", "hold")
+
+
+@dataclasses.dataclass
+class ImpedanceConfig:
+    """Target impedance of the tool tip, per world axis (paper §3.0), diagonal."""
+
+    mass: list[float] = param(
+        [0.10, 0.10, 0.10],
+        unit="kg",
+        size=3,
+        source="assumption: below the micro's 0.25 kg tip inertia (§1), since §3.0 asks for "
+        "small mass values for precise force",
+    )
+    damping: list[float] = param(
+        [14.0, 14.0, 14.0],
+        unit="N*s/m",
+        size=3,
+        source="derived: damping ratio 0.7 in free space, 2 * 0.7 * sqrt(K_s M_s)",
+    )
+    stiffness: list[float] = param(
+        [1000.0, 1000.0, 1000.0],
+        unit="N/m",
+        size=3,
+        source="assumption: 10 N of force for 1 cm of equilibrium offset (§3.0: the nominal "
+        "force is proportional to the spring constant)",
+    )
+
+
+@dataclasses.dataclass
+class ImpedancePhase:
+    """A change of target impedance from ``start_s`` on (the controller smooths the step)."""
+
+    start_s: float = param(0.0, unit="s", check=NONNEGATIVE, source="scenario input")
+    mass: list[float] = param([0.1, 0.1, 0.1], unit="kg", size=3, source="scenario input")
+    damping: list[float] = param([14.0, 14.0, 14.0], unit="N*s/m", size=3, source="scenario input")
+    stiffness: list[float] = param(
+        [1000.0, 1000.0, 1000.0], unit="N/m", size=3, source="scenario input"
+    )
+
+
+@dataclasses.dataclass
+class TaskConfig:
+    """What the tool does (paper Figure 8): approach, touch, slide along a path, leave.
+
+    The path is a list of surface coordinates (u, v) (see ``mm_drake.surfaces``); the tool moves
+    along the straight legs between them at ``speed_m_s`` with smooth ramps.
+    """
+
+    kind: str = "approach_slide_leave"
+    desired_force_N: float = param(
+        10.0,
+        unit="N",
+        check=NONNEGATIVE,
+        upper=29.4,
+        source="scenario input; at most the micro's 3 kg force capacity (§1)",
+    )
+    path_uv: list[list[float]] = dataclasses.field(
+        default_factory=lambda: [[-0.08, 0.0], [0.08, 0.0]]
+    )
+    start_height_m: float = param(
+        0.03, unit="m", source="assumption: pad 3 cm above the surface before the approach"
+    )
+    start_hold_s: float = param(
+        0.3, unit="s", check=NONNEGATIVE, source="assumption: let the servos settle first"
+    )
+    approach_s: float = param(
+        0.8,
+        unit="s",
+        source="assumption: a min-jerk approach over 0.8 s; the pad touches "
+        "at a few cm/s so the first-touch peak stays below 1.5 F_d",
+    )
+    press_s: float = param(
+        0.5, unit="s", check=NONNEGATIVE, source="assumption: dwell in contact before sliding"
+    )
+    speed_m_s: float = param(
+        0.05,
+        unit="m/s",
+        upper=0.5,
+        source="issue: 'at least 0.15 m at 50 mm/s' for the slide of Figure 8",
+    )
+    ramp_s: float = param(0.3, unit="s", source="assumption: smooth speed ramps at each leg's ends")
+    leave_s: float = param(0.6, unit="s", source="assumption: min-jerk lift-off")
+    edge_force_N: float = param(
+        0.0,
+        unit="N",
+        check=NONNEGATIVE,
+        upper=29.4,
+        source="scenario input (deburr): force into the raised edge, along +x_W",
+    )
+
+    def _validate_extra(self, prefix: str) -> None:
+        if self.kind not in TASK_KINDS:
+            raise ValueError(f"{prefix}kind = {self.kind!r}: must be one of {TASK_KINDS}")
+        if not self.path_uv:
+            raise ValueError(f"{prefix}path_uv: needs at least one point")
+        for i, point in enumerate(self.path_uv):
+            if len(point) != 2 or not all(math.isfinite(x) for x in point):
+                raise ValueError(f"{prefix}path_uv[{i}] = {point!r}: must be 2 finite numbers (m)")
+
+
+@dataclasses.dataclass
+class DisturbanceConfig:
+    """An external force pulse on the tool (a person pushing it, a knock)."""
+
+    force_W: list[float] = param(
+        [0.0, 0.0, 0.0], unit="N", size=3, check=FINITE, source="scenario input"
+    )
+    start_s: float = param(0.0, unit="s", check=NONNEGATIVE, source="scenario input")
+    duration_s: float = param(0.0, unit="s", check=NONNEGATIVE, source="scenario input")
+
+
+@dataclasses.dataclass
+class Scenario:
+    """One run of the robot: robot, work piece, task, impedance, disturbance, duration."""
+
+    name: str = "unnamed"
+    description: str = ""
+    duration_s: float = param(4.0, unit="s", upper=600.0, source="scenario input")
+    robot: RobotParams = dataclasses.field(default_factory=RobotParams)
+    impedance: ImpedanceConfig = dataclasses.field(default_factory=ImpedanceConfig)
+    impedance_schedule: list[ImpedancePhase] = dataclasses.field(default_factory=list)
+    task: TaskConfig = dataclasses.field(default_factory=TaskConfig)
+    disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
+
+    def _validate_extra(self, prefix: str) -> None:
+        for i, phase in enumerate(self.impedance_schedule):
+            validate(phase, prefix=f"{prefix}impedance_schedule[{i}].")
+
+
+def bundled_scenarios() -> dict[str, Path]:
+    """Bundled scenario names and their files."""
+    return {path.stem: path for path in sorted(SCENARIO_DIR.glob("*.yaml"))}
+
+
+def _resolve(name_or_path: str) -> Path:
+    path = Path(name_or_path)
+    if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise ValueError(f"scenario file {name_or_path!r} does not exist")
+        return path
+    bundled = bundled_scenarios()
+    if name_or_path not in bundled:
+        raise ValueError(
+            f"unknown scenario {name_or_path!r}: choose one of {sorted(bundled)} or a .yaml path"
+        )
+    return bundled[name_or_path]
+
+
+def _load_data(data: dict, defaults: Scenario | None = None) -> Scenario:
+    try:
+        scenario = yaml_load_typed(
+            schema=Scenario, data=yaml.safe_dump(data), defaults=defaults or Scenario()
+        )
+    except RuntimeError as error:
+        raise ValueError(f"scenario: {error}") from error
+    validate(scenario)
+    return scenario
+
+
+def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scenario:
+    """Loads a bundled scenario by name (or a YAML file by path), applies ``key.path=value``
+    overrides and validates every field.
+
+    Raises:
+      ValueError: naming the unknown scenario, unknown key or bad field.
+    """
+    path = _resolve(name_or_path)
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"scenario file {path}: the top level must be a mapping")
+    data.setdefault("name", path.stem)
+    for override in overrides or []:
+        _apply_override(data, override)
+    return _load_data(data)
+
+
+def _apply_override(data: dict, override: str) -> None:
+    """Sets ``data[a][b][c] = value`` for ``a.b.c=value`` (value parsed as YAML)."""
+    if "=" not in override:
+        raise ValueError(f"override {override!r}: expected key.path=value")
+    key, text = override.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise ValueError(f"override {override!r}: empty key")
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ValueError(f"override {override!r}: {part!r} is not a mapping")
+        node = child
+    node[parts[-1]] = yaml.safe_load(text)

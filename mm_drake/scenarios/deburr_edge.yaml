@@ -1,0 +1,11 @@
+# Follow the raised edge of the burr plate, pressing 6 N down and 5 N into the edge.
+description: "Deburring: follow the raised edge, 6 N down on the plate and 5 N into the edge"
+duration_s: 6.0
+robot:
+  workpiece: {kind: burr_plate}
+task:
+  kind: deburr
+  desired_force_N: 6.0
+  edge_force_N: 5.0
+  path_uv: [[-0.012, -0.06], [-0.012, 0.06]]
+  speed_m_s: 0.04

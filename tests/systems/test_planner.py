@@ -1,0 +1,140 @@
+"""TrajectoryPlanner: ports, sampling, and the equilibrium-point law of §3.0 in closed form."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+
+from mm_drake.params.planner import PlannerParams
+from mm_drake.plan import APPROACH, HOLD, LEAVE, PRESS, SLIDE, cruise, leg_duration, min_jerk
+from mm_drake.scenario import load_scenario
+from mm_drake.systems.planner import TrajectoryPlanner
+
+
+@pytest.fixture
+def scenario():
+    return load_scenario("approach_slide_leave")
+
+
+def test_ports(scenario):
+    dut = TrajectoryPlanner(scenario)
+    assert dut.num_input_ports() == 0
+    sizes = {
+        dut.get_output_port(i).get_name(): dut.get_output_port(i).size()
+        for i in range(dut.num_output_ports())
+    }
+    assert sizes == {
+        "x_eq": 3,
+        "xd_eq": 3,
+        "xdd_eq": 3,
+        "o_d": 3,
+        "f_desired": 3,
+        "phase": 1,
+        "Ms": 3,
+        "Cs": 3,
+        "Ks": 3,
+    }
+
+
+def test_outputs_are_sampled_and_held(scenario):
+    dut = TrajectoryPlanner(scenario)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    period = PlannerParams().period
+    simulator.AdvanceTo(500 * period + 0.75 * period)
+    held = dut.GetOutputPort("x_eq").Eval(dut.GetMyContextFromRoot(context))
+    np.testing.assert_array_equal(held, dut.plan.evaluate(500 * period).x)
+    assert not np.allclose(held, dut.plan.evaluate(500.75 * period).x)
+
+
+def test_rest_point_is_inside_the_surface_by_the_compliances(scenario):
+    plan = TrajectoryPlanner(scenario).plan
+    t0, t1 = plan.phase_times(PRESS)
+    sample = plan.evaluate(0.5 * (t0 + t1))
+    robot = scenario.robot
+    top = robot.workpiece.position[2]
+    reach = robot.tool.tool_length + robot.tool.pad_radius
+    force = scenario.task.desired_force_N
+    expected = top + reach - force / robot.workpiece.contact_stiffness - force / 1000.0
+    assert sample.x[2] == pytest.approx(expected, abs=1e-12)
+    np.testing.assert_allclose(sample.f_desired, [0.0, 0.0, force])
+    np.testing.assert_allclose(sample.o_d, [0.0, 0.0, -1.0])
+
+
+def test_phases_in_order_and_slide_at_speed(scenario):
+    plan = TrajectoryPlanner(scenario).plan
+    starts = [plan.phase_times(p)[0] for p in (HOLD, APPROACH, PRESS, SLIDE, LEAVE)]
+    assert starts == sorted(starts)
+    t0, t1 = plan.phase_times(SLIDE)
+    mid = plan.evaluate(0.5 * (t0 + t1))
+    assert np.linalg.norm(mid.xd) == pytest.approx(0.05)
+    travel = np.linalg.norm(plan.evaluate(t1 - 1e-9).x - plan.evaluate(t0).x)
+    assert travel == pytest.approx(0.16, abs=1e-6)
+
+
+@pytest.mark.parametrize("name", ["approach_slide_leave", "polish_incline", "polish_curved"])
+def test_derivatives_match_finite_differences(name):
+    plan = TrajectoryPlanner(load_scenario(name)).plan
+    h = 1e-6
+    for t in np.linspace(0.01, plan.task_end - 0.01, 97):
+        numeric_v = (plan.evaluate(t + h).x - plan.evaluate(t - h).x) / (2 * h)
+        numeric_a = (plan.evaluate(t + h).xd - plan.evaluate(t - h).xd) / (2 * h)
+        np.testing.assert_allclose(plan.evaluate(t).xd, numeric_v, atol=1e-5)
+        np.testing.assert_allclose(plan.evaluate(t).xdd, numeric_a, atol=1e-3)
+
+
+def test_curved_surface_rest_points_lie_on_the_offset_cylinder():
+    scenario = load_scenario("polish_curved")
+    plan = TrajectoryPlanner(scenario).plan
+    wp, tool = scenario.robot.workpiece, scenario.robot.tool
+    centre = np.array(wp.position) - np.array([0.0, 0.0, wp.curvature_radius])
+    force = scenario.task.desired_force_N
+    radius = (
+        wp.curvature_radius
+        + tool.tool_length
+        + tool.pad_radius
+        - force / wp.contact_stiffness
+        - force / 1000.0
+    )
+    t0, t1 = plan.phase_times(SLIDE)
+    for t in np.linspace(t0, t1, 11)[:-1]:
+        sample = plan.evaluate(t)
+        offset = sample.x - centre
+        assert np.hypot(offset[0], offset[2]) == pytest.approx(radius, abs=1e-12)
+        np.testing.assert_allclose(
+            -sample.o_d[[0, 2]], offset[[0, 2]] / np.hypot(*offset[[0, 2]]), atol=1e-15
+        )
+
+
+def test_impedance_schedule_switches(tmp_path):
+    scenario = load_scenario(
+        "approach_slide_leave",
+        [
+            "impedance_schedule=[{start_s: 2.0, mass: [0.2,0.2,0.2], damping: [20,20,20],"
+            " stiffness: [500,500,500]}]"
+        ],
+    )
+    dut = TrajectoryPlanner(scenario)
+    np.testing.assert_array_equal(dut.sample(1.99)["Ks"], [1000.0] * 3)
+    np.testing.assert_array_equal(dut.sample(2.0)["Ks"], [500.0] * 3)
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.floats(0.01, 0.3), st.floats(0.01, 0.2), st.floats(0.05, 0.5))
+def test_cruise_profile_is_consistent(length, speed, ramp):
+    total = leg_duration(length, speed, ramp)
+    assert cruise(total, length, speed, ramp)[0] == pytest.approx(length)
+    assert cruise(0.0, length, speed, ramp)[1] == 0.0
+    assert cruise(total, length, speed, ramp)[1] == pytest.approx(0.0, abs=1e-12)
+    ts = np.linspace(0.0, total, 400)
+    s = np.array([cruise(t, length, speed, ramp)[0] for t in ts])
+    assert np.all(np.diff(s) >= -1e-15)
+    assert np.max(np.array([cruise(t, length, speed, ramp)[1] for t in ts])) <= speed + 1e-12
+
+
+def test_min_jerk_boundary_values():
+    assert min_jerk(0.0) == (0.0, 0.0, 0.0)
+    s, ds, dds = min_jerk(1.0)
+    assert (s, ds, dds) == pytest.approx((1.0, 0.0, 0.0))
+    assert min_jerk(0.5)[1] == pytest.approx(1.875)
