@@ -1,6 +1,17 @@
 """All parameters of the model, typed, with units and provenance (see ``base.param``)."""
 
 from mm_drake.params.base import provenance, validate
+from mm_drake.params.hardware import (
+    DacFault,
+    DacParams,
+    EncoderDropout,
+    EncoderGlitch,
+    EncoderParams,
+    GaugeFault,
+    HardwareParams,
+    StrainGaugeParams,
+    VelocityParams,
+)
 from mm_drake.params.impedance import ImpedanceParams
 from mm_drake.params.macro_control import (
     JointServoParams,
@@ -17,6 +28,15 @@ from mm_drake.params.robot import (
 )
 
 __all__ = [
+    "DacFault",
+    "DacParams",
+    "EncoderDropout",
+    "EncoderGlitch",
+    "EncoderParams",
+    "GaugeFault",
+    "HardwareParams",
+    "StrainGaugeParams",
+    "VelocityParams",
     "ImpedanceParams",
     "JointServoParams",
     "MacroControlParams",

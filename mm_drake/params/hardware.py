@@ -1,0 +1,355 @@
+"""Parameters of the control system's sensor and actuator hardware (paper §2.0, Figure 5).
+
+Channel order used throughout ``mm_drake.hardware``:
+  encoders / velocity (8): macro joints 1..5 (waist, shoulder, elbow, wrist roll, wrist pitch),
+      then the micro's actuator arms theta_1..theta_3. The paper's two position/velocity units
+      have 6 channels each (12), of which these 8 are used.
+  strain gauges (5): [f_x, f_y, f_z, m_x, m_y] of the tool wrench in the micro frame M (no moment
+      about the tool axis z_M, paper §1), on multiplexer inputs 0..4 of the 8-input A/D unit.
+  DAC (9): macro joints 1..5, micro arms 1..3, the spindle.
+
+Faults are scenario inputs: every fault list is empty by default (no fault injected).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from mm_drake.params.base import FINITE, NONNEGATIVE, param, validate
+
+_ASSUMED = "assumption: "
+_FAULT = "scenario input (fault injection): "
+_NEVER = 1.0e9  # s; a fault end time that no run reaches
+
+ENCODER_CHANNELS = 8
+GAUGE_CHANNELS = 5
+DAC_CHANNELS = 9
+GAUGE_FAULT_KINDS = ("stuck", "saturated", "nan")
+
+
+def _check_bits(prefix: str, name: str, value: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= 32:
+        raise ValueError(f"{prefix}{name} = {value!r}: must be an integer in [1, 32] bits")
+
+
+def _check_channel(prefix: str, value: int, channels: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < channels:
+        raise ValueError(f"{prefix}channel = {value!r}: must be an integer in [0, {channels - 1}]")
+
+
+def _check_window(prefix: str, start: float, end: float) -> None:
+    if not end > start:
+        raise ValueError(f"{prefix}end = {end} s must be > start = {start} s")
+
+
+@dataclasses.dataclass
+class EncoderGlitch:
+    """Spurious counts on one encoder channel at one instant (noise on the quadrature lines).
+
+    The decoder sees an illegal quadrature transition, so the channel is flagged invalid from
+    the glitch until the joint passes the index again (which re-homes it)."""
+
+    channel: int = param(0, unit="-", check=NONNEGATIVE, source=_FAULT + "encoder channel")
+    time: float = param(0.5, unit="s", source=_FAULT + "instant of the glitch (> 0)")
+    counts: int = param(
+        5, unit="count", check=FINITE, source=_FAULT + "spurious counts added (signed)"
+    )
+
+
+@dataclasses.dataclass
+class EncoderDropout:
+    """Loss of one encoder channel's signal on [start, end): no counts are seen meanwhile.
+
+    The register freezes; the channel is flagged invalid from ``start`` until re-homed, because
+    the counts missed during the dropout leave the register wrong."""
+
+    channel: int = param(0, unit="-", check=NONNEGATIVE, source=_FAULT + "encoder channel")
+    start: float = param(0.5, unit="s", check=NONNEGATIVE, source=_FAULT + "signal lost at")
+    end: float = param(_NEVER, unit="s", source=_FAULT + "signal back at (default: never)")
+
+
+@dataclasses.dataclass
+class EncoderParams:
+    """Quadrature encoders read by the position, velocity and digital I/O unit (paper §2.0).
+
+    Counts per joint revolution = line_count * decoding * gear_ratio: the macro encoders sit on
+    the motor shafts, before the gear train (gear ratios from ``MacroParams.gear_ratio``); the
+    micro's direct-drive arms carry their own high-resolution encoders (gear ratio 1)."""
+
+    line_count: list[float] = param(
+        [1000.0] * 5 + [10000.0] * 3,
+        unit="lines/rev",
+        size=ENCODER_CHANNELS,
+        source=_ASSUMED + "1000-line motor encoders on the macro (a common servo-motor encoder; "
+        "with 4x decoding and the 250:1 or 100:1 gear train, 6.3 or 15.7 urad per count at the "
+        "joint); 10000-line encoders on the micro's direct-drive arms (157 urad per count, "
+        "16 um at the tip through the 0.10 m arm)",
+    )
+    decoding: int = param(
+        4,
+        unit="counts/line",
+        upper=4,
+        source=_ASSUMED + "4x decoding of the '2 channel quadrature encoder input' of §2.0: "
+        "every edge of both channels is counted",
+    )
+    position_bits: int = param(
+        24, unit="bit", upper=32, source="paper §2.0: 'Position is stored to 24-bit accuracy'"
+    )
+    sample_period: float = param(
+        1.0e-3,
+        unit="s",
+        source=_ASSUMED + "the position registers are read at the 1 kHz joint-servo rate",
+    )
+    index_angle: list[float] = param(
+        [0.0] * ENCODER_CHANNELS,
+        unit="rad",
+        size=ENCODER_CHANNELS,
+        check=FINITE,
+        source=_ASSUMED + "§2.0 'index pulse detection ... used for position homing': the "
+        "homing index of each joint (motor index next to the home switch) at the joint's zero",
+    )
+    already_homed: bool = dataclasses.field(
+        default=True,
+        metadata=dict(unit="-", source=_ASSUMED + "scenarios start after the homing routine"),
+    )
+    glitches: list[EncoderGlitch] = dataclasses.field(default_factory=list)
+    dropouts: list[EncoderDropout] = dataclasses.field(default_factory=list)
+
+    def _validate_extra(self, prefix: str) -> None:
+        _check_bits(prefix, "position_bits", self.position_bits)
+        if self.decoding not in (1, 2, 4):
+            raise ValueError(f"{prefix}decoding = {self.decoding!r}: must be 1, 2 or 4")
+        if not isinstance(self.already_homed, bool):
+            raise ValueError(f"{prefix}already_homed = {self.already_homed!r}: must be a bool")
+        for k, glitch in enumerate(self.glitches):
+            where = f"{prefix}glitches[{k}]."
+            validate(glitch, where)
+            _check_channel(where, glitch.channel, ENCODER_CHANNELS)
+            if isinstance(glitch.counts, bool) or not isinstance(glitch.counts, int):
+                raise ValueError(f"{where}counts = {glitch.counts!r}: must be an integer")
+        for k, dropout in enumerate(self.dropouts):
+            where = f"{prefix}dropouts[{k}]."
+            validate(dropout, where)
+            _check_channel(where, dropout.channel, ENCODER_CHANNELS)
+            _check_window(where, dropout.start, dropout.end)
+
+
+@dataclasses.dataclass
+class VelocityParams:
+    """Dual-mode velocity measurement of the position/velocity unit (paper §2.0).
+
+    A free-running counter clocked at ``timer_clock`` latches the number of ticks between the
+    last two encoder counts into a ``velocity_bits`` register (saturating at 2^bits - 1 ticks,
+    which also means "no count for that long"). Each read (every ``sample_period``) compares
+    that period with ``threshold``: at or above it (slow) velocity = 1 count / period; below it
+    (fast) velocity = counts during the last sample period / sample period."""
+
+    timer_clock: float = param(
+        1.0e5,
+        unit="Hz",
+        source=_ASSUMED + "the 33 MHz clock prescaled to 100 kHz, so the 10-bit period spans "
+        "10 us .. 10.23 ms: from 100 counts per 1 ms sample down to 0.1",
+    )
+    velocity_bits: int = param(
+        10, unit="bit", upper=32, source="paper §2.0: 'velocity is stored to 10-bit accuracy'"
+    )
+    threshold: float = param(
+        10.0,
+        unit="tick",
+        source="derived: both schemes have the same relative quantisation, 1/n = 1/P, at "
+        "n = sqrt(timer_clock * sample_period) = 10 counts per sample, i.e. P = 10 ticks",
+    )
+    sample_period: float = param(
+        1.0e-3, unit="s", source=_ASSUMED + "velocity read at the 1 kHz joint-servo rate"
+    )
+
+    def _validate_extra(self, prefix: str) -> None:
+        _check_bits(prefix, "velocity_bits", self.velocity_bits)
+        top = 2**self.velocity_bits - 1
+        if self.threshold > top:
+            raise ValueError(
+                f"{prefix}threshold = {self.threshold} ticks must be <= 2^velocity_bits - 1 = {top}"
+            )
+
+
+@dataclasses.dataclass
+class GaugeFault:
+    """One strain-gauge channel failing on [start, end): ``kind`` is "stuck" (the converter
+    repeats the code it had at ``start``), "saturated" (the bridge output pinned beyond full
+    scale) or "nan" (open bridge: no number). The channel is flagged invalid meanwhile."""
+
+    channel: int = param(0, unit="-", check=NONNEGATIVE, source=_FAULT + "gauge channel")
+    kind: str = dataclasses.field(default="stuck")
+    start: float = param(0.5, unit="s", check=NONNEGATIVE, source=_FAULT + "fault begins at")
+    end: float = param(_NEVER, unit="s", source=_FAULT + "fault clears at (default: never)")
+
+
+@dataclasses.dataclass
+class StrainGaugeParams:
+    """Strain gauges on the micro's links read through the multiplexed 12-bit A/D (paper §1,
+    §2.0). Channel voltage v = G w, with G = V_fs (I + c (1 - I)) diag(1 / w_fs) over
+    [f_x, f_y, f_z, m_x, m_y] (c = cross_coupling) and a zero column for m_z."""
+
+    adc_bits: int = param(
+        12, unit="bit", upper=32, source="paper §2.0: '8 channels of 12-bit analog-to-digital'"
+    )
+    full_scale: float = param(
+        10.0,
+        unit="V",
+        source=_ASSUMED + "bipolar +/-10 V converter input, the usual range of a 12-bit A/D",
+    )
+    conversion_time: float = param(
+        3.0e-6, unit="s", source="paper §2.0: 'Each channel requires 3 us of conversion time'"
+    )
+    mux_inputs: int = param(
+        8,
+        unit="-",
+        upper=8,
+        source="paper §2.0: 'A single analog-to-digital converter is multiplexed between the 8 "
+        "input channels'",
+    )
+    scan_order: list[int] = param(
+        [0, 1, 2, 3, 4],
+        unit="-",
+        size=GAUGE_CHANNELS,
+        check=NONNEGATIVE,
+        source="paper §2.0: only the channels in use are sampled; assumption: the five gauge "
+        "bridges are scanned in channel order",
+    )
+    sample_period: float = param(
+        1.0e-3, unit="s", source=_ASSUMED + "the force readings are taken at the 1 kHz force rate"
+    )
+    force_full_scale: float = param(
+        50.0,
+        unit="N",
+        source=_ASSUMED + "gauge amplifier gain puts 50 N at full scale: the 3 kg (29.4 N) "
+        "capacity of §1 with 70 % headroom",
+    )
+    moment_full_scale: float = param(
+        5.0,
+        unit="N*m",
+        source=_ASSUMED + "50 N at the 0.06 m tool length (3 N*m) with headroom",
+    )
+    cross_coupling: float = param(
+        0.02,
+        unit="-",
+        check=NONNEGATIVE,
+        upper=0.2,
+        source=_ASSUMED + "2 % cross-talk between gauge channels (link gauges sense a linear "
+        "combination); removed by the calibration",
+    )
+    noise_std: float = param(
+        2.5e-3,
+        unit="V",
+        check=NONNEGATIVE,
+        source=_ASSUMED + "bridge amplifier noise of about half an LSB (LSB = 4.9 mV)",
+    )
+    noise_seed: int = param(0, unit="-", check=NONNEGATIVE, source=_ASSUMED + "any fixed seed")
+    faults: list[GaugeFault] = dataclasses.field(default_factory=list)
+
+    def _validate_extra(self, prefix: str) -> None:
+        _check_bits(prefix, "adc_bits", self.adc_bits)
+        order = self.scan_order
+        if sorted(order) != list(range(GAUGE_CHANNELS)) or not all(
+            isinstance(c, int) for c in order
+        ):
+            raise ValueError(f"{prefix}scan_order = {order!r}: must be a permutation of 0..4")
+        if isinstance(self.noise_seed, bool) or not isinstance(self.noise_seed, int):
+            raise ValueError(f"{prefix}noise_seed = {self.noise_seed!r}: must be an integer")
+        if GAUGE_CHANNELS > self.mux_inputs:
+            raise ValueError(f"{prefix}mux_inputs = {self.mux_inputs}: must be >= 5 gauges")
+        scan = GAUGE_CHANNELS * self.conversion_time
+        if not scan < self.sample_period:
+            raise ValueError(
+                f"{prefix}conversion_time = {self.conversion_time} s: one scan "
+                f"({scan} s) must be shorter than sample_period = {self.sample_period} s"
+            )
+        for k, fault in enumerate(self.faults):
+            where = f"{prefix}faults[{k}]."
+            validate(fault, where)
+            _check_channel(where, fault.channel, GAUGE_CHANNELS)
+            _check_window(where, fault.start, fault.end)
+            if fault.kind not in GAUGE_FAULT_KINDS:
+                raise ValueError(f"{where}kind = {fault.kind!r}: must be in {GAUGE_FAULT_KINDS}")
+
+
+@dataclasses.dataclass
+class DacFault:
+    """One DAC channel stuck on [start, end): its output holds the value it had at ``start``
+    whatever the command; the channel is flagged invalid meanwhile."""
+
+    channel: int = param(0, unit="-", check=NONNEGATIVE, source=_FAULT + "DAC channel")
+    start: float = param(0.5, unit="s", check=NONNEGATIVE, source=_FAULT + "stuck from")
+    end: float = param(_NEVER, unit="s", source=_FAULT + "released at (default: never)")
+
+
+@dataclasses.dataclass
+class DacParams:
+    """The 9 D/A outputs of the A-to-D D-to-A unit and the servo amplifiers (paper §2.0).
+
+    Joint-side torque per volt = gear_ratio * amplifier_gain * torque_constant; the gear ratios
+    are the plant's (``MacroParams.gear_ratio`` for the macro, 1 for the micro and spindle)."""
+
+    bits: int = param(
+        12, unit="bit", upper=32, source="paper §2.0: '9 channels of 12-bit digital-to-analog'"
+    )
+    full_scale: float = param(
+        10.0, unit="V", source=_ASSUMED + "bipolar +/-10 V output, the usual amplifier command"
+    )
+    sample_period: float = param(
+        1.0e-3, unit="s", source=_ASSUMED + "outputs written at the 1 kHz servo rate"
+    )
+    torque_constant: list[float] = param(
+        [0.1] * 5 + [0.5] * 3 + [0.05],
+        unit="N*m/A",
+        size=DAC_CHANNELS,
+        source=_ASSUMED + "servo motors on the macro (0.1 N*m/A), large direct-drive motors on "
+        "the micro arms (0.5 N*m/A), a small spindle motor (0.05 N*m/A)",
+    )
+    amplifier_gain: list[float] = param(
+        [0.1, 0.12, 0.06, 0.03, 0.03, 1.0, 1.0, 1.0, 0.4],
+        unit="A/V",
+        size=DAC_CHANNELS,
+        source="derived: current-mode amplifiers sized so that full scale (10 V) gives the "
+        "effort limit: macro MacroParams.effort_limit / gear_ratio / torque_constant / 10 V, "
+        "micro MicroParams.torque_limit (5 N*m), spindle ToolParams.torque_limit (0.2 N*m)",
+    )
+    faults: list[DacFault] = dataclasses.field(default_factory=list)
+
+    def _validate_extra(self, prefix: str) -> None:
+        _check_bits(prefix, "bits", self.bits)
+        for k, fault in enumerate(self.faults):
+            where = f"{prefix}faults[{k}]."
+            validate(fault, where)
+            _check_channel(where, fault.channel, DAC_CHANNELS)
+            _check_window(where, fault.start, fault.end)
+
+
+@dataclasses.dataclass
+class HardwareParams:
+    """All sensor and actuator hardware of §2.0."""
+
+    encoder: EncoderParams = dataclasses.field(default_factory=EncoderParams)
+    velocity: VelocityParams = dataclasses.field(default_factory=VelocityParams)
+    gauges: StrainGaugeParams = dataclasses.field(default_factory=StrainGaugeParams)
+    dac: DacParams = dataclasses.field(default_factory=DacParams)
+
+
+def encoder_gear_ratios(macro_gear_ratio: list[float]) -> list[float]:
+    """Motor-to-joint gear ratio of each encoder channel: the macro's five, then 1 for the
+    micro's direct-drive arms."""
+    return [float(n) for n in macro_gear_ratio] + [1.0] * 3
+
+
+def dac_gear_ratios(macro_gear_ratio: list[float]) -> list[float]:
+    """Gear ratio of each DAC channel: the macro's five, then 1 for the micro arms and spindle."""
+    return [float(n) for n in macro_gear_ratio] + [1.0] * 4
+
+
+def counts_per_radian(encoder: EncoderParams, gear_ratio: list[float]) -> list[float]:
+    """Encoder counts per radian of joint motion, per channel."""
+    return [
+        lines * encoder.decoding * n / (2.0 * math.pi)
+        for lines, n in zip(encoder.line_count, gear_ratio, strict=True)
+    ]
