@@ -17,7 +17,6 @@ Micro geometry (paper §1.1, Figures 3 and 4), one branch k per axis e_k of M:
   ``mm_drake.kinematics.micro_geometry`` for the vectors.
 """
 
-from __future__ import annotations
 
 import dataclasses
 import math
@@ -68,8 +67,8 @@ class MicroParams:
     )
     flex_bearing_stiffness: list[float] = param(
         [2.0, 2.0, 2.0], unit="N*m/rad", size=3,
-        source=_ASSUMED + "K_F of §1.2, limited-angle flex pivot sized for +/-15 deg; "
-        "2 N*m/rad gives 0.5 N*m at full stroke, compensated in the control law (§1)",
+        source=_ASSUMED + "K_F of §1.2, limited-angle flex pivot sized for +/-20 deg; "
+        "2 N*m/rad gives 0.7 N*m at full stroke, compensated in the control law (§1)",
     )
     flex_bearing_damping: list[float] = param(
         [2.0e-3, 2.0e-3, 2.0e-3], unit="N*m*s/rad", size=3, check=NONNEGATIVE,
@@ -80,6 +79,26 @@ class MicroParams:
         [5.0, 5.0, 5.0], unit="N*m", size=3,
         source=_ASSUMED + "peak direct-drive torque; 2.9 N*m for the 3 kg force of §1 plus "
         "spring, gravity and acceleration headroom",
+    )
+    arm_angle_limit_deg: float = param(
+        20.0, unit="deg", upper=45.0,
+        source=_ASSUMED + "stroke of the limited-angle flex pivots (§1); the corners of the "
+        "workspace cube need |theta| of about 17 deg, the stops sit beyond them",
+    )
+    arm_velocity_limit: float = param(
+        10.0, unit="rad/s",
+        source=_ASSUMED + "direct-drive arm speed; 1 m/s at the arm end for A = 0.1 m, far "
+        "above polishing speeds",
+    )
+    stage_travel: float = param(
+        0.04, unit="m",
+        source=_ASSUMED + "hard stops of the model's translational stages along each micro axis; "
+        "beyond A sin(arm_angle_limit) = 34 mm so the arm stops engage first",
+    )
+    stage_gyration_radius: float = param(
+        0.03, unit="m",
+        source=_ASSUMED + "radius of gyration of each stage body (I = m rho^2 about every axis); "
+        "it matters only when the macro turns the micro",
     )
     total_mass: float = param(6.3, unit="kg", source="paper §1: 'the weight is 6.3 kilograms'")
     envelope: list[float] = param(
@@ -138,6 +157,22 @@ class ToolParams:
         "continuously'",
     )
     torque_limit: float = param(0.2, unit="N*m", source=_ASSUMED + "small spindle motor")
+    max_speed: float = param(
+        100.0, unit="rad/s", source=_ASSUMED + "spindle speed limit, twice the working speed"
+    )
+    pad_stiffness: float = param(
+        2.0e4, unit="N/m",
+        source=_ASSUMED + "point-contact stiffness of the compliant polishing pad (foam on a "
+        "hub): 1 mm of squeeze at 20 N",
+    )
+    pad_dissipation: float = param(
+        20.0, unit="s/m", check=NONNEGATIVE,
+        source=_ASSUMED + "Hunt-Crossley dissipation of the pad, a well-damped foam",
+    )
+    pad_friction: float = param(
+        0.3, unit="-", upper=2.0,
+        source=_ASSUMED + "Coulomb friction of a polishing pad on metal",
+    )
 
 
 @dataclasses.dataclass
@@ -169,6 +204,11 @@ class MacroParams:
         [15.0, 10.0, 6.0, 1.5, 1.0], unit="kg", size=5,
         source=_ASSUMED + "aluminium links sized for the 6.3 kg micro plus 3 kg force at 1 g (§1)",
     )
+    link_radius: list[float] = param(
+        [0.10, 0.07, 0.05, 0.04, 0.04], unit="m", size=5,
+        source=_ASSUMED + "radii of the solid cylinders that stand in for the links' mass "
+        "distribution (turret about z, upper arm along its length, forearm, wrist, hand)",
+    )
     gear_ratio: list[float] = param(
         [250.0, 250.0, 250.0, 100.0, 100.0], unit="-", size=5,
         source=_ASSUMED + "§1: harmonic drive (50:1) x worm gear (5:1) on joints 1-3, "
@@ -183,12 +223,15 @@ class MacroParams:
         source=_ASSUMED + "viscous friction of the gear trains, output side",
     )
     lower_limit: list[float] = param(
-        [-2.79, -2.36, -0.79, -2.97, -1.92], unit="rad", size=5, check=FINITE,
-        source=_ASSUMED + "PUMA 560-like ranges [3], re-centred on this model's zero pose",
+        [-2.79, -2.36, -1.40, -2.97, -1.92], unit="rad", size=5, check=FINITE,
+        source=_ASSUMED + "PUMA 560-like ranges [3] re-centred on this model's zero pose (upper "
+        "arm vertical, forearm horizontal): waist +/-160 deg, shoulder +/-135 deg (PUMA's 270 deg "
+        "J2 range), elbow 10 deg short of the straight-arm singularity to 135 deg folded, wrist "
+        "roll +/-170 deg, wrist pitch +/-110 deg",
     )
     upper_limit: list[float] = param(
-        [2.79, 0.79, 2.36, 2.97, 1.92], unit="rad", size=5, check=FINITE,
-        source=_ASSUMED + "PUMA 560-like ranges [3], re-centred on this model's zero pose",
+        [2.79, 2.36, 2.36, 2.97, 1.92], unit="rad", size=5, check=FINITE,
+        source=_ASSUMED + "PUMA 560-like ranges [3], see lower_limit",
     )
     velocity_limit: list[float] = param(
         [1.25, 1.25, 1.25, 3.1, 3.1], unit="rad/s", size=5,
@@ -222,12 +265,14 @@ class WorkpieceParams:
         source=_ASSUMED + "Coulomb friction of a polishing pad on a metal plate",
     )
     contact_stiffness: float = param(
-        2.0e4, unit="N/m",
-        source=_ASSUMED + "point-contact stiffness of a compliant polishing pad on the plate",
+        1.0e6, unit="N/m",
+        source=_ASSUMED + "point-contact stiffness of the metal work piece; 50 times the pad's, "
+        "so Drake's series combination k_pad k_wp / (k_pad + k_wp) is within 2 % of the pad",
     )
     contact_dissipation: float = param(
         20.0, unit="s/m", check=NONNEGATIVE,
-        source=_ASSUMED + "Hunt-Crossley dissipation of the pad",
+        source=_ASSUMED + "Hunt-Crossley dissipation of the work piece surface, as the pad's "
+        "(Drake blends the two weighted by the other side's stiffness)",
     )
     incline_deg: float = param(
         15.0, unit="deg", check=FINITE, upper=45.0,
@@ -238,6 +283,19 @@ class WorkpieceParams:
     )
     burr_height: float = param(
         0.01, unit="m", source=_ASSUMED + "height of the raised edge on the burr plate"
+    )
+    burr_width: float = param(
+        0.004, unit="m", source=_ASSUMED + "width of the raised edge (a rolled-over burr)"
+    )
+    plate_size: list[float] = param(
+        [0.40, 0.40], unit="m", size=2,
+        source=_ASSUMED + "plate extent along x_W, y_W: several micro workspaces wide",
+    )
+    plate_thickness: float = param(0.02, unit="m", source=_ASSUMED + "a 2 cm plate")
+    home_clearance: float = param(
+        0.05, unit="m",
+        source=_ASSUMED + "gap between the pad's lowest point and the top surface at the home "
+        "pose (plant.HOME_Q)",
     )
 
     KINDS = ("flat_plate", "inclined_plate", "curved_surface", "burr_plate")
