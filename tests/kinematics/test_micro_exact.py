@@ -1,0 +1,72 @@
+"""Tests of the exact micro forward kinematics (mm_drake.kinematics.micro_exact)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mm_drake.kinematics import micro_exact
+from mm_drake.kinematics.micro_geometry import MicroGeometry
+from mm_drake.params import MicroParams
+
+GEOMETRY = MicroGeometry.from_params(MicroParams())
+angles = st.tuples(*[st.floats(-0.3, 0.3)] * 3).map(np.array)
+rates = st.tuples(*[st.floats(-5.0, 5.0)] * 3).map(np.array)
+
+
+def test_centre_tip_and_jacobian_in_closed_form():
+    state = micro_exact.evaluate(GEOMETRY, np.zeros(3))
+    np.testing.assert_allclose(state.tip, np.zeros(3), atol=1e-15)
+    # at theta = 0: d_k = L e_k, P'_k = A e_k, so J = A I
+    np.testing.assert_allclose(state.J, np.diag(GEOMETRY.A), atol=1e-15)
+
+
+@settings(max_examples=50, deadline=None)
+@given(theta=angles)
+def test_tip_lies_on_the_three_spheres_on_the_real_branch(theta):
+    tip = micro_exact.forward_kinematics(GEOMETRY, theta)
+    d = tip - GEOMETRY.arm_ends(theta)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), GEOMETRY.L, rtol=1e-13)
+    assert np.all(np.einsum("ki,ki->k", d, GEOMETRY.e) > 0.9 * GEOMETRY.L)
+
+
+@settings(max_examples=30, deadline=None)
+@given(theta=angles, theta_dot=rates)
+def test_jacobian_and_its_derivative_match_finite_differences(theta, theta_dot):
+    h = 1e-6
+    state = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
+    columns = [
+        micro_exact.forward_kinematics(GEOMETRY, theta + h * u)
+        - micro_exact.forward_kinematics(GEOMETRY, theta - h * u)
+        for u in np.eye(3)
+    ]
+    np.testing.assert_allclose(state.J, np.stack(columns, axis=1) / (2 * h), atol=1e-9)
+    J_dot = (
+        micro_exact.jacobian(GEOMETRY, theta + h * theta_dot)
+        - micro_exact.jacobian(GEOMETRY, theta - h * theta_dot)
+    ) / (2 * h)
+    np.testing.assert_allclose(state.J_dot, J_dot, atol=1e-8 * (1 + np.abs(theta_dot).max()))
+    np.testing.assert_allclose(state.tip_dot, state.J @ theta_dot, rtol=1e-14)
+
+
+def test_batch_evaluation_equals_single_evaluations():
+    rng = np.random.default_rng(1)
+    theta = rng.uniform(-0.25, 0.25, (4, 5, 3))
+    theta_dot = rng.uniform(-2, 2, (4, 5, 3))
+    batch = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
+    one = micro_exact.evaluate(GEOMETRY, theta[2, 3], theta_dot[2, 3])
+    np.testing.assert_allclose(batch.tip[2, 3], one.tip, rtol=1e-15, atol=1e-18)
+    np.testing.assert_allclose(batch.J_dot[2, 3], one.J_dot, rtol=1e-13, atol=1e-16)
+
+
+@pytest.mark.parametrize("theta", [np.zeros(2), np.array([0.0, np.nan, 0.0])])
+def test_bad_joint_angles_are_rejected(theta):
+    with pytest.raises(ValueError, match="theta"):
+        micro_exact.forward_kinematics(GEOMETRY, theta)
+
+
+def test_unreachable_joint_angles_are_rejected():
+    with pytest.raises(ValueError, match="do not meet"):
+        micro_exact.forward_kinematics(GEOMETRY, np.array([-1.5, -1.5, -1.5]))
