@@ -126,8 +126,8 @@ class MacroTrajectoryParams:
         1.0e-8,
         unit="m/s^2",
         upper=1.0e-3,
-        source=_ASSUMED + "OSQP absolute and relative tolerance; polishing makes the active "
-        "set exact",
+        source=_ASSUMED + "OSQP absolute and relative tolerance; the applied move is then "
+        "projected onto the limits, so they hold exactly",
     )
 
     def _validate_extra(self, prefix: str) -> None:

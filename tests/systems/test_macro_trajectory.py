@@ -1,0 +1,319 @@
+"""Tests of the macro trajectory generator (mm_drake.systems.macro_trajectory)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from mm_drake.params.macro_control import MacroTrajectoryParams
+from mm_drake.params.robot import MicroParams
+from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
+
+PARAMS = MacroTrajectoryParams()
+H = PARAMS.period
+IDENTITY = np.eye(3).ravel()
+
+
+def _fix(dut, context, x_i, x_a, xd_eq=(0, 0, 0), xdd_eq=(0, 0, 0), R_WM=IDENTITY):
+    values = dict(x_i=x_i, R_WM=R_WM, x_a=x_a, xd_eq=xd_eq, xdd_eq=xdd_eq)
+    for name, value in values.items():
+        dut.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
+
+
+def _set_desired(dut, context, p0, v0):
+    context.SetDiscreteState(0, np.asarray(p0, dtype=float))
+    context.SetDiscreteState(1, np.asarray(v0, dtype=float))
+
+
+def test_structure():
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    inputs = {dut.get_input_port(i).get_name(): dut.get_input_port(i).size() for i in range(5)}
+    assert inputs == {"x_i": 3, "R_WM": 9, "x_a": 3, "xd_eq": 3, "xdd_eq": 3}
+    outputs = {
+        dut.get_output_port(i).get_name(): dut.get_output_port(i).size()
+        for i in range(dut.num_output_ports())
+    }
+    assert outputs == {"x_ad": 3, "xd_ad": 3, "xdd_ad": 3, "limit_active": 2, "fault": 1}
+    assert dut.num_discrete_state_groups() == 5
+    assert not dut.HasAnyDirectFeedthrough()
+    context = dut.CreateDefaultContext()
+    np.testing.assert_array_equal(dut.GetOutputPort("x_ad").Eval(context), np.zeros(3))
+
+
+def _horizon_least_squares(p0, v0, x_r, xd0, xdd0):
+    """The unconstrained horizon problem of one axis, built by rolling the double integrator
+    forward with numpy and solved by least squares (independent of the system's matrices)."""
+    n = PARAMS.horizon
+    a_mat = np.array([[1.0, H], [0.0, 1.0]])
+    b_mat = np.array([0.5 * H**2, H])
+    q = np.diag([PARAMS.weight_offset, PARAMS.weight_velocity])
+    r = PARAMS.weight_effort
+    s = scipy.linalg.solve_discrete_are(a_mat, b_mat[:, None], q, np.array([[r]]))
+    # Error state e_k = (p_k - T_k, v_k - Td_k) obeys e_k+1 = A e_k + B (a_k - Xdd_0).
+    rows, rhs = [], []
+    for k in range(1, n + 1):
+        weight = scipy.linalg.sqrtm(s if k == n else q).real
+        free = np.linalg.matrix_power(a_mat, k) @ np.array([p0 - x_r, v0 - xd0])
+        forced = np.zeros((2, n))
+        for j in range(k):
+            forced[:, j] = np.linalg.matrix_power(a_mat, k - 1 - j) @ b_mat
+        rows.append(weight @ forced)
+        rhs.append(-weight @ free)
+    rows.append(np.sqrt(r) * np.eye(n))
+    rhs.append(np.zeros(n))
+    u, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+    return u + xdd0, s
+
+
+def test_limits_inactive_matches_least_squares_and_lq():
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    p0 = np.array([0.50, -0.10, 0.30])
+    v0 = np.array([0.05, 0.0, -0.02])
+    x_r = p0 + np.array([0.002, -0.001, 0.0005])
+    xd0 = np.array([0.06, 0.01, -0.02])
+    xdd0 = np.array([0.1, 0.0, -0.05])
+    a = dut.solve(p0, v0, x_r, xd0, xdd0)
+    for axis in range(3):
+        expected, s = _horizon_least_squares(p0[axis], v0[axis], x_r[axis], xd0[axis], xdd0[axis])
+        np.testing.assert_allclose(a[axis], expected, atol=1e-6)
+        # First move = infinite-horizon discrete LQ law, gain from the Riccati solution.
+        b = np.array([[0.5 * H**2], [H]])
+        gain = np.linalg.solve(PARAMS.weight_effort + b.T @ s @ b, b.T @ s @ [[1, H], [0, 1]])
+        e0 = np.array([p0[axis] - x_r[axis], v0[axis] - xd0[axis]])
+        assert a[axis, 0] == pytest.approx(xdd0[axis] - (gain @ e0)[0], abs=1e-6)
+
+
+def test_step_update_by_hand():
+    """The discrete update integrates the first move: the known-answer case of a small offset
+    (no limit active), the first move from the LQ law."""
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    context = dut.CreateDefaultContext()
+    p0, v0 = np.array([0.5, 0.0, 0.3]), np.array([0.01, -0.02, 0.0])
+    x_a = np.array([0.499, 0.0, 0.3])  # the macro lags its desired tip by 1 mm
+    x_i = np.array([0.001, 0.002, -0.001])
+    _set_desired(dut, context, p0, v0)
+    _fix(dut, context, x_i, x_a)
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    a0 = dut.solve(p0, v0, x_a + x_i, np.zeros(3), np.zeros(3))[:, 0]
+    np.testing.assert_allclose(update.get_vector(2).get_value(), a0, atol=1e-12)
+    np.testing.assert_allclose(update.get_vector(1).get_value(), v0 + H * a0, atol=1e-12)
+    np.testing.assert_allclose(
+        update.get_vector(0).get_value(), p0 + H * v0 + 0.5 * H**2 * a0, atol=1e-12
+    )
+    np.testing.assert_array_equal(update.get_vector(3).get_value(), [0.0, 0.0])
+    assert update.get_vector(4).get_value()[0] == 0.0
+
+
+def test_rotation_maps_the_offset_into_world():
+    """X_R = x_a + R x_i: a micro offset along x_M with M turned 90 deg about z_W is a tool
+    offset along y_W, so the macro accelerates along +y_W only."""
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    context = dut.CreateDefaultContext()
+    rotation = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    _fix(dut, context, [0.001, 0.0, 0.0], [0.0, 0.0, 0.0], R_WM=rotation.ravel())
+    a0 = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(2).get_value()
+    assert a0[1] > 0.01
+    assert a0[0] == pytest.approx(0.0, abs=1e-8)
+    assert a0[2] == pytest.approx(0.0, abs=1e-8)
+
+
+def test_large_offset_saturates_acceleration_exactly():
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    context = dut.CreateDefaultContext()
+    # The macro lags 3 cm behind its desired tip and the micro is out by 2 cm: 5 cm in all.
+    _fix(dut, context, [0.02, -0.02, 0.0], [0.03, -0.03, 0.0])
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    a0 = update.get_vector(2).get_value()
+    assert a0[0] == PARAMS.acceleration_limit
+    assert a0[1] == -PARAMS.acceleration_limit
+    assert a0[2] == pytest.approx(0.0, abs=1e-8)
+    np.testing.assert_array_equal(update.get_vector(3).get_value(), [1.0, 0.0])
+
+
+def test_velocity_limit_holds_exactly_and_is_reported():
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    context = dut.CreateDefaultContext()
+    v0 = np.array([PARAMS.velocity_limit - 0.001, 0.0, 0.0])
+    _set_desired(dut, context, np.zeros(3), v0)
+    _fix(dut, context, [0.02, 0.0, 0.0], np.zeros(3), xd_eq=[0.5, 0.0, 0.0])
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    v1 = update.get_vector(1).get_value()
+    assert v1[0] <= PARAMS.velocity_limit
+    assert v1[0] == pytest.approx(PARAMS.velocity_limit, abs=1e-12)
+    assert update.get_vector(3).get_value()[1] == 1.0
+
+
+finite = st.floats(-1.0, 1.0, allow_nan=False)
+vec3 = st.lists(finite, min_size=3, max_size=3).map(np.array)
+
+
+@settings(max_examples=40, deadline=None)
+@given(v_fraction=vec3, offset=vec3, xd_eq=vec3, xdd_eq=vec3)
+def test_limits_never_violated(v_fraction, offset, xd_eq, xdd_eq):
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    context = dut.CreateDefaultContext()
+    v0 = v_fraction * PARAMS.velocity_limit
+    _set_desired(dut, context, np.zeros(3), v0)
+    _fix(dut, context, 0.05 * offset, np.zeros(3), xd_eq=2 * xd_eq, xdd_eq=10 * xdd_eq)
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    assert np.all(np.abs(update.get_vector(2).get_value()) <= PARAMS.acceleration_limit)
+    assert np.all(np.abs(update.get_vector(1).get_value()) <= PARAMS.velocity_limit)
+
+
+@pytest.mark.parametrize("port", ["x_i", "R_WM", "x_a", "xd_eq", "xdd_eq"])
+def test_nan_input_is_a_fault_and_brakes(port):
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    context = dut.CreateDefaultContext()
+    v0 = np.array([0.3, -0.001, 0.0])
+    _set_desired(dut, context, np.zeros(3), v0)
+    _fix(dut, context, [0.01, 0.0, 0.0], np.zeros(3))
+    bad = np.array(dut.GetInputPort(port).Eval(context), dtype=float)
+    bad[0] = np.nan
+    dut.GetInputPort(port).FixValue(context, bad)
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    a0 = update.get_vector(2).get_value()
+    # Brake: the largest deceleration allowed, or exactly to rest within one period.
+    np.testing.assert_allclose(a0, [-PARAMS.acceleration_limit, 0.001 / H, 0.0])
+    assert update.get_vector(4).get_value()[0] == 1.0
+    for group in range(5):
+        assert np.all(np.isfinite(update.get_vector(group).get_value()))
+
+
+def test_non_rotation_is_a_fault():
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    context = dut.CreateDefaultContext()
+    _fix(dut, context, [0.01, 0.0, 0.0], np.zeros(3), R_WM=2 * IDENTITY)
+    assert dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(4).get_value()[0] == 1.0
+
+
+@pytest.mark.parametrize(
+    "field, bad",
+    [
+        ("period", 0.0),
+        ("horizon", 0),
+        ("horizon", 2.5),
+        ("velocity_limit", -0.5),
+        ("acceleration_limit", float("nan")),
+        ("weight_effort", 0.0),
+    ],
+)
+def test_bad_parameters_rejected(field, bad):
+    with pytest.raises(ValueError, match=f"trajectory.{field}"):
+        MacroTrajectoryGenerator(np.zeros(3), dataclasses.replace(PARAMS, **{field: bad}))
+
+
+def test_bad_initial_position_rejected():
+    with pytest.raises(ValueError, match="x_ad0"):
+        MacroTrajectoryGenerator(np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(ValueError, match="x_ad0"):
+        MacroTrajectoryGenerator(np.zeros(2))
+
+
+class _MacroAndMicro(LeafSystem):
+    """Test plant: the macro tip is a double integrator per axis that its servo drives with
+    x_a'' = xdd_ad + w^2 (x_ad - x_a) + 2 zeta w (xd_ad - xd_a) (an 8 Hz, zeta = 0.9 servo,
+    explicit Euler at 1 ms); the micro holds the tool at X_0 (ideal impedance in free space),
+    so the micro offset is x_i = X_0 - x_a with R = I. X_0 moves 0.3 m along x at 0.2 m/s,
+    starting at 0.2 s, with acceleration ``acceleration`` (inf: a velocity step)."""
+
+    STEP = 1e-3
+
+    def __init__(self, acceleration):
+        super().__init__()
+        self.acceleration = acceleration
+        self._x_ad = self.DeclareVectorInputPort("x_ad", 3)
+        self._xd_ad = self.DeclareVectorInputPort("xd_ad", 3)
+        self._xdd_ad = self.DeclareVectorInputPort("xdd_ad", 3)
+        self._state = self.DeclareDiscreteState(6)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.STEP, 0.0, self._update)
+        self.DeclareVectorOutputPort("x_a", 3, self._calc_x_a)
+        self.DeclareVectorOutputPort("x_i", 3, self._calc_x_i)
+        self.DeclareVectorOutputPort("xd_eq", 3, lambda c, out: out.SetFromVector(self.x0(c)[1]))
+        self.DeclareVectorOutputPort("xdd_eq", 3, lambda c, out: out.SetFromVector(self.x0(c)[2]))
+
+    def stop_time(self):
+        return 0.2 + 0.3 / 0.2 + (0.2 / self.acceleration if np.isfinite(self.acceleration) else 0)
+
+    def x0(self, context):
+        """X_0 and its derivatives at the context's time (a trapezoidal velocity profile)."""
+        v, acc = 0.2, self.acceleration
+        ramp = v / acc
+        cruise = 0.3 / v - ramp
+        s = context.get_time() - 0.2
+        if s <= 0.0:
+            x, xd, xdd = 0.0, 0.0, 0.0
+        elif s < ramp:
+            x, xd, xdd = 0.5 * acc * s**2, acc * s, acc
+        elif s < ramp + cruise:
+            x, xd, xdd = 0.5 * v * ramp + v * (s - ramp), v, 0.0
+        elif s < 2 * ramp + cruise:
+            r = 2 * ramp + cruise - s
+            x, xd, xdd = 0.3 - 0.5 * acc * r**2, acc * r, -acc
+        else:
+            x, xd, xdd = 0.3, 0.0, 0.0
+        return np.array([x, 0, 0]), np.array([xd, 0, 0]), np.array([xdd, 0, 0])
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._state).get_value()
+        x_a, v_a = x[:3], x[3:]
+        w, zeta = 2 * np.pi * 8.0, 0.9
+        accel = (
+            self._xdd_ad.Eval(context)
+            + w**2 * (self._x_ad.Eval(context) - x_a)
+            + 2 * zeta * w * (self._xd_ad.Eval(context) - v_a)
+        )
+        v_next = v_a + self.STEP * accel
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate([x_a + self.STEP * v_next, v_next])
+        )
+
+    def _calc_x_a(self, context, output: BasicVector):
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[:3])
+
+    def _calc_x_i(self, context, output: BasicVector):
+        x_a = context.get_discrete_state(self._state).get_value()[:3]
+        output.SetFromVector(self.x0(context)[0] - x_a)
+
+
+@pytest.mark.parametrize("acceleration", [1.0, np.inf])
+def test_closed_loop_centring(acceleration):
+    """Issue 5, 'centring works': the offset stays inside half the micro workspace and returns
+    within 1 mm of the centre in under 1 s after X_0 stops; the limits are never violated."""
+    builder = DiagramBuilder()
+    dut = builder.AddSystem(MacroTrajectoryGenerator(np.zeros(3)))
+    plant = builder.AddSystem(_MacroAndMicro(acceleration))
+    rotation = builder.AddSystem(ConstantVectorSource(IDENTITY))
+    for name in ("x_ad", "xd_ad", "xdd_ad"):
+        builder.Connect(dut.GetOutputPort(name), plant.GetInputPort(name))
+    for name in ("x_a", "x_i", "xd_eq", "xdd_eq"):
+        builder.Connect(plant.GetOutputPort(name), dut.GetInputPort(name))
+    builder.Connect(rotation.get_output_port(), dut.GetInputPort("R_WM"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    dut_context = dut.GetMyContextFromRoot(context)
+    plant_context = plant.GetMyContextFromRoot(context)
+    stop = plant.stop_time()
+    times, offsets, speeds, accels = [], [], [], []
+    t = 0.0
+    while t < stop + 1.5:
+        t += 0.005
+        simulator.AdvanceTo(t)
+        times.append(t)
+        offsets.append(np.linalg.norm(plant.GetOutputPort("x_i").Eval(plant_context)))
+        speeds.append(np.max(np.abs(dut.GetOutputPort("xd_ad").Eval(dut_context))))
+        accels.append(np.max(np.abs(dut.GetOutputPort("xdd_ad").Eval(dut_context))))
+    times, offsets = np.array(times), np.array(offsets)
+    assert offsets.max() < MicroParams().workspace_half_width / 2
+    assert np.max(speeds) <= PARAMS.velocity_limit
+    assert np.max(accels) <= PARAMS.acceleration_limit
+    late = times[offsets > 1e-3]
+    settle = max(late.max() - stop, 0.0) if late.size else 0.0
+    assert settle < 1.0
+    assert offsets[times > stop + 1.0].max() < 1e-3
