@@ -1,10 +1,11 @@
 """Closed-form dynamics of the micro manipulator on a moving base (paper §1.2).
 
 Mass model (the same as the Drake plant's micro, ``mm_drake.plant.add_micro``):
-  * stacked prismatic stages in M: the x stage (mass m_x) with its centre of mass at
-    S_x X = (x, 0, 0), the y stage (m_y) at S_y X = (x, y, 0), the tip carriage (m_z) at
-    X = (x, y, z), and the spindle (m_s) on the carriage at X + c_s; every stage translates at
-    the orientation of M, so only its mass enters;
+  * stacked prismatic stages in M (``mm_drake.models.micro``): the x stage (mass m_x) with
+    its centre of mass at S_x X = (x, 0, 0), the y stage (m_y) at S_y X = (x, y, 0), the tip
+    carriage (m_z) and the spindle (m_s, spinning about z_M) both at X = (x, y, z); every stage
+    translates at the orientation of M, so only its mass enters (the spindle's spin does not
+    couple to theta);
   * three arms turning about the axes a_k through the fixed pivots C_k, centre of mass at the
     pivot, isotropic rotational inertia I_k about it (so the base rotation couples only through
     I_k (theta_ddot_k + a_k . omega_dot));
@@ -13,7 +14,7 @@ Mass model (the same as the Drake plant's micro, ``mm_drake.plant.add_micro``):
 
 Base motion: M's origin o accelerates at a_o (in W); R = R_WM; omega, omega_dot the angular
 velocity and acceleration of M in W, expressed in M (omega = R^T w_WM_W). With X, X_dot = J
-theta_dot from the micro kinematics and p_i = S_i X + c_i the centre of mass of stage i in M,
+theta_dot from the micro kinematics and p_i = S_i X the centre of mass of stage i in M,
 Lagrange's equation (virtual work with dp_i/dtheta = S_i J) gives
 
     tau + J^T F_tip = M(theta) theta_ddot + J^T M_T J_dot theta_dot              (velocity)
@@ -34,9 +35,9 @@ the tip, in M [N]; tau the motor torques [N*m]. The task-space (tip) mass matrix
 Relation to the paper's lumped form: the paper's M_T "with different mass along each axis" is
 the diagonal M_T above, produced by the stage stacking; its "added mass M_z felt by the z-axis
 motor" under gravity is the same stacking seen in J^T M_T R^T g. This model goes beyond the
-paper's equation in keeping each stage's own rotation terms (2 omega x S_i X_dot, the spindle's
-offset c_s in omega_dot x p_i and omega x (omega x p_i)), the arms' coupling to the base
-rotation (I A omega_dot) and the bearing damping D_F.
+paper's equation in keeping each stage's own rotation terms (2 omega x S_i X_dot,
+omega_dot x S_i X and omega x (omega x S_i X) with the stage's own selection S_i), the arms'
+coupling to the base rotation (I A omega_dot) and the bearing damping D_F.
 
 Each piece is a separate method so a controller can update them at different rates (paper
 Figure 11): the Jacobian-dependent mass matrices and gravity/spring torques at the position
@@ -106,13 +107,12 @@ class BaseMotion:
 class MicroDynamics:
     """The micro's closed-form equations of motion (see the module docstring).
 
-    stage_masses (4,) kg: x stage, y stage, tip carriage, spindle; stage_offsets (4, 3) m: each
-    stage's centre of mass minus S_i X, in M; arm_inertia (3,) kg*m^2; arm_axes (3, 3) rows a_k;
+    stage_masses (4,) kg: x stage, y stage, tip carriage, spindle; arm_inertia (3,) kg*m^2;
+    arm_axes (3, 3) rows a_k;
     stiffness (3,) N*m/rad; damping (3,) N*m*s/rad; gravity_W (3,) m/s^2.
     """
 
     stage_masses: np.ndarray
-    stage_offsets: np.ndarray
     arm_inertia: np.ndarray
     arm_axes: np.ndarray
     stiffness: np.ndarray
@@ -126,11 +126,8 @@ class MicroDynamics:
         """The model of ``robot.micro`` and ``robot.tool`` (validated first)."""
         validate(robot)
         micro, tool = robot.micro, robot.tool
-        offsets = np.zeros((4, 3))
-        offsets[3] = spindle_com_offset(robot)
         return cls(
             stage_masses=np.array([*micro.stage_mass, tool.spindle_mass], dtype=float),
-            stage_offsets=offsets,
             arm_inertia=np.asarray(micro.arm_inertia, dtype=float),
             arm_axes=MicroGeometry.from_params(micro).axis,
             stiffness=np.asarray(micro.flex_bearing_stiffness, dtype=float),
@@ -174,10 +171,8 @@ class MicroDynamics:
         omega, omega_dot = base.omega_M, base.omega_dot_M
         a_o = base.R_WM.T @ base.a_WMo_W
         force = np.zeros(3)
-        for m, selection, offset in zip(
-            self.stage_masses, _SELECTIONS, self.stage_offsets, strict=True
-        ):
-            p = selection * tip + offset
+        for m, selection in zip(self.stage_masses, _SELECTIONS, strict=True):
+            p = selection * tip
             a = (
                 a_o
                 + 2.0 * np.cross(omega, selection * tip_dot)
@@ -246,12 +241,6 @@ class MicroDynamics:
         J = kinematics.J
         rhs = tau + J.T @ f_tip - self.bias_torque(theta, theta_dot, kinematics, base)
         return np.linalg.solve(self.mass_matrix(J), rhs)
-
-
-def spindle_com_offset(robot: RobotParams) -> np.ndarray:
-    """Centre of mass of the spindle relative to the tip, in M, m: on the tool axis z_M,
-    half way to the pad centre (as in ``mm_drake.plant``)."""
-    return np.array([0.0, 0.0, 0.5 * robot.tool.tool_length])
 
 
 def impedance_torque(

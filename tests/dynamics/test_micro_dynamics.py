@@ -34,10 +34,8 @@ def _lagrangian(theta, theta_dot, t, base_at):
     selections = np.array([[1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 1, 1]], dtype=float)
     T = 0.0
     V = 0.0
-    for m, sel, offset in zip(
-        DYNAMICS.stage_masses, selections, DYNAMICS.stage_offsets, strict=True
-    ):
-        p_M = sel * tip + offset
+    for m, sel in zip(DYNAMICS.stage_masses, selections, strict=True):
+        p_M = sel * tip
         velocity_W = o_dot + np.cross(w_W, R @ p_M) + R @ (sel * tip_dot)
         T += 0.5 * m * velocity_W @ velocity_W
         V -= m * DYNAMICS.gravity_W @ (o + R @ p_M)
