@@ -17,7 +17,6 @@ Micro geometry (paper §1.1, Figures 3 and 4), one branch k per axis e_k of M:
   ``mm_drake.kinematics.micro_geometry`` for the vectors.
 """
 
-
 import dataclasses
 import math
 
@@ -31,82 +30,110 @@ class MicroParams:
     """The 3-DOF translational closed-chain micro manipulator (paper §1, §1.1, §1.2)."""
 
     arm_length: list[float] = param(
-        [0.10, 0.10, 0.10], unit="m", size=3,
+        [0.10, 0.10, 0.10],
+        unit="m",
+        size=3,
         source=_ASSUMED + "A_k of §1.1; 0.10 m makes the 3 kg (29.4 N) capacity need 2.9 N*m "
         "of direct-drive torque and keeps the branch inside the 19 x 17.8 cm cross-section",
     )
     link_length: list[float] = param(
-        [0.15, 0.15, 0.15], unit="m", size=3,
+        [0.15, 0.15, 0.15],
+        unit="m",
+        size=3,
         source=_ASSUMED + "L_k of §1.1; with links within 10 deg of centre the transverse travel "
         "is L sin(10 deg) = 26 mm, a 5 cm workspace cube that fits the paper's envelope",
     )
     max_link_angle_deg: float = param(
-        10.0, unit="deg", upper=45.0,
+        10.0,
+        unit="deg",
+        upper=45.0,
         source="paper §1.1: 'the links rarely rotate beyond 10 degrees from the center position'",
     )
     workspace_half_width: float = param(
-        0.025, unit="m",
+        0.025,
+        unit="m",
         source="derived: L sin(10 deg) = 26 mm rounded down, so every tip in the cube keeps "
         "each link within about 10 deg of centre (checked by tests/kinematics)",
     )
     stage_mass: list[float] = param(
-        [0.02, 0.02, 0.09], unit="kg", size=3,
+        [0.02, 0.02, 0.09],
+        unit="kg",
+        size=3,
         source=_ASSUMED + "masses of the parallel-bar stages carried along x_M, y_M and of the "
         "tip carriage (z_M); the stacking gives §1.2's 'different masses along each cartesian "
         "axis', and with the spindle and arms the task-space tip mass is about 250 g (§1)",
     )
     arm_inertia: list[float] = param(
-        [9.0e-4, 9.0e-4, 9.0e-4], unit="kg*m^2", size=3,
+        [9.0e-4, 9.0e-4, 9.0e-4],
+        unit="kg*m^2",
+        size=3,
         source=_ASSUMED + "I_M of §1.2: direct-drive rotor plus arm about the pivot; reflects "
         "to I/A^2 = 90 g at the tip, the rest of the 250 g tip inertia of §1",
     )
     arm_mass: list[float] = param(
-        [0.35, 0.35, 0.35], unit="kg", size=3,
+        [0.35, 0.35, 0.35],
+        unit="kg",
+        size=3,
         source=_ASSUMED + "moving arm mass; its centre of mass sits at the pivot (a "
         "counterbalanced arm), so it adds inertia but no gravity torque",
     )
     flex_bearing_stiffness: list[float] = param(
-        [2.0, 2.0, 2.0], unit="N*m/rad", size=3,
+        [2.0, 2.0, 2.0],
+        unit="N*m/rad",
+        size=3,
         source=_ASSUMED + "K_F of §1.2, limited-angle flex pivot sized for +/-20 deg; "
         "2 N*m/rad gives 0.7 N*m at full stroke, compensated in the control law (§1)",
     )
     flex_bearing_damping: list[float] = param(
-        [2.0e-3, 2.0e-3, 2.0e-3], unit="N*m*s/rad", size=3, check=NONNEGATIVE,
+        [2.0e-3, 2.0e-3, 2.0e-3],
+        unit="N*m*s/rad",
+        size=3,
+        check=NONNEGATIVE,
         source=_ASSUMED + "material damping of a flex pivot; §1 says the bearings have "
         "'virtually no friction'",
     )
     torque_limit: list[float] = param(
-        [5.0, 5.0, 5.0], unit="N*m", size=3,
+        [5.0, 5.0, 5.0],
+        unit="N*m",
+        size=3,
         source=_ASSUMED + "peak direct-drive torque; 2.9 N*m for the 3 kg force of §1 plus "
         "spring, gravity and acceleration headroom",
     )
     arm_angle_limit_deg: float = param(
-        20.0, unit="deg", upper=45.0,
+        20.0,
+        unit="deg",
+        upper=45.0,
         source=_ASSUMED + "stroke of the limited-angle flex pivots (§1); the corners of the "
         "workspace cube need |theta| of about 17 deg, the stops sit beyond them",
     )
     arm_velocity_limit: float = param(
-        10.0, unit="rad/s",
+        10.0,
+        unit="rad/s",
         source=_ASSUMED + "direct-drive arm speed; 1 m/s at the arm end for A = 0.1 m, far "
         "above polishing speeds",
     )
     stage_travel: float = param(
-        0.04, unit="m",
+        0.04,
+        unit="m",
         source=_ASSUMED + "hard stops of the model's translational stages along each micro axis; "
         "beyond A sin(arm_angle_limit) = 34 mm so the arm stops engage first",
     )
     stage_gyration_radius: float = param(
-        0.03, unit="m",
+        0.03,
+        unit="m",
         source=_ASSUMED + "radius of gyration of each stage body (I = m rho^2 about every axis); "
         "it matters only when the macro turns the micro",
     )
     total_mass: float = param(6.3, unit="kg", source="paper §1: 'the weight is 6.3 kilograms'")
     envelope: list[float] = param(
-        [0.19, 0.178, 0.355], unit="m", size=3,
+        [0.19, 0.178, 0.355],
+        unit="m",
+        size=3,
         source="paper §1: 35.5 x 19 x 17.8 cm; the long side taken along the tool axis z_M",
     )
     flange_to_centre: float = param(
-        0.20, unit="m",
+        0.20,
+        unit="m",
         source=_ASSUMED + "distance along z_F from the macro flange to the workspace centre; "
         "the arms' pivots sit between the flange and the centre",
     )
@@ -144,15 +171,20 @@ class ToolParams:
         2.0e-5, unit="kg*m^2", source=_ASSUMED + "rotor of 0.05 kg, radius 2.8 cm, about z_M"
     )
     tool_length: float = param(
-        0.06, unit="m",
+        0.06,
+        unit="m",
         source=_ASSUMED + "tip (ball joint centre) to the pad centre along z_M",
     )
     pad_radius: float = param(
-        0.010, unit="m", source=_ASSUMED + "spherical polishing pad; a sphere touches a surface "
+        0.010,
+        unit="m",
+        source=_ASSUMED + "spherical polishing pad; a sphere touches a surface "
         "on the spin axis when the tool is normal to it, so spinning adds no sliding friction",
     )
     speed: float = param(
-        50.0, unit="rad/s", check=NONNEGATIVE,
+        50.0,
+        unit="rad/s",
+        check=NONNEGATIVE,
         source=_ASSUMED + "spindle speed (480 rpm); §1 'the tip of the micro robot spins "
         "continuously'",
     )
@@ -161,16 +193,21 @@ class ToolParams:
         100.0, unit="rad/s", source=_ASSUMED + "spindle speed limit, twice the working speed"
     )
     pad_stiffness: float = param(
-        2.0e4, unit="N/m",
+        2.0e4,
+        unit="N/m",
         source=_ASSUMED + "point-contact stiffness of the compliant polishing pad (foam on a "
         "hub): 1 mm of squeeze at 20 N",
     )
     pad_dissipation: float = param(
-        20.0, unit="s/m", check=NONNEGATIVE,
+        20.0,
+        unit="s/m",
+        check=NONNEGATIVE,
         source=_ASSUMED + "Hunt-Crossley dissipation of the pad, a well-damped foam",
     )
     pad_friction: float = param(
-        0.3, unit="-", upper=2.0,
+        0.3,
+        unit="-",
+        upper=2.0,
         source=_ASSUMED + "Coulomb friction of a polishing pad on metal",
     )
 
@@ -184,7 +221,8 @@ class MacroParams:
         0.66, unit="m", source=_ASSUMED + "PUMA 560 pedestal height (0.66 m) [3]"
     )
     shoulder_offset: float = param(
-        0.15, unit="m",
+        0.15,
+        unit="m",
         source=_ASSUMED + "PUMA-like lateral offset of the shoulder, cancelled at the elbow so "
         "the wrist centre lies in the waist plane (simple closed-form IK, §1 [4])",
     )
@@ -201,46 +239,71 @@ class MacroParams:
         0.08, unit="m", source="paper §1: 1 m reach; wrist centre to flange"
     )
     link_mass: list[float] = param(
-        [15.0, 10.0, 6.0, 1.5, 1.0], unit="kg", size=5,
+        [15.0, 10.0, 6.0, 1.5, 1.0],
+        unit="kg",
+        size=5,
         source=_ASSUMED + "aluminium links sized for the 6.3 kg micro plus 3 kg force at 1 g (§1)",
     )
     link_radius: list[float] = param(
-        [0.10, 0.07, 0.05, 0.04, 0.04], unit="m", size=5,
+        [0.10, 0.07, 0.05, 0.04, 0.04],
+        unit="m",
+        size=5,
         source=_ASSUMED + "radii of the solid cylinders that stand in for the links' mass "
         "distribution (turret about z, upper arm along its length, forearm, wrist, hand)",
     )
     gear_ratio: list[float] = param(
-        [250.0, 250.0, 250.0, 100.0, 100.0], unit="-", size=5,
+        [250.0, 250.0, 250.0, 100.0, 100.0],
+        unit="-",
+        size=5,
         source=_ASSUMED + "§1: harmonic drive (50:1) x worm gear (5:1) on joints 1-3, "
         "harmonic drive (100:1) on joints 4-5",
     )
     rotor_inertia: list[float] = param(
-        [1.2e-4, 1.2e-4, 1.2e-4, 3.0e-5, 3.0e-5], unit="kg*m^2", size=5,
+        [1.2e-4, 1.2e-4, 1.2e-4, 3.0e-5, 3.0e-5],
+        unit="kg*m^2",
+        size=5,
         source=_ASSUMED + "servo motor rotor plus harmonic-drive wave generator",
     )
     joint_damping: list[float] = param(
-        [8.0, 8.0, 5.0, 0.5, 0.5], unit="N*m*s/rad", size=5, check=NONNEGATIVE,
+        [8.0, 8.0, 5.0, 0.5, 0.5],
+        unit="N*m*s/rad",
+        size=5,
+        check=NONNEGATIVE,
         source=_ASSUMED + "viscous friction of the gear trains, output side",
     )
     lower_limit: list[float] = param(
-        [-2.79, -2.36, -1.40, -2.97, -1.92], unit="rad", size=5, check=FINITE,
+        [-2.79, -2.36, -1.40, -2.97, -1.92],
+        unit="rad",
+        size=5,
+        check=FINITE,
         source=_ASSUMED + "PUMA 560-like ranges [3] re-centred on this model's zero pose (upper "
         "arm vertical, forearm horizontal): waist +/-160 deg, shoulder +/-135 deg (PUMA's 270 deg "
         "J2 range), elbow 10 deg short of the straight-arm singularity to 135 deg folded, wrist "
         "roll +/-170 deg, wrist pitch +/-110 deg",
     )
     upper_limit: list[float] = param(
-        [2.79, 2.36, 2.36, 2.97, 1.92], unit="rad", size=5, check=FINITE,
+        [2.79, 2.36, 2.36, 2.97, 1.92],
+        unit="rad",
+        size=5,
+        check=FINITE,
         source=_ASSUMED + "PUMA 560-like ranges [3], see lower_limit",
     )
     velocity_limit: list[float] = param(
-        [1.25, 1.25, 1.25, 3.1, 3.1], unit="rad/s", size=5,
+        [1.25, 1.25, 1.25, 3.1, 3.1],
+        unit="rad/s",
+        size=5,
         source="derived: motor 3000 rpm (314 rad/s) divided by gear_ratio",
     )
     effort_limit: list[float] = param(
-        [250.0, 300.0, 150.0, 30.0, 30.0], unit="N*m", size=5,
-        source="derived: worst-case gravity torque of the links, the micro and 3 kg at 1 g, "
-        "times 1.5 (checked against Pinocchio by tests/test_models.py)",
+        [300.0, 450.0, 210.0, 65.0, 65.0],
+        unit="N*m",
+        size=5,
+        source="derived: §1 'supports the weight and continuous force exertion capability of "
+        "the micro-manipulator throughout the workspace with 1g acceleration', i.e. the static "
+        "gravity torque at 2 g of the links, the 6.3 kg micro and 3 kg at the pad, worst case "
+        "over the joint range (Pinocchio: 0 / 372 / 172 / 52 / 52 N*m) plus about 20 %; the "
+        "waist (no gravity load) gets 1 g of tangential acceleration at 1 m with the arm "
+        "stretched (about 30 kg*m^2 with reflected inertia); checked by tests/test_models.py",
     )
 
     def _validate_extra(self, prefix: str) -> None:
@@ -257,25 +320,37 @@ class WorkpieceParams:
 
     kind: str = "flat_plate"
     position: list[float] = param(
-        [0.75, 0.0, 0.30], unit="m", size=3, check=FINITE,
+        [0.75, 0.0, 0.30],
+        unit="m",
+        size=3,
+        check=FINITE,
         source=_ASSUMED + "centre of the work piece's top surface in W, inside the macro's reach",
     )
     friction: float = param(
-        0.3, unit="-", upper=2.0,
-        source=_ASSUMED + "Coulomb friction of a polishing pad on a metal plate",
+        0.3,
+        unit="-",
+        upper=2.0,
+        source=_ASSUMED + "Coulomb friction of the work piece surface, as the pad's (Drake "
+        "combines the two as 2 mu_1 mu_2 / (mu_1 + mu_2))",
     )
     contact_stiffness: float = param(
-        1.0e6, unit="N/m",
+        1.0e6,
+        unit="N/m",
         source=_ASSUMED + "point-contact stiffness of the metal work piece; 50 times the pad's, "
         "so Drake's series combination k_pad k_wp / (k_pad + k_wp) is within 2 % of the pad",
     )
     contact_dissipation: float = param(
-        20.0, unit="s/m", check=NONNEGATIVE,
+        20.0,
+        unit="s/m",
+        check=NONNEGATIVE,
         source=_ASSUMED + "Hunt-Crossley dissipation of the work piece surface, as the pad's "
         "(Drake blends the two weighted by the other side's stiffness)",
     )
     incline_deg: float = param(
-        15.0, unit="deg", check=FINITE, upper=45.0,
+        15.0,
+        unit="deg",
+        check=FINITE,
+        upper=45.0,
         source=_ASSUMED + "slope of the inclined plate about W's y axis",
     )
     curvature_radius: float = param(
@@ -288,12 +363,15 @@ class WorkpieceParams:
         0.004, unit="m", source=_ASSUMED + "width of the raised edge (a rolled-over burr)"
     )
     plate_size: list[float] = param(
-        [0.40, 0.40], unit="m", size=2,
+        [0.40, 0.40],
+        unit="m",
+        size=2,
         source=_ASSUMED + "plate extent along x_W, y_W: several micro workspaces wide",
     )
     plate_thickness: float = param(0.02, unit="m", source=_ASSUMED + "a 2 cm plate")
     home_clearance: float = param(
-        0.05, unit="m",
+        0.05,
+        unit="m",
         source=_ASSUMED + "gap between the pad's lowest point and the top surface at the home "
         "pose (plant.HOME_Q)",
     )

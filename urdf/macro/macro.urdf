@@ -98,7 +98,7 @@
     <child link="turret" />
     <origin xyz="0 0 0" rpy="0 0 0" />
     <axis xyz="0 0 1" />
-    <limit lower="-2.79" upper="2.79" effort="250" velocity="1.25" />
+    <limit lower="-2.79" upper="2.79" effort="300" velocity="1.25" />
     <dynamics damping="8" friction="0" />
   </joint>
   <joint name="shoulder" type="revolute">
@@ -106,7 +106,7 @@
     <child link="upper_arm" />
     <origin xyz="0 0.15 0.66" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-2.36" upper="2.36" effort="300" velocity="1.25" />
+    <limit lower="-2.36" upper="2.36" effort="450" velocity="1.25" />
     <dynamics damping="8" friction="0" />
   </joint>
   <joint name="elbow" type="revolute">
@@ -114,7 +114,7 @@
     <child link="forearm" />
     <origin xyz="0 -0.15 0.45" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.4" upper="2.36" effort="150" velocity="1.25" />
+    <limit lower="-1.4" upper="2.36" effort="210" velocity="1.25" />
     <dynamics damping="5" friction="0" />
   </joint>
   <joint name="wrist_roll" type="revolute">
@@ -122,7 +122,7 @@
     <child link="wrist" />
     <origin xyz="0.3 0 0" rpy="0 0 0" />
     <axis xyz="1 0 0" />
-    <limit lower="-2.97" upper="2.97" effort="30" velocity="3.1" />
+    <limit lower="-2.97" upper="2.97" effort="65" velocity="3.1" />
     <dynamics damping="0.5" friction="0" />
   </joint>
   <joint name="wrist_pitch" type="revolute">
@@ -130,7 +130,7 @@
     <child link="hand" />
     <origin xyz="0.15 0 0" rpy="0 0 0" />
     <axis xyz="0 1 0" />
-    <limit lower="-1.92" upper="1.92" effort="30" velocity="3.1" />
+    <limit lower="-1.92" upper="1.92" effort="65" velocity="3.1" />
     <dynamics damping="0.5" friction="0" />
   </joint>
   <joint name="flange_weld" type="fixed">
