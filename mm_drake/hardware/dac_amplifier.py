@@ -1,0 +1,92 @@
+"""D/A outputs and servo amplifiers of the A-to-D D-to-A unit (paper §2.0)."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from mm_drake.params.base import validate
+from mm_drake.params.hardware import DAC_CHANNELS, DacParams, dac_gear_ratios
+from mm_drake.params.robot import MacroParams
+
+
+class DacAmplifier(LeafSystem):
+    """Nine 12-bit D/A channels driving current amplifiers and motors, held between writes.
+
+    Per channel, with joint-side torque per volt g = N K_a K_t (N gear ratio, K_a amplifier
+    gain A/V, K_t torque constant N*m/A) and q = V_fs / 2^(b-1) volts per code:
+      code = clip(floor(tau_command / (g q) + 1/2), -2^(b-1), 2^(b-1) - 1)
+      tau = g q code                                     (joint-side torque, N*m)
+    written every T = sample_period and held until the next write (zero-order hold). Inside
+    the range |tau - tau_command| <= g q / 2 (half an LSB); outside it tau saturates at
+    g q (2^(b-1) - 1) or -g q 2^(b-1), and ``saturated`` = 1.
+
+    The plant's actuation input is joint-side torque, so the macro channels include the gear
+    ratio (``MacroParams.gear_ratio``: motor torque K_t i times N); the micro arms and the
+    spindle are direct drive (N = 1).
+
+    Invalid commands: a non-finite tau_command holds the channel's last output and sets
+    valid = 0; a stuck channel (``DacParams.faults``) holds its output whatever the command
+    and sets valid = 0. tau is always the torque physically applied.
+
+    Input port:  tau_command (9) joint-side torque command, N*m.
+    Output ports (from discrete state, no direct feedthrough):
+      tau (9) N*m;  valid (9) 1 if tau follows the command;  saturated (9) 1 at a rail.
+    Discrete state groups: tau, valid, saturated (9 each); initially zero torque, valid.
+    """
+
+    def __init__(
+        self, params: DacParams | None = None, gear_ratio: Sequence[float] | None = None
+    ) -> None:
+        """Args:
+        params: DAC and amplifier parameters (default ``DacParams()``).
+        gear_ratio: per channel (9); default ``MacroParams().gear_ratio`` then 1, 1, 1, 1.
+        """
+        super().__init__()
+        self._params = copy.deepcopy(params if params is not None else DacParams())
+        validate(self._params, prefix="dac.")
+        if gear_ratio is None:
+            gear_ratio = dac_gear_ratios(MacroParams().gear_ratio)
+        ratio = np.asarray(gear_ratio, dtype=float)
+        if ratio.shape != (DAC_CHANNELS,) or not np.all(np.isfinite(ratio) & (ratio > 0)):
+            raise ValueError(
+                f"dac.gear_ratio = {list(ratio)}: expected {DAC_CHANNELS} values in (0, inf)"
+            )
+        p = self._params
+        self.period = p.sample_period
+        self.code_min = -(2.0 ** (p.bits - 1))
+        self.code_max = 2.0 ** (p.bits - 1) - 1.0
+        self.volts_per_code = p.full_scale / 2.0 ** (p.bits - 1)
+        self.torque_per_volt = ratio * np.asarray(p.amplifier_gain) * np.asarray(p.torque_constant)
+        self.lsb = self.torque_per_volt * self.volts_per_code
+        self._tau_command = self.DeclareVectorInputPort("tau_command", DAC_CHANNELS)
+        self._tau = self.DeclareDiscreteState(DAC_CHANNELS)
+        self._valid = self.DeclareDiscreteState(np.ones(DAC_CHANNELS))
+        self._saturated = self.DeclareDiscreteState(DAC_CHANNELS)
+        self.DeclareStateOutputPort("tau", self._tau)
+        self.DeclareStateOutputPort("valid", self._valid)
+        self.DeclareStateOutputPort("saturated", self._saturated)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+    def torque_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lowest, highest) joint-side torque each channel can output, N*m."""
+        return self.lsb * self.code_min, self.lsb * self.code_max
+
+    def _update(self, context: Context, state: DiscreteValues) -> None:
+        t = context.get_time()
+        command = np.asarray(self._tau_command.Eval(context), dtype=float)
+        held = state.get_vector(self._tau).CopyToVector()
+        stuck = np.zeros(DAC_CHANNELS, dtype=bool)
+        for fault in self._params.faults:
+            if fault.start <= t < fault.end:
+                stuck[fault.channel] = True
+        finite = np.isfinite(command)
+        raw = np.floor(np.where(finite, command, 0.0) / self.lsb + 0.5)
+        code = np.clip(raw, self.code_min, self.code_max)
+        ok = finite & ~stuck
+        state.get_mutable_vector(self._tau).SetFromVector(np.where(ok, self.lsb * code, held))
+        state.get_mutable_vector(self._valid).SetFromVector(ok.astype(float))
+        state.get_mutable_vector(self._saturated).SetFromVector((ok & (raw != code)).astype(float))

@@ -1,0 +1,187 @@
+"""Dual-mode velocity measurement of the position, velocity and digital I/O unit (paper §2.0)."""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from mm_drake.hardware.quadrature_encoder import count_of_angle
+from mm_drake.params.base import validate
+from mm_drake.params.hardware import (
+    ENCODER_CHANNELS,
+    EncoderParams,
+    VelocityParams,
+    counts_per_radian,
+    encoder_gear_ratios,
+)
+from mm_drake.params.robot import MacroParams
+
+TICK_EPSILON = 1e-9  # ticks; keeps floor(t f) exact where t f is an integer up to rounding
+MODE_COUNT_DIFFERENCE = 0.0
+MODE_TIMER = 1.0
+
+
+class VelocityEstimator(LeafSystem):
+    """Joint velocity from the encoder signal, by timer at low speed and by count difference at
+    high speed, chosen per read as in the paper (§2.0).
+
+    Hardware model, per channel (kappa counts/rad as in ``QuadratureEncoder``, count edges at
+    theta = (m + 1/2) / kappa): a free-running counter ticking at f = timer_clock latches, at
+    each count edge, the ticks since the previous edge,
+        P = floor(f t_m) - floor(f t_(m-1)),  saturated at P_max = 2^velocity_bits - 1,
+    and keeps the direction of the last edge. A channel that has not counted for P_max ticks
+    (or not at all yet) reads P_max: "slower than 1 count / (P_max / f)".
+
+    Read at t_k (every T = sample_period), with n = a(theta_k) - a(theta_(k-1)):
+        P >= P_max or f t_k - f t_m >= P_max:  theta_dot = 0                 (mode 1, stopped)
+        P >= threshold:                         theta_dot = dir f / (kappa P)  (mode 1, timer)
+        P <  threshold:                         theta_dot = n / (kappa T)      (mode 0, counts)
+    The timer result averages the velocity between the last two edges, the newer of which can
+    be up to P_max / f old: the latency the paper warns of at low speed. Its quantisation is
+    relative, |dv| / v <= 1 / P; the count difference has absolute quantisation 1 / (kappa T).
+
+    Edge timing: theta is sampled at the read instants only and the edge times are found by
+    linear interpolation between consecutive samples, exact for motion at constant velocity
+    over each sample period (and for a plant whose state is piecewise linear between those
+    instants); otherwise the edge-time error is about |theta_ddot| T^2 / (8 |theta_dot|).
+
+    Faults: the encoder's dropouts and glitches (``EncoderParams``) apply to the same signal: a
+    sample without signal, a glitch, or a non-finite theta sets valid = 0 and holds the last
+    theta_dot; timing restarts after it.
+
+    Input port:  theta (N) true joint angle, rad.
+    Output ports (sampled, from discrete state, no direct feedthrough):
+      theta_dot (N) rad/s;  mode (N) 1 timer, 0 count difference;  valid (N) 1 if trusted.
+    Discrete state groups: theta_dot, mode, valid (N each), internal (6N):
+      [theta_prev, seen_prev, last_edge_tick, period P, direction, have_edge].
+    """
+
+    def __init__(
+        self,
+        params: VelocityParams | None = None,
+        encoder: EncoderParams | None = None,
+        gear_ratio: Sequence[float] | None = None,
+    ) -> None:
+        """Args:
+        params: velocity-unit parameters (default ``VelocityParams()``).
+        encoder: the encoders the unit reads (line count, decoding, faults).
+        gear_ratio: motor-to-joint ratio per channel (8); default: ``MacroParams().gear_ratio``
+          then 1 for the micro arms.
+        """
+        super().__init__()
+        self._params = copy.deepcopy(params if params is not None else VelocityParams())
+        self._encoder = copy.deepcopy(encoder if encoder is not None else EncoderParams())
+        validate(self._params, prefix="velocity.")
+        validate(self._encoder, prefix="encoder.")
+        if gear_ratio is None:
+            gear_ratio = encoder_gear_ratios(MacroParams().gear_ratio)
+        ratio = np.asarray(gear_ratio, dtype=float)
+        if ratio.shape != (ENCODER_CHANNELS,) or not np.all(np.isfinite(ratio) & (ratio > 0)):
+            raise ValueError(
+                f"velocity.gear_ratio = {list(ratio)}: expected {ENCODER_CHANNELS} values "
+                "in (0, inf)"
+            )
+        n = ENCODER_CHANNELS
+        self.kappa = np.asarray(counts_per_radian(self._encoder, list(ratio)))
+        self.period = self._params.sample_period
+        self.clock = self._params.timer_clock
+        self.threshold = self._params.threshold
+        self.period_max = float(2**self._params.velocity_bits - 1)
+        self._theta = self.DeclareVectorInputPort("theta", n)
+        self._theta_dot = self.DeclareDiscreteState(n)
+        self._mode = self.DeclareDiscreteState(n)
+        self._valid = self.DeclareDiscreteState(n)
+        self._internal = self.DeclareDiscreteState(6 * n)
+        self.DeclareStateOutputPort("theta_dot", self._theta_dot)
+        self.DeclareStateOutputPort("mode", self._mode)
+        self.DeclareStateOutputPort("valid", self._valid)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+    def slowest_speed(self) -> np.ndarray:
+        """Smallest |theta_dot| the timer resolves, kappa^-1 f / P_max, rad/s per channel."""
+        return self.clock / (self.kappa * self.period_max)
+
+    def _seen(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
+        t = context.get_time()
+        theta = np.asarray(self._theta.Eval(context), dtype=float)
+        dropped = np.zeros(ENCODER_CHANNELS, dtype=bool)
+        for dropout in self._encoder.dropouts:
+            if dropout.start <= t < dropout.end:
+                dropped[dropout.channel] = True
+        return theta, np.isfinite(theta) & ~dropped
+
+    def _ticks(self, t: np.ndarray | float) -> np.ndarray:
+        return np.floor(np.asarray(t) * self.clock + TICK_EPSILON)
+
+    def _initialize(self, context: Context, state: DiscreteValues) -> None:
+        theta, seen = self._seen(context)
+        n = ENCODER_CHANNELS
+        zeros = np.zeros(n)
+        state.get_mutable_vector(self._theta_dot).SetFromVector(zeros)
+        state.get_mutable_vector(self._mode).SetFromVector(np.full(n, MODE_TIMER))
+        state.get_mutable_vector(self._valid).SetFromVector(seen.astype(float))
+        internal = [np.where(seen, theta, 0.0), seen, zeros, np.full(n, self.period_max)]
+        state.get_mutable_vector(self._internal).SetFromVector(
+            np.concatenate(internal + [zeros, zeros]).astype(float)
+        )
+
+    def _update(self, context: Context, state: DiscreteValues) -> None:
+        n_ch = ENCODER_CHANNELS
+        t = context.get_time()
+        theta, seen = self._seen(context)
+        internal = state.get_vector(self._internal).CopyToVector().reshape(6, n_ch)
+        theta_prev, prev_seen, last_tick, period, direction, have_edge = internal
+        prev_seen, have_edge = prev_seen > 0.5, have_edge > 0.5
+        glitch = np.zeros(n_ch, dtype=bool)
+        for g in self._encoder.glitches:
+            if t - self.period < g.time <= t:
+                glitch[g.channel] = True
+        ok = seen & prev_seen & ~glitch
+
+        now = np.where(ok, theta, 0.0)
+        before = np.where(ok, theta_prev, 0.0)
+        counts = count_of_angle(now, self.kappa) - count_of_angle(before, self.kappa)
+        moved = counts != 0.0
+        sign = np.sign(counts)
+        step = np.where(moved, now - before, 1.0)
+        edge_last = (count_of_angle(now, self.kappa) - 0.5 * sign) / self.kappa
+        tick_last = self._ticks(t - self.period * (1.0 - (edge_last - before) / step))
+        edge_second = edge_last - sign / self.kappa
+        tick_second = self._ticks(t - self.period * (1.0 - (edge_second - before) / step))
+        latched = np.where(
+            np.abs(counts) >= 2.0,
+            tick_last - tick_second,
+            np.where(have_edge, tick_last - last_tick, self.period_max),
+        )
+        period = np.where(moved, np.minimum(latched, self.period_max), period)
+        last_tick = np.where(moved, tick_last, last_tick)
+        direction = np.where(moved, sign, direction)
+        have_edge = have_edge | moved
+        # Lost signal or a glitch: the edge timing is no longer known; start again.
+        period = np.where(ok, period, self.period_max)
+        have_edge = have_edge & ok
+
+        elapsed = self._ticks(t) - last_tick
+        stopped = (period >= self.period_max) | ~have_edge | (elapsed >= self.period_max)
+        slow = stopped | (period >= self.threshold)
+        timer = np.where(
+            stopped, 0.0, direction * self.clock / (self.kappa * np.maximum(period, 1.0))
+        )
+        estimate = np.where(slow, timer, counts / (self.kappa * self.period))
+        held = state.get_vector(self._theta_dot).CopyToVector()
+        mode = state.get_vector(self._mode).CopyToVector()
+        state.get_mutable_vector(self._theta_dot).SetFromVector(np.where(ok, estimate, held))
+        state.get_mutable_vector(self._mode).SetFromVector(
+            np.where(ok, np.where(slow, MODE_TIMER, MODE_COUNT_DIFFERENCE), mode)
+        )
+        state.get_mutable_vector(self._valid).SetFromVector(ok.astype(float))
+        theta_prev = np.where(seen, theta, theta_prev)
+        state.get_mutable_vector(self._internal).SetFromVector(
+            np.concatenate([theta_prev, seen, last_tick, period, direction, have_edge]).astype(
+                float
+            )
+        )
