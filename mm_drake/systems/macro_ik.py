@@ -1,0 +1,101 @@
+"""The macro inverse kinematics block of Figure 9: x_ad, o_d -> q_d."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+
+from mm_drake.kinematics.macro import MacroKinematics, skew
+from mm_drake.params.base import validate
+from mm_drake.params.macro_control import MacroIkParams
+
+
+class MacroInverseKinematics(LeafSystem):
+    """Joint targets for the macro's desired tip motion and the desired tool axis.
+
+    At each tick (period ``params.period``), with the previous solution q_d,k as the initial
+    guess (``MacroKinematics.ik``: bounded least squares inside the URDF's joint limits):
+      q_d,k+1 = ik(x_ad, o_d; q_d,k):  x_a(q_d) = x_ad,  z_M(q_d) = o_d / |o_d|,
+      qd_d,k+1 = pinv([J_v; -[z_M]x J_w]) [xd_ad; 0],
+    the joint rates that move the tip at xd_ad with the tool axis held (J = [J_v; J_w] the 6x5
+    Jacobian of M in W at q_d,k+1; the tool-axis rate is -[z_M]x omega).
+
+    When the target is unreachable (IK error) or an input is not finite, fault = 1, q_d keeps
+    its last good value and qd_d = 0: the servos hold the last reachable pose.
+
+    Input ports:
+      x_ad (3) desired macro tip (origin of M) in W, m;  xd_ad (3) its velocity, m/s;
+      o_d (3) desired tool-axis direction in W (any non-zero length).
+    Output ports (sampled, from discrete state):
+      q_d (5) rad;  qd_d (5) rad/s;  fault (1).
+    Discrete state groups (one periodic update): q_d (initially q0), qd_d, fault.
+    """
+
+    def __init__(
+        self,
+        q0: np.ndarray,
+        params: MacroIkParams | None = None,
+        kinematics: MacroKinematics | None = None,
+    ) -> None:
+        super().__init__()
+        self._params = copy.deepcopy(params if params is not None else MacroIkParams())
+        validate(self._params, prefix="ik.")
+        self._kinematics = kinematics if kinematics is not None else MacroKinematics()
+        q0 = np.asarray(q0, dtype=float)
+        kin = self._kinematics
+        if q0.shape != (5,) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"q0 = {q0!r}: must be 5 finite joint angles, rad")
+        if np.any(q0 < kin.lower) or np.any(q0 > kin.upper):
+            raise ValueError(
+                f"q0 = {q0.tolist()} rad: must lie within the joint limits "
+                f"[{kin.lower.tolist()}, {kin.upper.tolist()}]"
+            )
+        self.period = self._params.period
+        self._x_ad = self.DeclareVectorInputPort("x_ad", 3)
+        self._xd_ad = self.DeclareVectorInputPort("xd_ad", 3)
+        self._o_d = self.DeclareVectorInputPort("o_d", 3)
+        self._q_d_state = self.DeclareDiscreteState(q0)
+        self._qd_d_state = self.DeclareDiscreteState(5)
+        self._fault_state = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("q_d", self._q_d_state)
+        self.DeclareStateOutputPort("qd_d", self._qd_d_state)
+        self.DeclareStateOutputPort("fault", self._fault_state)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+    @property
+    def kinematics(self) -> MacroKinematics:
+        """The Pinocchio model used (the controller's own model of the macro)."""
+        return self._kinematics
+
+    def joint_rates(self, q: np.ndarray, xd_ad: np.ndarray) -> np.ndarray:
+        """qd_d (5) rad/s: least-squares joint rates for tip velocity xd_ad, tool axis held."""
+        kin = self._kinematics
+        jac = kin.jacobian(q)
+        z = kin.fk(q)[1][:, 2]
+        task = np.vstack([jac[:3], -skew(z) @ jac[3:]])
+        return np.linalg.pinv(task) @ np.concatenate([xd_ad, np.zeros(3)])
+
+    def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        q_prev = context.get_discrete_state(self._q_d_state).get_value().copy()
+        x_ad = self._x_ad.Eval(context)
+        xd_ad = self._xd_ad.Eval(context)
+        o_d = self._o_d.Eval(context)
+        q_d, qd_d, fault = q_prev, np.zeros(5), True
+        if np.all(np.isfinite(np.concatenate([x_ad, xd_ad, o_d]))):
+            try:
+                q_d = self._kinematics.ik(
+                    x_ad,
+                    o_d,
+                    q_prev,
+                    position_tolerance=self._params.position_tolerance,
+                    angle_tolerance=self._params.angle_tolerance,
+                    max_restarts=self._params.max_restarts,
+                )
+                qd_d, fault = self.joint_rates(q_d, xd_ad), False
+            except ValueError:
+                q_d = q_prev
+        discrete_state.get_mutable_vector(self._q_d_state).SetFromVector(q_d)
+        discrete_state.get_mutable_vector(self._qd_d_state).SetFromVector(qd_d)
+        discrete_state.get_mutable_vector(self._fault_state).SetFromVector([float(fault)])
