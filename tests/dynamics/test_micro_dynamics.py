@@ -207,3 +207,109 @@ def test_bad_impedance_gain_is_rejected():
             np.ones(3),
             np.ones(3),
         )
+
+
+def _drake_micro_on_a_floating_base():
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import SpatialInertia, UnitInertia
+
+    from mm_drake.plant import add_micro
+
+    plant = MultibodyPlant(1e-3)
+    base = plant.AddRigidBody(
+        "base", SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
+    )
+    handles = add_micro(plant, ROBOT, base.body_frame(), RigidTransform())
+    plant.Finalize()
+    return plant, base, handles
+
+
+def _drake_arm_torques(plant, base, handles, theta, theta_dot, theta_ddot, force, base_motion):
+    """Arm torques of the Drake micro for a prescribed motion.
+
+    The tree (floating base, stages, arms, spindle) is given the full state and every
+    acceleration: the base's (alpha, a_o), the arms' theta_ddot and the stages' tip acceleration
+    J theta_ddot + J_dot theta_dot. CalcInverseDynamics with the force elements (gravity, flex
+    springs, joint damping) and the tip force (through Drake's own tip Jacobian) gives the tree's
+    generalized forces tau_tree = tau_motor + G^T lambda, with G the Jacobian of the three
+    distance constraints built from Drake's point Jacobians. The stages are unactuated, so their
+    rows give the constraint forces lambda; the arm rows then give the motor torques.
+    """
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.multibody.math import SpatialVelocity
+    from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
+
+    context = plant.CreateDefaultContext()
+    kin = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
+    R = base_motion.R_WM
+    plant.SetFreeBodyPose(context, base, RigidTransform(RotationMatrix(R), [0.3, 0.2, 1.0]))
+    plant.SetFreeBodySpatialVelocity(
+        context, base, SpatialVelocity(base_motion.w_WM_W, np.array([0.1, -0.2, 0.3]))
+    )
+    for joint, x, v in zip(handles.stage_joints, kin.tip, kin.tip_dot, strict=True):
+        joint.set_translation(context, x)
+        joint.set_translation_rate(context, v)
+    for joint, x, v in zip(handles.arm_joints, theta, theta_dot, strict=True):
+        joint.set_angle(context, x)
+        joint.set_angular_rate(context, v)
+    handles.spindle_joint.set_angular_rate(context, ROBOT.tool.speed)
+    vdot = np.zeros(plant.num_velocities())
+    start = base.floating_velocities_start_in_v()
+    vdot[start : start + 3] = base_motion.alpha_WM_W
+    vdot[start + 3 : start + 6] = base_motion.a_WMo_W
+    tip_ddot = kin.J @ theta_ddot + kin.J_dot @ theta_dot
+    stage_v = [joint.velocity_start() for joint in handles.stage_joints]
+    arm_v = [joint.velocity_start() for joint in handles.arm_joints]
+    vdot[stage_v] = tip_ddot
+    vdot[arm_v] = theta_ddot
+    forces = MultibodyForces(plant)
+    plant.CalcForceElementsContribution(context, forces)
+    tau_tree = plant.CalcInverseDynamics(context, vdot, forces)
+    W = plant.world_frame()
+    carriage = handles.tip_carriage.body_frame()
+    J_tip = plant.CalcJacobianTranslationalVelocity(
+        context, JacobianWrtVariable.kV, carriage, np.zeros(3), W, W
+    )
+    tau_tree -= J_tip.T @ (R @ force)
+    p_tip = plant.CalcPointsPositions(context, carriage, np.zeros(3), W).ravel()
+    rows = []
+    for k, arm in enumerate(handles.arm_bodies):
+        p_end = plant.CalcPointsPositions(context, arm.body_frame(), handles.p_ArmEnd[k], W)
+        J_end = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, arm.body_frame(), handles.p_ArmEnd[k], W, W
+        )
+        direction = p_tip - p_end.ravel()
+        rows.append(direction / np.linalg.norm(direction) @ (J_tip - J_end))
+    G = np.array(rows)
+    constraint_force = np.linalg.solve(G[:, stage_v].T, tau_tree[stage_v])
+    return tau_tree[arm_v] - G[:, arm_v].T @ constraint_force, tau_tree
+
+
+GRID_THETA = [
+    (np.array([0.12, -0.08, 0.1]), np.array([1.5, -2.0, 1.0]), np.array([30.0, 10.0, -20.0])),
+    (np.array([-0.2, 0.15, 0.25]), np.array([-3.0, 0.5, 2.0]), np.array([-50.0, 40.0, 5.0])),
+]
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("joint_state", GRID_THETA)
+def test_inverse_dynamics_matches_the_drake_micro_on_a_moving_base(case, joint_state):
+    plant, base, handles = _drake_micro_on_a_floating_base()
+    theta, theta_dot, theta_ddot = joint_state
+    force = np.array([3.0, -1.0, 4.0])
+    base_motion = BaseMotion(
+        R_WM=Rotation.from_rotvec(case[0]).as_matrix(),
+        w_WM_W=np.array(case[1], dtype=float),
+        alpha_WM_W=np.array(case[2], dtype=float),
+        a_WMo_W=np.array(case[3], dtype=float),
+    )
+    expected, tau_tree = _drake_arm_torques(
+        plant, base, handles, theta, theta_dot, theta_ddot, force, base_motion
+    )
+    kin = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
+    tau = DYNAMICS.inverse_dynamics(theta, theta_dot, theta_ddot, kin, force, base_motion)
+    # the issue asks for 1 % of the largest term; the two models are the same mechanics, so
+    # they agree to round-off
+    largest = max(np.abs(expected).max(), np.abs(tau_tree[6:]).max())
+    np.testing.assert_allclose(tau, expected, atol=1e-8 * largest)

@@ -70,3 +70,33 @@ def test_bad_joint_angles_are_rejected(theta):
 def test_unreachable_joint_angles_are_rejected():
     with pytest.raises(ValueError, match="do not meet"):
         micro_exact.forward_kinematics(GEOMETRY, np.array([-1.5, -1.5, -1.5]))
+
+
+@pytest.mark.parametrize(
+    "theta", [[0.0, 0.0, 0.0], [0.12, -0.08, 0.1], [-0.25, 0.2, -0.15], [0.28, 0.28, 0.28]]
+)
+def test_exact_fk_agrees_with_the_drake_plants_closed_chain(theta):
+    """Lock the arms of the Drake micro at theta, let the distance constraints pull the free
+    stages (from the centre, under gravity) to their equilibrium, compare the tip."""
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.plant import AddMultibodyPlant
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from mm_drake.params import RobotParams
+    from mm_drake.plant import add_micro, plant_config
+
+    builder = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(plant_config(1e-3), builder)
+    handles = add_micro(plant, RobotParams(), plant.world_frame(), RigidTransform())
+    plant.Finalize()
+    simulator = Simulator(builder.Build())
+    context = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    plant.get_actuation_input_port().FixValue(context, np.zeros(plant.num_actuated_dofs()))
+    for joint, angle in zip(handles.arm_joints, theta, strict=True):
+        joint.set_angle(context, angle)
+        joint.Lock(context)
+    simulator.AdvanceTo(0.3)
+    tip = np.array([joint.get_translation(context) for joint in handles.stage_joints])
+    expected = micro_exact.forward_kinematics(GEOMETRY, np.array(theta))
+    np.testing.assert_allclose(tip, expected, atol=1e-5)
