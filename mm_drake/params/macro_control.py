@@ -41,11 +41,12 @@ class JointServoParams:
         "(~8 Hz on ~10 kg*m^2) and 1.2 kN*m/rad on joints 4-5 (~8 Hz on ~0.45 kg*m^2)",
     )
     kd_motor: list[float] = param(
-        [0.012, 0.012, 0.012, 0.0018, 0.0018],
+        [0.02, 0.02, 0.02, 0.006, 0.006],
         unit="N*m*s/rad",
         size=5,
-        source=_ASSUMED + "motor-side damping; N^2 kd gives a damping ratio near 0.7-1 "
-        "on the same inertias",
+        source=_ASSUMED + "motor-side damping; N^2 kd = 1250 / 60 N*m*s/rad, a PD damping "
+        "ratio near 1 on the same inertias, tuned on the Drake plant so that the PID step "
+        "overshoots less than 25 % (tests/systems/test_joint_servo.py)",
     )
     ki_motor: list[float] = param(
         [1.2, 1.2, 1.2, 0.36, 0.36],

@@ -7,9 +7,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, VectorLogSink
 
+from mm_drake.params import RobotParams
 from mm_drake.params.macro_control import JointServoParams
 from mm_drake.params.robot import MacroParams
+from mm_drake.plant import HOME_Q, add_robot
 from mm_drake.systems.joint_servo import JointServos
 
 MACRO = MacroParams()
@@ -148,3 +152,60 @@ def test_torque_never_exceeds_effort_limit(q_d, qd_d, q, q_dot, z):
     assert not fault
     assert np.all(np.abs(tau) <= TAU_MAX)
     assert np.all(np.abs(z_next) <= dut.z_max)
+
+
+def _servo_step_response(step):
+    """The servos on the Drake plant (true joint state fed back, micro unpowered, no work
+    piece): hold HOME_Q for 3 s, then step q_d by ``step`` on all joints; returns the time
+    from the step and the normalised response (q - q_before) / step, per joint."""
+    builder = DiagramBuilder()
+    robot = add_robot(builder, RobotParams(), workpiece="none")
+    plant = robot.plant
+    nq = plant.num_positions()
+    pick_q = np.zeros((5, nq + plant.num_velocities()))
+    pick_v = np.zeros_like(pick_q)
+    for i, joint in enumerate(robot.macro_joints):
+        pick_q[i, joint.position_start()] = 1.0
+        pick_v[i, nq + joint.velocity_start()] = 1.0
+    to_actuation = np.zeros((plant.num_actuators(), 5))
+    for i, actuator in enumerate(robot.macro_actuators):
+        to_actuation[int(actuator), i] = 1.0
+    dut = builder.AddSystem(JointServos())
+    q_sel = builder.AddSystem(MatrixGain(pick_q))
+    v_sel = builder.AddSystem(MatrixGain(pick_v))
+    actuation = builder.AddSystem(MatrixGain(to_actuation))
+    q_d = builder.AddSystem(ConstantVectorSource(HOME_Q))
+    qd_d = builder.AddSystem(ConstantVectorSource(np.zeros(5)))
+    log = builder.AddSystem(VectorLogSink(5, 1e-3))
+    builder.Connect(plant.get_state_output_port(), q_sel.get_input_port())
+    builder.Connect(plant.get_state_output_port(), v_sel.get_input_port())
+    builder.Connect(q_sel.get_output_port(), dut.GetInputPort("q"))
+    builder.Connect(v_sel.get_output_port(), dut.GetInputPort("q_dot"))
+    builder.Connect(q_d.get_output_port(), dut.GetInputPort("q_d"))
+    builder.Connect(qd_d.get_output_port(), dut.GetInputPort("qd_d"))
+    builder.Connect(dut.GetOutputPort("tau"), actuation.get_input_port())
+    builder.Connect(actuation.get_output_port(), plant.get_actuation_input_port())
+    builder.Connect(q_sel.get_output_port(), log.get_input_port())
+    simulator = Simulator(builder.Build())
+    context = simulator.get_mutable_context()
+    robot.set_macro_positions(plant.GetMyContextFromRoot(context), HOME_Q)
+    simulator.AdvanceTo(3.0)
+    q_before = q_sel.get_output_port().Eval(q_sel.GetMyContextFromRoot(context))
+    q_d.get_mutable_source_value(q_d.GetMyContextFromRoot(context)).set_value(HOME_Q + step)
+    simulator.AdvanceTo(5.0)
+    data = log.FindLog(context)
+    after = data.sample_times() >= 3.0
+    return data.sample_times()[after] - 3.0, (data.data().T[after] - q_before) / step
+
+
+def test_closed_loop_step_on_the_drake_plant():
+    """Issue 5: the servo tracks a q_d step (5 mrad, inside the torque limits) with an
+    overshoot below 25 % and a 2 % settling time below 1 s on every joint; the values
+    measured with the default gains are 12-22 % and 0.70 s."""
+    t, response = _servo_step_response(np.full(5, 0.005))
+    overshoot = response.max(axis=0) - 1.0
+    outside = np.abs(response - 1.0) > 0.02
+    settling = np.array([t[np.nonzero(outside[:, j])[0].max()] for j in range(5)])
+    assert np.all(overshoot < 0.25), overshoot
+    assert np.all(settling < 1.0), settling
+    np.testing.assert_allclose(response[-1], 1.0, atol=0.01)
