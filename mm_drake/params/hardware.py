@@ -308,7 +308,7 @@ class DacParams:
         "the micro arms (0.5 N*m/A), a small spindle motor (0.05 N*m/A)",
     )
     amplifier_gain: list[float] = param(
-        [0.1, 0.12, 0.06, 0.03, 0.03, 1.0, 1.0, 1.0, 0.4],
+        [1.2, 1.8, 0.84, 0.65, 0.65, 1.0, 1.0, 1.0, 0.4],
         unit="A/V",
         size=DAC_CHANNELS,
         source="derived: current-mode amplifiers sized so that full scale (10 V) gives the "
