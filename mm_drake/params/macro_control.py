@@ -75,7 +75,11 @@ class MacroTrajectoryParams:
       w_offset |X_R,k - x_ad,k|^2 + w_velocity |Xd_R,k - xd_ad,k|^2
         + w_effort |xdd_ad,k-1 - Xdd_0|^2,
     where X_R,k is the tool position extrapolated with the equilibrium point's velocity and
-    acceleration (the feed-forward), so X_R,k - x_ad,k is the predicted micro offset.
+    acceleration (the feed-forward), so X_R,k - x_ad,k is the predicted micro offset; the last
+    step is weighted by the infinite-horizon LQ cost-to-go instead (see
+    ``mm_drake.systems.macro_trajectory``), which makes the short horizon act like an infinite
+    one while no limit is active. With the defaults the LQ law is critically damped near
+    10 rad/s (K = [95 1/s^2, 19 1/s]).
     """
 
     period: float = param(
