@@ -50,8 +50,8 @@ class StrainGaugeADC(LeafSystem):
 
     Invalid readings: a code at either rail (clipped), a non-finite v (the converter's code is
     then held) or an injected fault sets channel_valid = 0; a stuck channel repeats its code.
-    ``f`` is computed from the last valid code of each channel, and valid[j] = 0 when any
-    channel with a non-zero calibration weight in row j is invalid.
+    valid[j] = 0 when any channel with a non-zero calibration weight in row j is invalid, and
+    f[j] then holds its last valid value.
 
     Input port:  wrench (6) [torque; force] on the tool in frame M, N*m and N.
     Output ports (sampled at T = sample_period, from discrete state, no direct feedthrough):
@@ -142,9 +142,10 @@ class StrainGaugeADC(LeafSystem):
         channel_ok = finite & ~stuck & (code > self.code_min) & (code < self.code_max)
         held = state.get_vector(self._held).CopyToVector()
         held = np.where(channel_ok, code, held)
-        f = self.calibration @ (self.lsb * held)
         weights = np.abs(self.calibration) > 0.0
         f_ok = ~np.any(weights & ~channel_ok[np.newaxis, :], axis=1)
+        f_held = state.get_vector(self._f).CopyToVector()
+        f = np.where(f_ok, self.calibration @ (self.lsb * held), f_held)
         state.get_mutable_vector(self._counts).SetFromVector(code)
         state.get_mutable_vector(self._held).SetFromVector(held)
         state.get_mutable_vector(self._f).SetFromVector(f)

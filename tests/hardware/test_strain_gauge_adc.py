@@ -1,0 +1,207 @@
+"""StrainGaugeADC: ports, counts and clipping, per-channel sample age, calibration, faults."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
+from mm_drake.params import GaugeFault, StrainGaugeParams
+
+LSB = 10.0 / 2048  # V per code: +/-10 V over 12 bits
+TAU = 3.0e-6
+T = 1.0e-3
+# Hand-built gauge matrix for the defaults: 10 V at 50 N / 5 N*m, 2 % cross-talk.
+SCALE = np.array([10 / 50] * 3 + [10 / 5] * 2)
+COUPLING = np.eye(5) + 0.02 * (np.ones((5, 5)) - np.eye(5))
+G5 = COUPLING * SCALE[np.newaxis, :]  # columns [f_x, f_y, f_z, m_x, m_y]
+
+
+def sensed(wrench):
+    """[f_x, f_y, f_z, m_x, m_y] of a SpatialForce-ordered [m; f] wrench."""
+    w = np.asarray(wrench, float)
+    return np.array([w[3], w[4], w[5], w[0], w[1]])
+
+
+def quantise(volts):
+    return np.clip(np.floor(volts / LSB + 0.5), -2048, 2047)
+
+
+def quiet(**kwargs):
+    return StrainGaugeParams(noise_std=0.0, **kwargs)
+
+
+def fixed(wrench, params):
+    dut = StrainGaugeADC(params)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port().FixValue(context, np.asarray(wrench, float))
+    simulator = Simulator(dut, context)
+    simulator.Initialize()
+    return dut, context, simulator
+
+
+def out(dut, context, name):
+    return dut.GetOutputPort(name).Eval(context).copy()
+
+
+def test_ports():
+    dut = StrainGaugeADC()
+    assert dut.get_input_port().get_name() == "wrench" and dut.get_input_port().size() == 6
+    names = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
+    assert names == ["counts", "f", "valid", "channel_valid"]
+    assert all(dut.get_output_port(i).size() == 5 for i in range(4))
+    assert not dut.HasAnyDirectFeedthrough()
+
+
+def test_counts_and_calibration_known_answer():
+    wrench = [0.4, -0.3, 9.0, 10.0, -5.0, 20.0]  # m_z = 9 N*m is not sensed
+    dut, context, _ = fixed(wrench, quiet())
+    codes = quantise(G5 @ sensed(wrench))
+    np.testing.assert_array_equal(out(dut, context, "counts"), codes)
+    # f_z channel: 0.2*20 + 0.02 (0.2*10 - 0.2*5 + 2*0.4 - 2*0.3) = 4.024 V = 824.1 LSB -> 824
+    assert codes[2] == 824
+    f = out(dut, context, "f")
+    np.testing.assert_allclose(f, np.linalg.solve(G5, LSB * codes), rtol=1e-12)
+    bound = np.abs(np.linalg.inv(G5)) @ np.full(5, LSB / 2)  # half an LSB per channel
+    assert np.all(np.abs(f - sensed(wrench)) <= bound)
+    np.testing.assert_array_equal(out(dut, context, "valid"), np.ones(5))
+
+
+def test_clipping_flags_channel():
+    wrench = [0.0, 0.0, 0.0, 80.0, 0.0, -90.0]  # beyond the 50 N full scale
+    dut, context, _ = fixed(wrench, quiet())
+    counts = out(dut, context, "counts")
+    assert counts[0] == 2047 and counts[2] == -2048
+    np.testing.assert_array_equal(out(dut, context, "channel_valid"), [0, 1, 0, 1, 1])
+    np.testing.assert_array_equal(out(dut, context, "valid"), np.zeros(5))
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.lists(st.floats(min_value=-40.0, max_value=40.0), min_size=3, max_size=3),
+    st.lists(st.floats(min_value=-4.0, max_value=4.0), min_size=2, max_size=2),
+)
+def test_quantisation_within_half_lsb(forces, moments):
+    wrench = [*moments, 0.0, *forces]
+    volts = G5 @ sensed(wrench)
+    if np.any(np.abs(volts) >= 10.0 - LSB):
+        return
+    dut, context, _ = fixed(wrench, quiet())
+    assert np.all(np.abs(out(dut, context, "counts") * LSB - volts) <= LSB / 2 + 1e-12)
+
+
+@pytest.mark.parametrize("order", [[0, 1, 2, 3, 4], [4, 2, 0, 3, 1]])
+def test_sample_age_per_channel(order):
+    # A ramp in every wrench element; the read at t_k = k T returns channel i sampled at
+    # t_k - (5 - p_i) tau, p_i its place in the scan (dm_control style: the expected sample
+    # time computed here).
+    # Fast enough to move every channel by several codes per 3 us near the read at 3 ms,
+    # where every channel is mid-range (earlier readings clip, which does not matter here).
+    rate = np.array([3.0e3, -2.0e3, 0.0, 3.0e4, -2.5e4, 2.0e4])  # N*m/s, N/s
+    w_read = np.array([0.1, -0.2, 0.0, 5.0, -3.0, 10.0])
+    builder = DiagramBuilder()
+    traj = PiecewisePolynomial.FirstOrderHold(
+        [0.0, 0.006], np.stack([w_read - rate * 0.003, w_read + rate * 0.003], 1)
+    )
+    source = builder.AddSystem(TrajectorySource(traj))
+    dut = builder.AddSystem(StrainGaugeADC(quiet(scan_order=order)))
+    builder.Connect(source.get_output_port(), dut.get_input_port())
+    simulator = Simulator(builder.Build())
+    context = dut.GetMyContextFromRoot(simulator.get_mutable_context())
+    k = 3
+    simulator.AdvanceTo(k * T + 0.5e-4)
+    counts = out(dut, context, "counts")
+    for channel in range(5):
+        age = (5 - order.index(channel)) * TAU
+        assert dut.sample_age(channel) == pytest.approx(age)
+        t_sample = k * T - age
+        expected = quantise(G5 @ sensed(w_read + rate * (t_sample - k * T)))[channel]
+        assert counts[channel] == expected, channel
+        # and the reading is distinguishable from one taken at the read instant
+        assert expected != quantise(G5 @ sensed(w_read))[channel]
+
+
+def test_noise_is_seeded_and_reproducible():
+    wrench = [0.1, 0.1, 0.0, 5.0, 5.0, 5.0]
+
+    def run(seed):
+        dut, context, simulator = fixed(wrench, StrainGaugeParams(noise_seed=seed))
+        series = []
+        for k in range(1, 200):
+            simulator.AdvanceTo(k * T + 1e-5)
+            series.append(out(dut, context, "counts"))
+        return np.array(series)
+
+    first, again, other = run(3), run(3), run(4)
+    np.testing.assert_array_equal(first, again)
+    assert np.any(first != other)
+    # sigma = 2.5 mV = 0.512 LSB: the code spread matches (rounding adds LSB^2 / 12)
+    spread = first.std(axis=0)
+    expected = np.sqrt(0.512**2 + 1 / 12)
+    assert np.all(np.abs(spread - expected) < 0.15)
+
+
+@pytest.mark.parametrize("kind", ["stuck", "saturated", "nan"])
+def test_gauge_faults_flagged_and_held(kind):
+    params = quiet(faults=[GaugeFault(channel=2, kind=kind, start=0.0025)])
+    builder = DiagramBuilder()
+    w0 = np.array([0.0, 0.0, 0.0, 1.0, 2.0, 3.0])
+    traj = PiecewisePolynomial.FirstOrderHold([0.0, 0.01], np.stack([w0, w0 * 4], 1))
+    source = builder.AddSystem(TrajectorySource(traj))
+    dut = builder.AddSystem(StrainGaugeADC(params))
+    builder.Connect(source.get_output_port(), dut.get_input_port())
+    simulator = Simulator(builder.Build())
+    context = dut.GetMyContextFromRoot(simulator.get_mutable_context())
+    simulator.AdvanceTo(0.0021)
+    before_counts, before_f = out(dut, context, "counts"), out(dut, context, "f")
+    simulator.AdvanceTo(0.0051)
+    assert out(dut, context, "channel_valid")[2] == 0.0
+    assert np.all(out(dut, context, "valid") == 0.0)  # every f row uses channel 2
+    np.testing.assert_array_equal(out(dut, context, "f"), before_f)  # held, never a new value
+    assert np.all(np.isfinite(out(dut, context, "counts")))
+    counts = out(dut, context, "counts")
+    if kind == "stuck":
+        assert counts[2] == before_counts[2]
+    if kind == "saturated":
+        assert counts[2] == 2047
+    assert counts[0] != before_counts[0]  # the others carry on
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.integers(0, 5), min_size=1, max_size=6, unique=True))
+def test_nan_wrench_never_passes(elements):
+    wrench = np.array([0.1, 0.1, 0.0, 1.0, 2.0, 3.0])
+    dut, context, simulator = fixed(wrench, StrainGaugeParams())
+    simulator.AdvanceTo(0.0021)
+    wrench[elements] = np.nan
+    dut.get_input_port().FixValue(context, wrench)
+    simulator.AdvanceTo(0.0041)
+    for name in ("counts", "f", "valid", "channel_valid"):
+        assert np.all(np.isfinite(out(dut, context, name)))
+    g6 = np.zeros((5, 6))
+    g6[:, [3, 4, 5, 0, 1]] = G5
+    touched = np.any(g6[:, elements] != 0.0, axis=1)
+    assert np.all(out(dut, context, "channel_valid")[touched] == 0.0)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("full_scale", 0.0),
+        ("full_scale", -10.0),
+        ("adc_bits", 0),
+        ("adc_bits", 33),
+        ("noise_std", -1e-3),
+        ("sample_period", 0.0),
+        ("sample_period", 1.0e-5),  # shorter than one 15 us scan
+        ("scan_order", [0, 0, 1, 2, 3]),
+        ("conversion_time", 0.0),
+    ],
+)
+def test_bad_parameters(field, value):
+    with pytest.raises(ValueError, match=field):
+        StrainGaugeADC(StrainGaugeParams(**{field: value}))
