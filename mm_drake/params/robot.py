@@ -391,3 +391,12 @@ class RobotParams:
     micro: MicroParams = dataclasses.field(default_factory=MicroParams)
     tool: ToolParams = dataclasses.field(default_factory=ToolParams)
     workpiece: WorkpieceParams = dataclasses.field(default_factory=WorkpieceParams)
+
+    def _validate_extra(self, prefix: str) -> None:
+        micro = self.micro
+        moving = sum(micro.stage_mass) + sum(micro.arm_mass) + self.tool.spindle_mass
+        if not micro.total_mass > moving:
+            raise ValueError(
+                f"{prefix}micro.total_mass = {micro.total_mass} kg must exceed the moving masses "
+                f"(stages + arms + spindle = {moving:.4f} kg): the housing carries the rest"
+            )
