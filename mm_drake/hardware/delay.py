@@ -14,9 +14,9 @@ class TransportDelay(Diagram):
     """y(t) = u(t_j - m T) for t in [t_j + r, t_j+1 + r), t_j = j T: a signal sampled every T
     and delayed by d = m T + r (m whole periods, 0 <= r < T).
 
-    Built as, for d = m T (m >= 1), ``DiscreteTimeDelay(T, m)``; for d = 0, ``ZeroOrderHold(T)``
-    (sampling only); for r > 0, those followed by ``ZeroOrderHold(T, offset = r)``, which
-    samples the held value at t_j + r. For an input that changes only at the instants t_j (the
+    Built as ``DiscreteTimeDelay(T, m)`` (m >= 1) or ``ZeroOrderHold(T)`` (m = 0: sampling
+    only), followed when r > 0 by ``ZeroOrderHold(T, offset = r)``, which picks up the held
+    value at t_j + r. For an input that changes only at the instants t_j (the
     output of a block sampled at period T) the result is exactly that input delayed by d.
     Sampling at the same instant as the block that produces the input reads its value from
     before that block's update (DESIGN §8), one more period of latency: connect such inputs with
@@ -45,10 +45,11 @@ class TransportDelay(Diagram):
         self.steps = steps
         self.remainder = remainder
         builder = DiagramBuilder()
-        stages = []
         if steps >= 1:
-            stages.append(builder.AddSystem(DiscreteTimeDelay(period, steps, size)))
-        if remainder > 0.0 or steps == 0:
+            stages = [builder.AddSystem(DiscreteTimeDelay(period, steps, size))]
+        else:
+            stages = [builder.AddSystem(ZeroOrderHold(period, size))]
+        if remainder > 0.0:
             stages.append(builder.AddSystem(ZeroOrderHold(period, size, remainder)))
         for upstream, downstream in zip(stages[:-1], stages[1:], strict=True):
             builder.Connect(upstream.get_output_port(), downstream.get_input_port())

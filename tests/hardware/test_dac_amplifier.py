@@ -1,0 +1,106 @@
+"""DacAmplifier: ports, quantisation (<= half an LSB), saturation, zero-order hold, faults."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+
+from mm_drake.hardware.dac_amplifier import DacAmplifier
+from mm_drake.params import DacFault, DacParams, MacroParams, MicroParams, ToolParams
+
+N = 9
+
+
+def run(command, until=0.0005, params=None):
+    dut = DacAmplifier(params)
+    context = dut.CreateDefaultContext()
+    dut.get_input_port().FixValue(context, np.asarray(command, float))
+    simulator = Simulator(dut, context)
+    simulator.AdvanceTo(until)
+    return dut, context, simulator
+
+
+def out(dut, context, name):
+    return dut.GetOutputPort(name).Eval(context).copy()
+
+
+def test_ports():
+    dut = DacAmplifier()
+    assert dut.get_input_port().get_name() == "tau_command" and dut.get_input_port().size() == N
+    names = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
+    assert names == ["tau", "valid", "saturated"]
+    assert all(dut.get_output_port(i).size() == N for i in range(3))
+    assert not dut.HasAnyDirectFeedthrough()
+
+
+def test_full_scale_is_the_effort_limit():
+    # 10 V x K_a x K_t x N = the joint's torque limit (derivation of DacParams.amplifier_gain).
+    dut = DacAmplifier()
+    limits = MacroParams().effort_limit + MicroParams().torque_limit + [ToolParams().torque_limit]
+    np.testing.assert_allclose(dut.torque_per_volt * 10.0, limits, rtol=1e-12)
+
+
+def test_known_answer_and_hold():
+    # Joint 1: N K_a K_t = 250 * 1.2 * 0.1 = 30 N*m/V, LSB = 30 * 10 / 2048 = 0.146484375 N*m.
+    command = np.zeros(N)
+    command[0] = 100.0  # 682.67 LSB -> 683 -> 100.048828125 N*m
+    dut, context, simulator = run(command)
+    assert out(dut, context, "tau")[0] == pytest.approx(683 * 0.146484375, rel=1e-15)
+    dut.get_input_port().FixValue(context, np.full(N, 0.0))
+    simulator.AdvanceTo(0.0009)  # held until the next write at 1 ms
+    assert out(dut, context, "tau")[0] == pytest.approx(683 * 0.146484375, rel=1e-15)
+    simulator.AdvanceTo(0.0011)
+    assert out(dut, context, "tau")[0] == 0.0
+
+
+def test_saturation():
+    dut = DacAmplifier()
+    command = 10.0 * np.asarray(dut.torque_per_volt)  # twice full scale, both signs
+    low, high = dut.torque_limits()
+    dut, context, _ = run(2.0 * command * np.array([1, -1] * 4 + [1]))
+    tau = out(dut, context, "tau")
+    np.testing.assert_allclose(tau[::2], high[::2])
+    np.testing.assert_allclose(tau[1::2], low[1::2])
+    np.testing.assert_allclose(high, dut.lsb * 2047)
+    np.testing.assert_allclose(low, -dut.lsb * 2048)
+    np.testing.assert_array_equal(out(dut, context, "saturated"), np.ones(N))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(min_value=-0.999, max_value=0.999), min_size=N, max_size=N))
+def test_quantisation_within_half_lsb(fractions):
+    dut = DacAmplifier()
+    command = np.asarray(fractions) * 10.0 * dut.torque_per_volt
+    dut, context, _ = run(command)
+    assert np.all(np.abs(out(dut, context, "tau") - command) <= dut.lsb / 2 * (1 + 1e-12))
+    assert np.all(out(dut, context, "saturated") == 0.0)
+
+
+def test_stuck_channel_and_nan_are_flagged():
+    params = DacParams(faults=[DacFault(channel=5, start=0.0015)])
+    command = np.full(N, 1.0)
+    dut, context, simulator = run(command, until=0.0012, params=params)
+    before = out(dut, context, "tau")
+    command[[3, 5]] = [np.nan, 4.0]
+    dut.get_input_port().FixValue(context, command)
+    simulator.AdvanceTo(0.0022)
+    tau, valid = out(dut, context, "tau"), out(dut, context, "valid")
+    assert tau[5] == before[5] and valid[5] == 0.0  # stuck
+    assert tau[3] == before[3] and valid[3] == 0.0  # NaN command: held, never output
+    assert np.all(np.isfinite(tau))
+    assert np.all(valid[[0, 1, 2, 4, 6, 7, 8]] == 1.0)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("bits", 0), ("bits", 33), ("full_scale", 0.0), ("sample_period", -1e-3)],
+)
+def test_bad_parameters(field, value):
+    with pytest.raises(ValueError, match=field):
+        DacAmplifier(DacParams(**{field: value}))
+
+
+def test_bad_gear_ratio():
+    with pytest.raises(ValueError, match="gear_ratio"):
+        DacAmplifier(gear_ratio=[1.0] * 5)
