@@ -10,8 +10,9 @@ the tool, W frame) at a surface point c with outward normal n, the tip rests whe
 
 so the nominal force is the one asked for (§3.0: "by using the spring constant and surface
 location information, it is simple to calculate the equilibrium point's trajectory"). The
-contact stiffness is the pad's, known to the planner as a calibrated tool property
-(assumption: without it, the force would be short by the factor k_e / (k_e + K_s)).
+contact stiffness k_e (the pad and the work piece in series, ``surfaces.contact_stiffness``) is
+known to the planner as a calibrated tool property (assumption: without it, the force would be
+short by the factor k_e / (k_e + K_s)).
 
 Phases (the ``phase`` index logged with every sample):
   0 hold at the start point, 1 approach, 2 press (dwell in contact), 3 slide, 4 leave, 5 done.
@@ -24,7 +25,7 @@ import dataclasses
 import numpy as np
 
 from mm_drake.scenario import Scenario
-from mm_drake.surfaces import Surface
+from mm_drake.surfaces import Surface, contact_stiffness
 
 PHASE_NAMES = ("hold", "approach", "press", "slide", "leave", "done")
 HOLD, APPROACH, PRESS, SLIDE, LEAVE, DONE = range(6)
@@ -98,7 +99,7 @@ class EquilibriumPlan:
         robot, task = scenario.robot, scenario.task
         self._surface = Surface(robot.workpiece)
         self._reach = robot.tool.tool_length + robot.tool.pad_radius
-        self._k_contact = robot.workpiece.contact_stiffness
+        self._k_contact = contact_stiffness(robot)
         self._K_s = np.asarray(scenario.impedance.stiffness, dtype=float)
         self._task = task
         self.duration = scenario.duration_s

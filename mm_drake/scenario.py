@@ -13,38 +13,19 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-from mm_drake.params import RobotParams, validate
+from mm_drake.params import (
+    HardwareParams,
+    ImpedanceParams,
+    MacroControlParams,
+    RobotParams,
+    validate,
+)
 from mm_drake.params.base import FINITE, NONNEGATIVE, param
+from mm_drake.params.planner import PlannerParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
 TASK_KINDS = ("approach_slide_leave", "polish", "deburr", "hold")
-
-
-@dataclasses.dataclass
-class ImpedanceConfig:
-    """Target impedance of the tool tip, per world axis (paper §3.0), diagonal."""
-
-    mass: list[float] = param(
-        [0.10, 0.10, 0.10],
-        unit="kg",
-        size=3,
-        source="assumption: below the micro's 0.25 kg tip inertia (§1), since §3.0 asks for "
-        "small mass values for precise force",
-    )
-    damping: list[float] = param(
-        [14.0, 14.0, 14.0],
-        unit="N*s/m",
-        size=3,
-        source="derived: damping ratio 0.7 in free space, 2 * 0.7 * sqrt(K_s M_s)",
-    )
-    stiffness: list[float] = param(
-        [1000.0, 1000.0, 1000.0],
-        unit="N/m",
-        size=3,
-        source="assumption: 10 N of force for 1 cm of equilibrium offset (§3.0: the nominal "
-        "force is proportional to the spring constant)",
-    )
 
 
 @dataclasses.dataclass
@@ -132,16 +113,28 @@ class DisturbanceConfig:
 
 @dataclasses.dataclass
 class Scenario:
-    """One run of the robot: robot, work piece, task, impedance, disturbance, duration."""
+    """One run of the robot: the mechanism and work piece, the plant step, the hardware, the
+    impedance law (``impedance.mass``/``damping``/``stiffness`` per world axis and its rates),
+    its schedule, the task, a disturbance, the macro's controllers and the planner."""
 
     name: str = "unnamed"
     description: str = ""
     duration_s: float = param(4.0, unit="s", upper=600.0, source="scenario input")
     robot: RobotParams = dataclasses.field(default_factory=RobotParams)
-    impedance: ImpedanceConfig = dataclasses.field(default_factory=ImpedanceConfig)
+    time_step: float = param(
+        5.0e-4,
+        unit="s",
+        upper=0.01,
+        source="assumption: the plant's discrete step, 2 kHz, the rate of the fastest "
+        "control group (DESIGN §8: a SAP step of the contact model at ~70 us)",
+    )
+    hardware: HardwareParams = dataclasses.field(default_factory=HardwareParams)
+    impedance: ImpedanceParams = dataclasses.field(default_factory=ImpedanceParams)
     impedance_schedule: list[ImpedancePhase] = dataclasses.field(default_factory=list)
     task: TaskConfig = dataclasses.field(default_factory=TaskConfig)
     disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
+    macro_control: MacroControlParams = dataclasses.field(default_factory=MacroControlParams)
+    planner: PlannerParams = dataclasses.field(default_factory=PlannerParams)
 
     def _validate_extra(self, prefix: str) -> None:
         for i, phase in enumerate(self.impedance_schedule):

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from mm_drake.params import WorkpieceParams, validate
+from mm_drake.params import RobotParams, WorkpieceParams, validate
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,3 +83,9 @@ class Surface:
         """Surface point and outward normal at surface coordinates uv, W frame."""
         sample = self.sample(np.asarray(uv, dtype=float), np.array([1.0, 0.0]), 0.0)
         return sample.c, sample.n
+
+
+def contact_stiffness(robot: RobotParams) -> float:
+    """k_e = (1/k_pad + 1/k_workpiece)^-1, N/m: the tool pad and the work piece in series, as
+    Drake combines two point-contact stiffnesses."""
+    return 1.0 / (1.0 / robot.tool.pad_stiffness + 1.0 / robot.workpiece.contact_stiffness)

@@ -11,7 +11,6 @@ Channel order used throughout ``mm_drake.hardware``:
 Faults are scenario inputs: every fault list is empty by default (no fault injected).
 """
 
-from __future__ import annotations
 
 import dataclasses
 import math

@@ -6,7 +6,6 @@ The paper gives no numbers for these blocks beyond "a simple position controller
 Joint order: waist, shoulder, elbow, wrist roll, wrist pitch (as ``MacroParams``).
 """
 
-from __future__ import annotations
 
 import dataclasses
 

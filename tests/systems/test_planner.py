@@ -9,6 +9,7 @@ from pydrake.systems.analysis import Simulator
 from mm_drake.params.planner import PlannerParams
 from mm_drake.plan import APPROACH, HOLD, LEAVE, PRESS, SLIDE, cruise, leg_duration, min_jerk
 from mm_drake.scenario import load_scenario
+from mm_drake.surfaces import contact_stiffness
 from mm_drake.systems.planner import TrajectoryPlanner
 
 
@@ -56,7 +57,8 @@ def test_rest_point_is_inside_the_surface_by_the_compliances(scenario):
     top = robot.workpiece.position[2]
     reach = robot.tool.tool_length + robot.tool.pad_radius
     force = scenario.task.desired_force_N
-    expected = top + reach - force / robot.workpiece.contact_stiffness - force / 1000.0
+    stiffness = scenario.impedance.stiffness[2]
+    expected = top + reach - force / contact_stiffness(robot) - force / stiffness
     assert sample.x[2] == pytest.approx(expected, abs=1e-12)
     np.testing.assert_allclose(sample.f_desired, [0.0, 0.0, force])
     np.testing.assert_allclose(sample.o_d, [0.0, 0.0, -1.0])
@@ -90,12 +92,14 @@ def test_curved_surface_rest_points_lie_on_the_offset_cylinder():
     wp, tool = scenario.robot.workpiece, scenario.robot.tool
     centre = np.array(wp.position) - np.array([0.0, 0.0, wp.curvature_radius])
     force = scenario.task.desired_force_N
+    stiffness = scenario.impedance.stiffness[0]
+    assert scenario.impedance.stiffness == [stiffness] * 3
     radius = (
         wp.curvature_radius
         + tool.tool_length
         + tool.pad_radius
-        - force / wp.contact_stiffness
-        - force / 1000.0
+        - force / contact_stiffness(scenario.robot)
+        - force / stiffness
     )
     t0, t1 = plan.phase_times(SLIDE)
     for t in np.linspace(t0, t1, 11)[:-1]:
@@ -116,7 +120,7 @@ def test_impedance_schedule_switches(tmp_path):
         ],
     )
     dut = TrajectoryPlanner(scenario)
-    np.testing.assert_array_equal(dut.sample(1.99)["Ks"], [1000.0] * 3)
+    np.testing.assert_array_equal(dut.sample(1.99)["Ks"], scenario.impedance.stiffness)
     np.testing.assert_array_equal(dut.sample(2.0)["Ks"], [500.0] * 3)
 
 
