@@ -1,0 +1,209 @@
+"""Parameters of the compute partition (paper §2.0, §4.0, Figure 11).
+
+The controller runs on four TMS320C31 compute units (33 MFLOPS peak each, §2.0) that talk
+through a mailbox in the global memory unit (about 3 us per message plus 180 ns per 32-bit word,
+§2.0) and read the force sensors through a multiplexed A/D (3 us per sampled channel, §2.0).
+One unit runs the trajectory planner, the other three the control law, partitioned by hand
+(§4.0). This file holds that description as data; ``mm_drake.compute.partition`` turns it into
+loads, response times and the delays between tasks.
+
+Task names (``mm_drake.compute.partition.TASK_NAMES``): planner, impedance_force,
+impedance_position, macro_state, macro_trajectory, macro_ik, joint_servos, micro_sensor_read,
+macro_sensor_read, adc_read, micro_dac_write, macro_dac_write. ``macro_state`` (the macro's
+forward kinematics and motion of the micro frame from the measured joints, which the impedance
+law and the macro trajectory generator both need) is not named in the paper; it is listed
+separately so that it can be placed.
+"""
+
+import dataclasses
+
+from mm_drake.params.base import NONNEGATIVE, param, validate
+
+_ASSUMED = "assumption: "
+
+
+@dataclasses.dataclass
+class ComputeUnitConfig:
+    """One TMS320C31 compute unit."""
+
+    name: str = "unit1"
+    peak_mflops: float = param(
+        33.0,
+        unit="MFLOPS",
+        source="paper §2.0: 'At a crystal speed of 33Mhz the TMS320C31 offers 33 MFLOPS of "
+        "peak power'",
+    )
+    efficiency: float = param(
+        0.3,
+        unit="-",
+        upper=1.0,
+        source=_ASSUMED + "compiled C reaches 0.3 of the C31's peak: the peak counts a "
+        "multiply and an add in parallel every 60 ns cycle, which the C compiler seldom pairs on "
+        "3x3 kernels, and loads, stores, branches and loop overhead take the other cycles "
+        "(the paper's code was C/C++, §2.0)",
+    )
+
+
+@dataclasses.dataclass
+class TaskAssignment:
+    """Which unit (by name) runs a task (by name)."""
+
+    task: str = "planner"
+    unit: str = "unit1"
+
+
+@dataclasses.dataclass
+class MessageConfig:
+    """Data a task sends to another task at the sender's rate: ``words`` 32-bit words."""
+
+    sender: str = "planner"
+    receiver: str = "impedance_force"
+    words: int = param(
+        1, unit="word", source=_ASSUMED + "one 32-bit float per scalar signal (C31 floats)"
+    )
+
+
+@dataclasses.dataclass
+class FlopWeights:
+    """Cost of the operations the C31 has no single-cycle instruction for, in flop-equivalents
+    (one add or multiply = 1). Compares count 1."""
+
+    divide: float = param(
+        10.0,
+        unit="flop",
+        source=_ASSUMED + "the C3x has no divide instruction; the run-time library divides by "
+        "a Newton-Raphson reciprocal, about ten instruction cycles",
+    )
+    sqrt: float = param(
+        15.0,
+        unit="flop",
+        source=_ASSUMED + "square root by a Newton-Raphson inverse square root (no hardware "
+        "sqrt on the C3x), about fifteen cycles",
+    )
+    trig: float = param(
+        20.0,
+        unit="flop",
+        source=_ASSUMED + "sin, cos, atan by range reduction and a polynomial of degree 7-9, "
+        "about twenty cycles in the run-time library",
+    )
+    compare: float = param(
+        1.0, unit="flop", source=_ASSUMED + "a compare and a conditional load, one cycle each"
+    )
+
+
+def _default_units() -> list[ComputeUnitConfig]:
+    return [ComputeUnitConfig(name=f"unit{k}") for k in (1, 2, 3, 4)]
+
+
+_PAPER_ASSIGNMENT = (
+    ("planner", "unit1"),
+    ("impedance_force", "unit2"),
+    ("adc_read", "unit2"),
+    ("micro_sensor_read", "unit2"),
+    ("micro_dac_write", "unit2"),
+    ("impedance_position", "unit3"),
+    ("macro_ik", "unit3"),
+    ("macro_state", "unit4"),
+    ("macro_trajectory", "unit4"),
+    ("joint_servos", "unit4"),
+    ("macro_sensor_read", "unit4"),
+    ("macro_dac_write", "unit4"),
+)
+
+
+def _default_assignment() -> list[TaskAssignment]:
+    return [TaskAssignment(task=task, unit=unit) for task, unit in _PAPER_ASSIGNMENT]
+
+
+_MESSAGES = (
+    # Planner outputs (Figure 9): X_0, X_0', X_0'' and M_s, C_s, K_s to the force group; the
+    # feed-forward X_0', X_0'' to the macro trajectory generator; o_d to the macro IK.
+    ("planner", "impedance_force", 18),
+    ("planner", "macro_trajectory", 6),
+    ("planner", "macro_ik", 3),
+    # Sensors: micro theta, theta_dot; the 5 gauge readings and their valid flags; macro q, q'.
+    ("micro_sensor_read", "impedance_force", 6),
+    ("micro_sensor_read", "impedance_position", 3),
+    ("adc_read", "impedance_force", 10),
+    ("macro_sensor_read", "joint_servos", 10),
+    # Position group state (POSITION_GROUP_LAYOUT: theta, J, J^-1, M, tau_static, fault).
+    ("impedance_position", "impedance_force", 34),
+    # Macro motion estimate (MACRO_STATE_LAYOUT, 24) from the macro FK of the measured joints:
+    # all of it to the force group, R_WM to the position group, x_a and R_WM to the generator.
+    ("macro_sensor_read", "macro_state", 10),
+    ("macro_state", "impedance_force", 24),
+    ("macro_state", "impedance_position", 9),
+    ("macro_state", "macro_trajectory", 12),
+    # Micro offset x_i back to the macro trajectory generator (Figure 9's feedback).
+    ("impedance_force", "macro_trajectory", 3),
+    ("impedance_force", "micro_dac_write", 3),
+    ("macro_trajectory", "macro_ik", 6),
+    ("macro_ik", "joint_servos", 10),
+    ("joint_servos", "macro_dac_write", 5),
+)
+
+
+def _default_messages() -> list[MessageConfig]:
+    return [MessageConfig(sender=s, receiver=r, words=w) for s, r, w in _MESSAGES]
+
+
+@dataclasses.dataclass
+class ComputeConfig:
+    """The compute units, the task-to-unit assignment, the messages between tasks and the I/O
+    costs. The default is the paper's manual partition (§4.0): the planner alone on unit 1,
+    the control law on units 2-4 (micro force loop and its I/O on unit 2, the position-only
+    terms and the macro IK on unit 3, the macro trajectory generator and servos with their I/O
+    on unit 4)."""
+
+    units: list[ComputeUnitConfig] = dataclasses.field(default_factory=_default_units)
+    assignment: list[TaskAssignment] = dataclasses.field(default_factory=_default_assignment)
+    messages: list[MessageConfig] = dataclasses.field(default_factory=_default_messages)
+    mailbox_message_time: float = param(
+        3.0e-6,
+        unit="s",
+        source="paper §2.0: 'Reading or writing a message requires ~3 us overhead'",
+    )
+    mailbox_word_time: float = param(
+        0.18e-6,
+        unit="s",
+        source="paper §2.0: '... and another 180ns for each 32-bit word'",
+    )
+    adc_channel_time: float = param(
+        3.0e-6,
+        unit="s",
+        source="paper §2.0: 'Each channel requires 3 us of conversion time'",
+    )
+    io_word_time: float = param(
+        0.18e-6,
+        unit="s",
+        check=NONNEGATIVE,
+        source=_ASSUMED + "reading an encoder/velocity register or writing a DAC channel is "
+        "one 32-bit access on the same I/O bus as the mailbox, 180 ns (§2.0)",
+    )
+    max_utilisation: float = param(
+        0.7,
+        unit="-",
+        upper=1.0,
+        source="issue 7: the default partition must leave every unit at most 70 % loaded",
+    )
+    flop_weights: FlopWeights = dataclasses.field(default_factory=FlopWeights)
+
+    def _validate_extra(self, prefix: str) -> None:
+        names = [unit.name for unit in self.units]
+        if not names:
+            raise ValueError(f"{prefix}units: needs at least one compute unit")
+        if len(set(names)) != len(names):
+            raise ValueError(f"{prefix}units: unit names {names} must be distinct")
+        for k, unit in enumerate(self.units):
+            validate(unit, prefix=f"{prefix}units[{k}].")
+        for k, message in enumerate(self.messages):
+            validate(message, prefix=f"{prefix}messages[{k}].")
+            if isinstance(message.words, bool) or not isinstance(message.words, int):
+                raise ValueError(
+                    f"{prefix}messages[{k}].words = {message.words!r}: must be an integer >= 1"
+                )
+        for k, entry in enumerate(self.assignment):
+            if entry.unit not in names:
+                raise ValueError(
+                    f"{prefix}assignment[{k}].unit = {entry.unit!r}: not one of the units {names}"
+                )
