@@ -9,8 +9,6 @@ the gains or the update rates (Figure 11 gives only the hierarchy: force-depende
 position-only terms slower); every value below is an assumption with its reason.
 """
 
-from __future__ import annotations
-
 import dataclasses
 
 from mm_drake.params.base import param
