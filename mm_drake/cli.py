@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from mm_drake.compute.cli import add_partition_parser
+
 
 def _show(args: argparse.Namespace) -> None:
     from mm_drake.scene import write_scene_html
@@ -40,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     fig10 = sub.add_parser("fig10", help="reproduce the paper's Figure 10 (approx. vs exact)")
     fig10.add_argument("--out", default="out/fig10", help="output directory")
     fig10.set_defaults(func=_fig10)
+    add_partition_parser(sub)
     return parser
 
 

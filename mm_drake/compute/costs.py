@@ -15,6 +15,7 @@ Three methods, each named in the :class:`TaskCost` it returns:
 """
 
 import dataclasses
+
 import numpy as np
 import scipy.optimize
 
@@ -205,7 +206,7 @@ def _qp_iterations(trajectory_params) -> tuple[int, float, int]:
         sample = plan.evaluate(k * generator.period)
         q, lower, upper = generator.qp_vectors(p0, v0, sample.x, sample.xd, sample.xdd)
         generator._solver.update(q=q, l=lower, u=upper)
-        result = generator._solver.solve()
+        result = generator._solver.solve(raise_error=False)
         iterations.append(result.info.iter)
         rho_updates.append(result.info.rho_updates)
         a0, v0_next, _ = generator._project(result.x.reshape(3, -1)[:, 0], v0)
