@@ -53,6 +53,7 @@ import numpy as np
 from mm_drake.kinematics.micro_exact import MicroKinematicState
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.params import RobotParams, validate
+from mm_drake.vec import cross3
 
 STANDARD_GRAVITY_W = np.array([0.0, 0.0, -9.81])
 _SELECTIONS = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]])
@@ -175,9 +176,9 @@ class MicroDynamics:
             p = selection * tip
             a = (
                 a_o
-                + 2.0 * np.cross(omega, selection * tip_dot)
-                + np.cross(omega_dot, p)
-                + np.cross(omega, np.cross(omega, p))
+                + 2.0 * cross3(omega, selection * tip_dot)
+                + cross3(omega_dot, p)
+                + cross3(omega, cross3(omega, p))
             )
             force += m * selection * a
         return J.T @ force + self.arm_inertia * (self.arm_axes @ omega_dot)

@@ -189,6 +189,13 @@ class ToolParams:
         "continuously'",
     )
     torque_limit: float = param(0.2, unit="N*m", source=_ASSUMED + "small spindle motor")
+    speed_gain: float = param(
+        0.02,
+        unit="N*m*s/rad",
+        source=_ASSUMED + "the spindle's own speed-mode amplifier (tachometer feedback, not "
+        "the robot controller): 0.2 N*m at 10 rad/s of speed error, a 1 ms time constant "
+        "on the 2e-5 kg*m^2 rotor",
+    )
     max_speed: float = param(
         100.0, unit="rad/s", source=_ASSUMED + "spindle speed limit, twice the working speed"
     )

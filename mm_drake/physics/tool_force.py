@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import Value
 from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 from pydrake.multibody.tree import RigidBody
-from pydrake.systems.framework import Context, LeafSystem, Value
+from pydrake.systems.framework import Context, LeafSystem
 
 
 class ToolForce(LeafSystem):

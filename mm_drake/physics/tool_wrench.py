@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import Value
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.multibody.tree import RigidBody
-from pydrake.systems.framework import BasicVector, Context, LeafSystem, Value
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from mm_drake.vec import cross3
 
 
 class ToolWrench(LeafSystem):
@@ -71,7 +74,7 @@ class ToolWrench(LeafSystem):
             else:
                 continue
             force += f
-            moment += np.cross(info.contact_point(), f)
+            moment += cross3(info.contact_point(), f)
         return force, moment
 
     def _calc_contact_force(self, context: Context, output: BasicVector) -> None:
@@ -86,5 +89,5 @@ class ToolWrench(LeafSystem):
         f_d = self._f_disturbance.Eval(context)
         contact_force, contact_moment_Wo = self._contacts(context)
         force = contact_force + f_d
-        moment = contact_moment_Wo - np.cross(p_WT, contact_force) + np.cross(p_WP - p_WT, f_d)
+        moment = contact_moment_Wo - cross3(p_WT, contact_force) + cross3(p_WP - p_WT, f_d)
         output.SetFromVector(np.concatenate([R_WM.T @ moment, R_WM.T @ force]))

@@ -1,0 +1,322 @@
+"""The Figure 9 diagram: the robot station (plant and hardware) and the controllers around it.
+
+Two layers, in the style of Drake's hardware station:
+
+* ``MakeMacroMicroStation(scenario)`` -> a ``Diagram`` holding the MultibodyPlant and SceneGraph,
+  the sensors and actuators of §2.0 (quadrature encoders, dual-mode velocity estimators, the
+  strain gauges behind the multiplexed A/D converter, the D/A converter and amplifiers) and the
+  spindle's own speed-mode drive. Its exported ports are what the paper's controllers touch:
+
+    inputs   tau_command (9)   joint-side torque commands to the D/A unit: macro 1-5, micro 1-3,
+                               spindle (the spindle channel is driven by the station's own
+                               spindle drive when left unconnected: see ``spindle_command``)
+             f_disturbance_W (3)  an external force pushed onto the pad, N (truth, for tests)
+    outputs  q, q_dot (5)      macro joints as the encoders / velocity unit read them
+             theta, theta_dot (3)  micro arm joints, likewise
+             encoder_valid, velocity_valid (8)   flags of the position/velocity unit
+             f, f_valid (5)    strain-gauge force/moment readings and their flags
+             tau (9)           the torque the D/A and amplifiers apply, N*m
+             spindle_command (1)  the spindle drive's torque request (wire it to tau_command[8])
+             state (24)        plant state (ground truth: log it, never feed it back)
+             contact_force_W (3)  the work piece's force on the tool (ground truth)
+             query_object, contact_results, body_poses   for visualisers and loggers
+
+* ``build_diagram(scenario)`` adds the station and the Figure 9 controllers to one builder: the
+  trajectory planner, the impedance law, the macro state estimator, the macro trajectory
+  generator, the macro inverse kinematics and the joint servos, plus loggers. Any of them can be
+  replaced by building the station and wiring your own (see tutorials/).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    Adder,
+    ConstantVectorSource,
+    MatrixGain,
+    Multiplexer,
+    Saturation,
+    VectorLogSink,
+)
+
+from mm_drake.hardware.dac_amplifier import DacAmplifier
+from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
+from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
+from mm_drake.hardware.velocity_estimator import VelocityEstimator
+from mm_drake.kinematics.macro import MacroKinematics
+from mm_drake.params import validate
+from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
+from mm_drake.physics.tool_force import ToolForce
+from mm_drake.physics.tool_wrench import ToolWrench
+from mm_drake.plant import HOME_Q, RobotHandles, add_robot
+from mm_drake.scenario import Scenario
+from mm_drake.systems.impedance import ImpedanceController
+from mm_drake.systems.joint_servo import JointServos
+from mm_drake.systems.macro_ik import MacroInverseKinematics
+from mm_drake.systems.macro_state_estimator import MacroStateEstimator
+from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
+from mm_drake.systems.planner import TrajectoryPlanner
+
+LOG_PERIOD = 1.0e-3
+"""Sample period of the loggers, s (1 kHz: the force metrics resolve the contact transients)."""
+
+
+def _selector(rows: np.ndarray, size: int) -> np.ndarray:
+    """A matrix picking the entries ``rows`` of a vector of length ``size``."""
+    matrix = np.zeros((len(rows), size))
+    matrix[np.arange(len(rows)), rows] = 1.0
+    return matrix
+
+
+def initial_macro_configuration(scenario: Scenario, kinematics: MacroKinematics) -> np.ndarray:
+    """Macro joints that put the micro's workspace centre at the plan's start with the tool
+    along the plan's start axis (the micro centred), from the home pose.
+
+    Raises:
+      ValueError: if the start point is out of the macro's reach (with the distance).
+    """
+    plan = TrajectoryPlanner(scenario).plan
+    return kinematics.ik(plan.start, plan.start_axis, HOME_Q)
+
+
+@dataclasses.dataclass
+class Station:
+    """The station diagram and the handles of the robot inside it."""
+
+    diagram: Diagram
+    robot: RobotHandles
+
+
+def MakeMacroMicroStation(scenario: Scenario) -> Station:
+    """The robot, its sensors and its actuators as one Diagram (see the module docstring)."""
+    validate(scenario)
+    builder = DiagramBuilder()
+    robot = add_robot(builder, scenario.robot, time_step=scenario.time_step)
+    plant = robot.plant
+    hardware = scenario.hardware
+    nx = plant.num_multibody_states()
+    nq = plant.num_positions()
+    joint_rows = np.concatenate([robot.macro_q, robot.theta_q])
+    joints = builder.AddNamedSystem("joint_angles", MatrixGain(_selector(joint_rows, nx)))
+    builder.Connect(plant.get_state_output_port(), joints.get_input_port())
+    gear = encoder_gear_ratios(scenario.robot.macro.gear_ratio)
+    encoder = builder.AddNamedSystem("encoders", QuadratureEncoder(hardware.encoder, gear))
+    velocity = builder.AddNamedSystem(
+        "velocity_unit", VelocityEstimator(hardware.velocity, hardware.encoder, gear)
+    )
+    builder.Connect(joints.get_output_port(), encoder.GetInputPort("theta"))
+    builder.Connect(joints.get_output_port(), velocity.GetInputPort("theta"))
+    for name, source, rows in (
+        ("q", encoder.GetOutputPort("theta_measured"), range(0, 5)),
+        ("q_dot", velocity.GetOutputPort("theta_dot"), range(0, 5)),
+        ("theta", encoder.GetOutputPort("theta_measured"), range(5, 8)),
+        ("theta_dot", velocity.GetOutputPort("theta_dot"), range(5, 8)),
+    ):
+        pick = builder.AddNamedSystem(f"{name}_channels", MatrixGain(_selector(list(rows), 8)))
+        builder.Connect(source, pick.get_input_port())
+        builder.ExportOutput(pick.get_output_port(), name)
+    builder.ExportOutput(encoder.GetOutputPort("valid"), "encoder_valid")
+    builder.ExportOutput(velocity.GetOutputPort("valid"), "velocity_valid")
+
+    micro = robot.micro_handles
+    p_TipPad = np.array([0.0, 0.0, scenario.robot.tool.tool_length])
+    wrench = builder.AddNamedSystem(
+        "tool_wrench",
+        ToolWrench(plant, micro.spindle, micro.tip_carriage, micro.housing, p_TipPad),
+    )
+    builder.Connect(plant.get_contact_results_output_port(), wrench.GetInputPort("contact_results"))
+    builder.Connect(plant.get_body_poses_output_port(), wrench.GetInputPort("body_poses"))
+    tool_force = builder.AddNamedSystem("tool_force", ToolForce(micro.spindle, p_TipPad))
+    builder.Connect(
+        tool_force.GetOutputPort("applied_force"), plant.get_applied_spatial_force_input_port()
+    )
+    builder.ExportInput(tool_force.GetInputPort("f_disturbance_W"), "f_disturbance_W")
+    builder.ConnectInput("f_disturbance_W", wrench.GetInputPort("f_disturbance_W"))
+    gauges = builder.AddNamedSystem("strain_gauge_adc", StrainGaugeADC(hardware.gauges))
+    builder.Connect(wrench.GetOutputPort("wrench"), gauges.GetInputPort("wrench"))
+    builder.ExportOutput(gauges.GetOutputPort("f"), "f")
+    builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
+
+    dac = builder.AddNamedSystem(
+        "dac", DacAmplifier(hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))
+    )
+    builder.ExportInput(dac.GetInputPort("tau_command"), "tau_command")
+    builder.Connect(dac.GetOutputPort("tau"), plant.get_actuation_input_port())
+    builder.ExportOutput(dac.GetOutputPort("tau"), "tau")
+
+    tool = scenario.robot.tool
+    spindle_v = nq + micro.spindle_joint.velocity_start()
+    speed_error = builder.AddNamedSystem(
+        "spindle_tachometer", MatrixGain(-tool.speed_gain * _selector([spindle_v], nx))
+    )
+    builder.Connect(plant.get_state_output_port(), speed_error.get_input_port())
+    setpoint = builder.AddNamedSystem(
+        "spindle_setpoint", ConstantVectorSource([tool.speed_gain * tool.speed])
+    )
+    spindle_sum = builder.AddNamedSystem("spindle_drive", Adder(2, 1))
+    builder.Connect(setpoint.get_output_port(), spindle_sum.get_input_port(0))
+    builder.Connect(speed_error.get_output_port(), spindle_sum.get_input_port(1))
+    limit = builder.AddNamedSystem(
+        "spindle_limit", Saturation([-tool.torque_limit], [tool.torque_limit])
+    )
+    builder.Connect(spindle_sum.get_output_port(), limit.get_input_port())
+    builder.ExportOutput(limit.get_output_port(), "spindle_command")
+
+    builder.ExportOutput(plant.get_state_output_port(), "state")
+    builder.ExportOutput(wrench.GetOutputPort("contact_force_W"), "contact_force_W")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(robot.scene_graph.get_query_output_port(), "query_object")
+    diagram = builder.Build()
+    diagram.set_name("macro_micro_station")
+    return Station(diagram=diagram, robot=robot)
+
+
+@dataclasses.dataclass
+class MacroMicroDiagram:
+    """The whole Figure 9 diagram and handles to its parts."""
+
+    diagram: Diagram
+    station: Station
+    planner: TrajectoryPlanner
+    impedance: ImpedanceController
+    estimator: MacroStateEstimator
+    macro_trajectory: MacroTrajectoryGenerator
+    macro_ik: MacroInverseKinematics
+    servos: JointServos
+    loggers: dict[str, VectorLogSink]
+    q0: np.ndarray
+
+    def initialize(self, root_context) -> None:
+        """Puts the plant at the start pose: macro at q0, micro centred, spindle at speed."""
+        robot = self.station.robot
+        plant = robot.plant
+        context = plant.GetMyMutableContextFromRoot(root_context)
+        robot.set_macro_positions(context, self.q0)
+        robot.spindle_joint.set_angular_rate(context, robot.params.tool.speed)
+
+
+def build_diagram(scenario: Scenario, *, base_motion_terms: bool = True) -> MacroMicroDiagram:
+    """The station and the Figure 9 controllers in one diagram, with loggers at LOG_PERIOD.
+
+    Args:
+      scenario: the validated scenario.
+      base_motion_terms: keep the impedance law's §1.2 base-motion terms (default True).
+    """
+    validate(scenario)
+    builder = DiagramBuilder()
+    station = MakeMacroMicroStation(scenario)
+    builder.AddNamedSystem("station", station.diagram)
+    st = station.diagram
+    kinematics = MacroKinematics.from_params(scenario.robot)
+    q0 = initial_macro_configuration(scenario, kinematics)
+
+    planner = builder.AddNamedSystem("planner", TrajectoryPlanner(scenario, scenario.planner))
+    impedance = builder.AddNamedSystem(
+        "impedance_law",
+        ImpedanceController(
+            scenario.robot, scenario.impedance, base_motion_terms=base_motion_terms
+        ),
+    )
+    estimator = builder.AddNamedSystem(
+        "macro_state_estimator",
+        MacroStateEstimator(kinematics, q0, scenario.impedance.position_period),
+    )
+    control = scenario.macro_control
+    x_a0, _ = kinematics.fk(q0)
+    macro_trajectory = builder.AddNamedSystem(
+        "macro_trajectory_generator", MacroTrajectoryGenerator(x_a0, control.trajectory)
+    )
+    macro_ik = builder.AddNamedSystem(
+        "macro_ik", MacroInverseKinematics(q0, control.ik, kinematics)
+    )
+    servos = builder.AddNamedSystem(
+        "joint_servos", JointServos(control.servo, scenario.robot.macro)
+    )
+
+    for name in ("x_eq", "xd_eq", "xdd_eq", "Ms", "Cs", "Ks"):
+        builder.Connect(planner.GetOutputPort(name), impedance.GetInputPort(name))
+    for name in ("theta", "theta_dot", "f"):
+        builder.Connect(st.GetOutputPort(name), impedance.GetInputPort(name))
+    builder.Connect(st.GetOutputPort("f_valid"), impedance.GetInputPort("f_valid"))
+    builder.Connect(estimator.GetOutputPort("macro_state"), impedance.GetInputPort("macro_state"))
+    builder.Connect(st.GetOutputPort("q"), estimator.GetInputPort("q"))
+    builder.Connect(st.GetOutputPort("q_dot"), estimator.GetInputPort("q_dot"))
+    builder.Connect(macro_trajectory.GetOutputPort("xdd_ad"), estimator.GetInputPort("xdd_ad"))
+    builder.Connect(impedance.GetOutputPort("x_i"), macro_trajectory.GetInputPort("x_i"))
+    builder.Connect(estimator.GetOutputPort("R_WM"), macro_trajectory.GetInputPort("R_WM"))
+    builder.Connect(estimator.GetOutputPort("x_a"), macro_trajectory.GetInputPort("x_a"))
+    for name in ("xd_eq", "xdd_eq"):
+        builder.Connect(planner.GetOutputPort(name), macro_trajectory.GetInputPort(name))
+    builder.Connect(macro_trajectory.GetOutputPort("x_ad"), macro_ik.GetInputPort("x_ad"))
+    builder.Connect(macro_trajectory.GetOutputPort("xd_ad"), macro_ik.GetInputPort("xd_ad"))
+    builder.Connect(planner.GetOutputPort("o_d"), macro_ik.GetInputPort("o_d"))
+    builder.Connect(macro_ik.GetOutputPort("q_d"), servos.GetInputPort("q_d"))
+    builder.Connect(macro_ik.GetOutputPort("qd_d"), servos.GetInputPort("qd_d"))
+    builder.Connect(st.GetOutputPort("q"), servos.GetInputPort("q"))
+    builder.Connect(st.GetOutputPort("q_dot"), servos.GetInputPort("q_dot"))
+
+    commands = builder.AddNamedSystem("tau_command", Multiplexer([5, 3, 1]))
+    builder.Connect(servos.GetOutputPort("tau"), commands.get_input_port(0))
+    builder.Connect(impedance.GetOutputPort("tau"), commands.get_input_port(1))
+    builder.Connect(st.GetOutputPort("spindle_command"), commands.get_input_port(2))
+    builder.Connect(commands.get_output_port(), st.GetInputPort("tau_command"))
+
+    disturbance = scenario.disturbance
+    pulse = builder.AddNamedSystem(
+        "disturbance",
+        _pulse_source(disturbance.force_W, disturbance.start_s, disturbance.duration_s),
+    )
+    builder.Connect(pulse.get_output_port(), st.GetInputPort("f_disturbance_W"))
+
+    logged = {
+        "state": st.GetOutputPort("state"),
+        "contact_force_W": st.GetOutputPort("contact_force_W"),
+        "f_measured": st.GetOutputPort("f"),
+        "tau": st.GetOutputPort("tau"),
+        "X0_W": planner.GetOutputPort("x_eq"),
+        "desired_force_W": planner.GetOutputPort("f_desired"),
+        "phase": planner.GetOutputPort("phase"),
+        "f_disturbance_W": pulse.get_output_port(),
+        "x_ad": macro_trajectory.GetOutputPort("x_ad"),
+        "limit_active": macro_trajectory.GetOutputPort("limit_active"),
+        "impedance_fault": impedance.GetOutputPort("fault"),
+    }
+    loggers = {}
+    for name, port in logged.items():
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), LOG_PERIOD))
+        builder.Connect(port, sink.get_input_port())
+        loggers[name] = sink
+    diagram = builder.Build()
+    diagram.set_name("macro_micro_robot")
+    return MacroMicroDiagram(
+        diagram=diagram,
+        station=station,
+        planner=planner,
+        impedance=impedance,
+        estimator=estimator,
+        macro_trajectory=macro_trajectory,
+        macro_ik=macro_ik,
+        servos=servos,
+        loggers=loggers,
+        q0=q0,
+    )
+
+
+def _pulse_source(force_W: list[float], start: float, duration: float):
+    """A force f_W for start <= t < start + duration, zero otherwise (a TrajectorySource of a
+    zero-order-hold PiecewisePolynomial, so it runs in C++)."""
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    force = np.asarray(force_W, dtype=float).reshape(3, 1)
+    if duration <= 0.0 or not np.any(force):
+        return ConstantVectorSource(np.zeros(3))
+    times = [0.0, start, start + duration, start + duration + 1.0]
+    values = np.hstack([np.zeros((3, 1)), force, np.zeros((3, 1)), np.zeros((3, 1))])
+    if start == 0.0:
+        times, values = times[1:], values[:, 1:]
+    return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values))
