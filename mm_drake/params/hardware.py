@@ -96,9 +96,10 @@ class EncoderParams:
         24, unit="bit", upper=32, source="paper §2.0: 'Position is stored to 24-bit accuracy'"
     )
     sample_period: float = param(
-        1.0e-3,
+        5.0e-4,
         unit="s",
-        source=_ASSUMED + "the position registers are read at the 1 kHz joint-servo rate",
+        source=_ASSUMED + "the position registers are read at the 2 kHz rate of the impedance "
+        "law's force group (the macro servos use every other read)",
     )
     index_angle: list[float] = param(
         [0.0] * ENCODER_CHANNELS,
@@ -160,7 +161,7 @@ class VelocityParams:
         "n = sqrt(timer_clock * sample_period) = 10 counts per sample, i.e. P = 10 ticks",
     )
     sample_period: float = param(
-        1.0e-3, unit="s", source=_ASSUMED + "velocity read at the 1 kHz joint-servo rate"
+        5.0e-4, unit="s", source=_ASSUMED + "velocity read with the position, at 2 kHz"
     )
 
     def _validate_extra(self, prefix: str) -> None:
@@ -217,7 +218,7 @@ class StrainGaugeParams:
         "bridges are scanned in channel order",
     )
     sample_period: float = param(
-        1.0e-3, unit="s", source=_ASSUMED + "the force readings are taken at the 1 kHz force rate"
+        5.0e-4, unit="s", source=_ASSUMED + "the force readings are taken at the 2 kHz force rate"
     )
     force_full_scale: float = param(
         50.0,
@@ -297,7 +298,7 @@ class DacParams:
         10.0, unit="V", source=_ASSUMED + "bipolar +/-10 V output, the usual amplifier command"
     )
     sample_period: float = param(
-        1.0e-3, unit="s", source=_ASSUMED + "outputs written at the 1 kHz servo rate"
+        5.0e-4, unit="s", source=_ASSUMED + "outputs written at the 2 kHz force rate"
     )
     torque_constant: list[float] = param(
         [0.1] * 5 + [0.5] * 3 + [0.05],

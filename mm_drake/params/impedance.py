@@ -47,20 +47,21 @@ class ImpedanceParams:
         "natural frequency sqrt(K_s/M_s) = 63 rad/s (10 Hz)",
     )
     force_rate: float = param(
-        4000.0,
+        2000.0,
         unit="Hz",
         upper=1.0e5,
         source=_ASSUMED + "rate of the force-dependent group (Figure 11's fastest level); "
-        "4 kHz is 60 times the nominal 10 Hz impedance bandwidth and within the A/D unit's "
-        "budget of §2 (8 channels x 3 us = 24 us per scan)",
+        "2 kHz is 30 times the nominal 10 Hz impedance bandwidth, the rate of the plant step "
+        "and of the sensor reads, and well within the A/D unit's budget of §2 "
+        "(5 channels x 3 us = 15 us per scan)",
     )
     position_rate: float = param(
-        1000.0,
+        500.0,
         unit="Hz",
         upper=1.0e5,
         source=_ASSUMED + "rate of the position-only group (Jacobian, inertia, gravity, flex "
         "springs; Figure 11's slower level), a quarter of the force rate: these terms change "
-        "with the configuration, which moves at most a few mm per ms",
+        "with the configuration, which moves at most 0.2 mm per 2 ms",
     )
     gain_time_constant: float = param(
         0.01,
