@@ -13,6 +13,7 @@ R = R_WM, the tool axis z_M = R_WM[:, 2].
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,220 @@ class MacroMotion:
     omega_dot: np.ndarray
     R_dot: np.ndarray
     R_ddot: np.ndarray
+
+
+_PUMA_JOINTS = ("JointModelRZ", "JointModelRY", "JointModelRY", "JointModelRX", "JointModelRY")
+_STRUCTURE_TOLERANCE = 1e-9  # m or -, how exactly the URDF must match the closed form's layout
+SINGULAR_RADIUS = 1e-9
+"""Below this (m for the wrist centre's distance from the waist axis, - for sin q5) the closed
+form is at a singularity: the free joint (waist, wrist roll) keeps its reference value."""
+RATE_DAMPING = 1e-4
+"""Damping eps of the closed-form joint rates' divisions, x / (x^2 + eps^2) for 1 / x, relative
+to each divisor's scale (reach, l_1 l_2, 1): an error below 1e-6 relative where the divisor is
+above a tenth of its scale, a finite gain of at most 1 / (2 eps) at the singularity."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PumaGeometry:
+    """The lengths of the closed-form IK (models/macro.py's layout), m: shoulder height h,
+    upper arm l_1, forearm l_2 (elbow to wrist centre) and the wrist centre to M distance
+    ``reach`` = wrist_to_flange + flange_to_centre along the hand's x axis (= z_M)."""
+
+    h: float
+    l1: float
+    l2: float
+    reach: float
+
+
+def _puma_geometry(model: pin.Model, frame_id: int) -> PumaGeometry | None:
+    """The lengths if the model has the PUMA-like layout of models/macro.py (joint axes z, y, y,
+    x, y, parallel joint frames, shoulder offset cancelled at the elbow, the wrist axes meeting,
+    z_M along the hand's x axis through the wrist centre), else None."""
+    kinds = tuple(joint.shortname() for joint in model.joints[1:])
+    if kinds != _PUMA_JOINTS:
+        return None
+    p = [np.array(model.jointPlacements[k].translation) for k in range(1, 6)]
+    rotations = [np.array(model.jointPlacements[k].rotation) for k in range(1, 6)]
+    frame = model.frames[frame_id]
+    tol = _STRUCTURE_TOLERANCE
+    checks = [
+        all(np.max(np.abs(r - np.eye(3))) <= tol for r in rotations),
+        np.max(np.abs(p[0])) <= tol,
+        abs(p[1][0]) <= tol and abs(p[2][0]) <= tol and abs(p[1][1] + p[2][1]) <= tol,
+        np.max(np.abs(p[3][1:])) <= tol and np.max(np.abs(p[4][1:])) <= tol,
+        frame.parentJoint == 5,
+        np.max(np.abs(frame.placement.translation[1:])) <= tol,
+        np.max(np.abs(frame.placement.rotation[:, 2] - [1.0, 0.0, 0.0])) <= tol,
+    ]
+    if not all(checks):
+        return None
+    return PumaGeometry(
+        h=float(p[1][2]),
+        l1=float(p[2][2]),
+        l2=float(p[3][0] + p[4][0]),
+        reach=float(frame.placement.translation[0]),
+    )
+
+
+def _sqrt(x):
+    """sqrt of a float (math, fast) or of a counting scalar (numpy dispatches to its method)."""
+    return math.sqrt(x) if isinstance(x, float) else np.sqrt(x)
+
+
+def _cos(x):
+    return math.cos(x) if isinstance(x, float) else np.cos(x)
+
+
+def _sin(x):
+    return math.sin(x) if isinstance(x, float) else np.sin(x)
+
+
+def _atan2(y, x):
+    if isinstance(y, float) and isinstance(x, float):
+        return math.atan2(y, x)
+    if not hasattr(y, "arctan2"):
+        y = type(x)(y, known=True)
+    return np.arctan2(y, x)
+
+
+def _wrap(angle, lower: float):
+    """angle + 2 pi k in [lower, lower + 2 pi)."""
+    while angle < lower:
+        angle = angle + 2.0 * np.pi
+    while angle >= lower + 2.0 * np.pi:
+        angle = angle - 2.0 * np.pi
+    return angle
+
+
+def closed_form_branches(geometry: PumaGeometry, x_a, o_d, q_near) -> tuple[list, float]:
+    """The eight IK branches (waist front/back x elbow up/down x wrist flip) of the PUMA-like
+    macro for the origin x_a of M and its z axis o_d (unit), and how far (m) the wrist centre is
+    outside the arm's reach (0 when reachable; the branches then stretch or fold the arm fully).
+
+    Equations (models/macro.py's frames; c, s = cos, sin; q_23 = q_2 + q_3):
+      wrist centre    p = x_a - reach o_d
+      waist           q_1 = atan2(p_y, p_x), r = rho  or  q_1 = atan2(-p_y, -p_x), r = -rho
+                      (rho = |p_xy|; at rho = 0 the waist keeps q_near_1)
+      arm plane       r = l_1 s_2 + l_2 c_23,   z = p_z - h = l_1 c_2 - l_2 s_23
+      elbow           c_g = (r^2 + z^2 - l_1^2 - l_2^2) / (2 l_1 l_2),  g = -/+ atan2(s_g, c_g)
+                      q_3 = -g - pi/2,  q_2 = pi/2 - atan2(z, r) + atan2(l_2 s_g, l_1 + l_2 c_g)
+      wrist           u = R_y(q_23)^T R_z(q_1)^T o_d = (c_5, s_4 s_5, -c_4 s_5):
+                      q_5 = +/- atan2(|u_yz|, u_x),  q_4 = atan2(+/-u_y, -/+u_z)
+                      (at |u_yz| = 0 the roll keeps q_near_4)
+    Angles are wrapped into [lower, lower + 2 pi) by the caller. Written with scalar
+    operations only so that ``mm_drake.compute.flops`` can count them.
+    """
+    h, l1, l2, reach = geometry.h, geometry.l1, geometry.l2, geometry.reach
+    px = x_a[0] - reach * o_d[0]
+    py = x_a[1] - reach * o_d[1]
+    pz = x_a[2] - reach * o_d[2]
+    rho = _sqrt(px * px + py * py)
+    if rho > SINGULAR_RADIUS:
+        waist = _atan2(py, px)
+        c1, s1 = px / rho, py / rho
+    else:
+        waist = q_near[0]
+        c1, s1 = _cos(waist), _sin(waist)
+    z = pz - h
+    distance = _sqrt(rho * rho + z * z)
+    outside = max(distance - (l1 + l2), abs(l1 - l2) - distance, 0.0)
+    c_g = (rho * rho + z * z - (l1 * l1 + l2 * l2)) / (2.0 * l1 * l2)
+    c_g = min(max(c_g, -1.0), 1.0)
+    s_g = _sqrt(1.0 - c_g * c_g)
+    # Waist-frame direction of o_d (front branch); the back branch negates its x and y.
+    a_front = c1 * o_d[0] + s1 * o_d[1]
+    b_front = c1 * o_d[1] - s1 * o_d[0]
+    elevation = _atan2(z, rho)
+    gamma = _atan2(s_g, c_g)
+    lean = _atan2(l2 * s_g, l1 + l2 * c_g)
+    branches = []
+    for back in (False, True):
+        q1 = waist + np.pi if back else waist
+        a, b = (-a_front, -b_front) if back else (a_front, b_front)
+        # atan2(z, -rho) = pi - atan2(z, rho).
+        plane = np.pi - elevation if back else elevation
+        for sign in (-1.0, 1.0):
+            q3 = sign * -gamma - 0.5 * np.pi
+            q2 = 0.5 * np.pi - plane + sign * lean
+            q23 = q2 + q3
+            c23, s23 = _cos(q23), _sin(q23)
+            ux = c23 * a - s23 * o_d[2]
+            uy = b
+            uz = s23 * a + c23 * o_d[2]
+            s5 = _sqrt(uy * uy + uz * uz)
+            pitch = _atan2(s5, ux)
+            roll = _atan2(uy, -uz) if s5 > SINGULAR_RADIUS else q_near[3]
+            for flip in (False, True):
+                if flip:
+                    branches.append([q1, q2, q3, roll + np.pi, -pitch])
+                else:
+                    branches.append([q1, q2, q3, roll, pitch])
+    return branches, outside
+
+
+def nearest_branch(branches: list, q_near, lower, upper) -> tuple[list | None, float]:
+    """The branch inside [lower, upper] (each angle wrapped into [lower, lower + 2 pi)) nearest
+    to q_near in the sum of squared joint differences, or None; and the smallest amount (rad)
+    by which a branch exceeds the limits (0 if one fits)."""
+    best, best_distance, least_excess = None, np.inf, np.inf
+    for branch in branches:
+        q = [_wrap(angle, lower[k]) for k, angle in enumerate(branch)]
+        excess = 0.0
+        for k in range(5):
+            excess = max(excess, q[k] - upper[k])
+        least_excess = min(least_excess, excess)
+        if excess > 0.0:
+            continue
+        distance = 0.0
+        for k in range(5):
+            delta = q[k] - q_near[k]
+            distance = distance + delta * delta
+        if distance < best_distance:
+            best, best_distance = q, distance
+    return best, float(least_excess)
+
+
+def _damped_inverse(x, scale: float):
+    """1 / x, damped near 0: x / (x^2 + (RATE_DAMPING scale)^2)."""
+    return x / (x * x + (RATE_DAMPING * scale) ** 2)
+
+
+def closed_form_rates(geometry: PumaGeometry, q, xd_a) -> list:
+    """Joint rates (5) that move the origin of M at xd_a with z_M held fixed (5 DOF, exact).
+
+    With z_M fixed the wrist centre moves with M: R_z(q_1)^T xd_a = (v_x, v_y, v_z) with
+      v_y = r q1',  [v_x; v_z] = [[l_1 c_2 - l_2 s_23, -l_2 s_23], [-l_1 s_2 - l_2 c_23,
+      -l_2 c_23]] [q2'; q3']  (determinant -l_1 l_2 c_3),
+    and the hand holds z_M: u = (c_5, s_4 s_5, -c_4 s_5) changes as u' = u x w with
+      w = R_03^T omega_03 = (-q1' s_23, q23', q1' c_23), so q5' = -u_x' / s_5 and
+      q4' = (c_4 u_y' + s_4 u_z') / s_5.
+    The three divisions (by r, c_3, s_5: the waist, elbow and wrist singularities) are damped
+    (RATE_DAMPING).
+    """
+    l1, l2 = geometry.l1, geometry.l2
+    c1, s1 = _cos(q[0]), _sin(q[0])
+    c2, s2 = _cos(q[1]), _sin(q[1])
+    q23 = q[1] + q[2]
+    c23, s23 = _cos(q23), _sin(q23)
+    c4, s4 = _cos(q[3]), _sin(q[3])
+    c5, s5 = _cos(q[4]), _sin(q[4])
+    vx = c1 * xd_a[0] + s1 * xd_a[1]
+    vy = c1 * xd_a[1] - s1 * xd_a[0]
+    vz = xd_a[2]
+    r = l1 * s2 + l2 * c23
+    q1d = vy * _damped_inverse(r, l1 + l2)
+    inverse_det = -_damped_inverse(l1 * l2 * (c2 * c23 + s2 * s23), l1 * l2)
+    q2d = inverse_det * (-l2 * c23 * vx + l2 * s23 * vz)
+    q3d = inverse_det * ((l1 * s2 + l2 * c23) * vx + (l1 * c2 - l2 * s23) * vz)
+    w0, w1, w2 = -q1d * s23, q2d + q3d, q1d * c23
+    ux, uy, uz = c5, s4 * s5, -c4 * s5
+    ux_dot = uy * w2 - uz * w1
+    uy_dot = uz * w0 - ux * w2
+    uz_dot = ux * w1 - uy * w0
+    inverse_s5 = _damped_inverse(s5, 1.0)
+    q4d = (c4 * uy_dot + s4 * uz_dot) * inverse_s5
+    q5d = -ux_dot * inverse_s5
+    return [q1d, q2d, q3d, q4d, q5d]
 
 
 class MacroKinematics:
@@ -101,6 +316,7 @@ class MacroKinematics:
         self.lower = np.array(self.model.lowerPositionLimit)
         self.upper = np.array(self.model.upperPositionLimit)
         self.flange_to_centre = flange_to_centre
+        self.puma = _puma_geometry(self.model, self.frame_id)
 
     @classmethod
     def from_params(cls, params: RobotParams) -> MacroKinematics:
@@ -172,6 +388,78 @@ class MacroKinematics:
         # d z_M / dt = omega x z_M = -[z_M]x omega.
         return np.vstack([jac[:3], -skew(z) @ jac[3:]])
 
+    def _check_target(self, x_a_target: np.ndarray, o_d: np.ndarray) -> tuple:
+        x_a_target = np.asarray(x_a_target, dtype=float)
+        o_d = np.asarray(o_d, dtype=float)
+        if x_a_target.shape != (3,) or not np.all(np.isfinite(x_a_target)):
+            raise ValueError(f"x_a_target = {x_a_target!r}: must be 3 finite numbers, m")
+        norm = np.linalg.norm(o_d) if o_d.shape == (3,) else np.nan
+        if not np.isfinite(norm) or norm < 1e-9:
+            raise ValueError(f"o_d = {o_d!r}: must be a finite non-zero 3-vector")
+        return x_a_target, o_d / norm
+
+    def _require_puma(self) -> PumaGeometry:
+        if self.puma is None:
+            raise ValueError(
+                "closed-form macro IK: the URDF does not have the PUMA-like layout of "
+                "mm_drake/models/macro.py; use MacroKinematics.ik"
+            )
+        return self.puma
+
+    def ik_closed_form(
+        self,
+        x_a_target: np.ndarray,
+        o_d: np.ndarray,
+        q_near: np.ndarray,
+        *,
+        reach_tolerance: float = 1e-9,
+    ) -> np.ndarray:
+        """Joints q (5) inside the URDF's limits with x_a(q) = x_a_target and z_M(q) = o_d, in
+        closed form (paper §1: "very similar to that of the PUMA robot" [4]).
+
+        All eight branches (:func:`closed_form_branches`: waist front/back, elbow up/down,
+        wrist flipped or not), the one inside the joint limits nearest to ``q_near`` (the
+        previous solution) is returned (:func:`nearest_branch`). At the waist singularity
+        (wrist centre on the waist axis) and the wrist singularity (z_M along the forearm) the
+        free joint keeps its value in q_near.
+
+        Args:
+          x_a_target: desired origin of M in W, m.
+          o_d: desired z_M (tool axis) in W, normalised here.
+          q_near: reference joints, rad (the branch choice; any finite values).
+          reach_tolerance: how far (m) outside the reach a target is still accepted (then on
+            the boundary).
+
+        Raises:
+          ValueError: on bad inputs, a model without the PUMA-like layout, or an unreachable
+            target, saying how far the wrist centre is outside the reach (m) and how far the
+            nearest branch is beyond the joint limits (rad).
+        """
+        geometry = self._require_puma()
+        x_a_target, o_d = self._check_target(x_a_target, o_d)
+        q_near = self._check_q(q_near, "q_near")
+        branches, outside = closed_form_branches(geometry, x_a_target, o_d, q_near)
+        q, excess = nearest_branch(branches, q_near, self.lower, self.upper)
+        if q is None or outside > reach_tolerance:
+            raise ValueError(
+                f"macro closed-form IK: target x_a = {x_a_target.tolist()} m, o_d = "
+                f"{o_d.tolist()} is unreachable: {outside:.3g} m and {excess:.3g} rad away "
+                f"(wrist centre outside the reach by {outside:.3g} m; the nearest branch "
+                f"beyond the joint limits by {excess:.3g} rad)"
+            )
+        return np.clip(np.array(q, dtype=float), self.lower, self.upper)
+
+    def joint_rates_closed_form(self, q: np.ndarray, xd_a: np.ndarray) -> np.ndarray:
+        """q_dot (5) rad/s that moves the origin of M at xd_a (3, m/s) with z_M held
+        (:func:`closed_form_rates`; the exact solution of [J_v; -[z_M]x J_w] q_dot =
+        [xd_a; 0] away from singularities, damped near them)."""
+        geometry = self._require_puma()
+        q = self._check_q(q)
+        xd_a = np.asarray(xd_a, dtype=float)
+        if xd_a.shape != (3,) or not np.all(np.isfinite(xd_a)):
+            raise ValueError(f"xd_a = {xd_a!r}: must be 3 finite numbers, m/s")
+        return np.array(closed_form_rates(geometry, q, xd_a), dtype=float)
+
     def ik(
         self,
         x_a_target: np.ndarray,
@@ -197,14 +485,7 @@ class MacroKinematics:
           ValueError: on a non-finite input or a zero o_d, and when the target is unreachable,
             saying how far the closest pose found is (m and rad).
         """
-        x_a_target = np.asarray(x_a_target, dtype=float)
-        o_d = np.asarray(o_d, dtype=float)
-        if x_a_target.shape != (3,) or not np.all(np.isfinite(x_a_target)):
-            raise ValueError(f"x_a_target = {x_a_target!r}: must be 3 finite numbers, m")
-        norm = np.linalg.norm(o_d) if o_d.shape == (3,) else np.nan
-        if not np.isfinite(norm) or norm < 1e-9:
-            raise ValueError(f"o_d = {o_d!r}: must be a finite non-zero 3-vector")
-        o_d = o_d / norm
+        x_a_target, o_d = self._check_target(x_a_target, o_d)
         q_guess = np.clip(self._check_q(q_guess, "q_guess"), self.lower, self.upper)
         rng = np.random.default_rng(0)
         starts = [q_guess] + [rng.uniform(self.lower, self.upper) for _ in range(max_restarts)]

@@ -6,7 +6,6 @@ The paper gives no numbers for these blocks beyond "a simple position controller
 Joint order: waist, shoulder, elbow, wrist roll, wrist pitch (as ``MacroParams``).
 """
 
-
 import dataclasses
 
 from mm_drake.params.base import NONNEGATIVE, param
@@ -141,7 +140,15 @@ class MacroTrajectoryParams:
 
 @dataclasses.dataclass
 class MacroIkParams:
-    """Inverse kinematics of the macro for a tool position and a tool-axis direction (5 DOF)."""
+    """Inverse kinematics of the macro for a tool position and a tool-axis direction (5 DOF).
+
+    ``method``: "closed_form" (default; paper §1: the macro's IK "is very similar to that of
+    the PUMA robot" [4], i.e. closed form, ``MacroKinematics.ik_closed_form``) or "numeric"
+    (bounded least squares, ``MacroKinematics.ik``: the general method, for a macro URDF
+    without the PUMA-like layout; uses ``angle_tolerance`` and ``max_restarts``).
+    """
+
+    method: str = "closed_form"
 
     period: float = param(
         5.0e-3,
@@ -153,7 +160,8 @@ class MacroIkParams:
         1.0e-7,
         unit="m",
         upper=1.0e-3,
-        source=_ASSUMED + "a tenth of the 1e-6 m the kinematics issue asks of IK then FK",
+        source=_ASSUMED + "a tenth of the 1e-6 m the kinematics issue asks of IK then FK; "
+        "for the closed form, how far outside the arm's reach a target is still accepted",
     )
     angle_tolerance: float = param(
         1.0e-7,
@@ -166,11 +174,15 @@ class MacroIkParams:
         unit="-",
         check=NONNEGATIVE,
         upper=100,
-        source=_ASSUMED + "extra starting points tried after the warm start fails, so a "
-        "reachable target far from the guess is still found",
+        source=_ASSUMED + "numeric method: extra starting points tried after the warm start "
+        "fails, so a reachable target far from the guess is still found",
     )
 
     def _validate_extra(self, prefix: str) -> None:
+        if self.method not in ("closed_form", "numeric"):
+            raise ValueError(
+                f"{prefix}method = {self.method!r}: must be 'closed_form' or 'numeric'"
+            )
         if not isinstance(self.max_restarts, int) or isinstance(self.max_restarts, bool):
             raise ValueError(
                 f"{prefix}max_restarts = {self.max_restarts!r}: must be an int in [0, 100]"

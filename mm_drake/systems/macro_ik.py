@@ -15,12 +15,16 @@ from mm_drake.params.macro_control import MacroIkParams
 class MacroInverseKinematics(LeafSystem):
     """Joint targets for the macro's desired tip motion and the desired tool axis.
 
-    At each tick (period ``params.period``), with the previous solution q_d,k as the initial
-    guess (``MacroKinematics.ik``: bounded least squares inside the URDF's joint limits):
-      q_d,k+1 = ik(x_ad, o_d; q_d,k):  x_a(q_d) = x_ad,  z_M(q_d) = o_d / |o_d|,
-      qd_d,k+1 = pinv([J_v; -[z_M]x J_w]) [xd_ad; 0],
-    the joint rates that move the tip at xd_ad with the tool axis held (J = [J_v; J_w] the 6x5
-    Jacobian of M in W at q_d,k+1; the tool-axis rate is -[z_M]x omega).
+    At each tick (period ``params.period``), with the previous solution q_d,k as the reference:
+      q_d,k+1 = IK(x_ad, o_d; q_d,k):  x_a(q_d) = x_ad,  z_M(q_d) = o_d / |o_d|,
+      qd_d,k+1 = the joint rates that move the tip at xd_ad with the tool axis held, i.e. the
+        solution of [J_v; -[z_M]x J_w] qd_d = [xd_ad; 0] (J = [J_v; J_w] the 6x5 Jacobian of M
+        in W at q_d,k+1; the tool-axis rate is -[z_M]x omega).
+    With ``params.method = "closed_form"`` (default) both are the PUMA-like closed forms
+    (``MacroKinematics.ik_closed_form``: the branch inside the joint limits nearest to q_d,k;
+    ``joint_rates_closed_form``); with ``"numeric"`` the bounded least squares
+    ``MacroKinematics.ik`` started at q_d,k and the pseudo-inverse of the Jacobian above (for a
+    macro URDF without the PUMA-like layout).
 
     When the target is unreachable (IK error) or an input is not finite, fault = 1, q_d keeps
     its last good value and qd_d = 0: the servos hold the last reachable pose.
@@ -52,6 +56,11 @@ class MacroInverseKinematics(LeafSystem):
                 f"q0 = {q0.tolist()} rad: must lie within the joint limits "
                 f"[{kin.lower.tolist()}, {kin.upper.tolist()}]"
             )
+        if self._params.method == "closed_form" and kin.puma is None:
+            raise ValueError(
+                "ik.method = 'closed_form': the macro URDF does not have the PUMA-like layout "
+                "of mm_drake/models/macro.py; use method 'numeric'"
+            )
         self.period = self._params.period
         self._x_ad = self.DeclareVectorInputPort("x_ad", 3)
         self._xd_ad = self.DeclareVectorInputPort("xd_ad", 3)
@@ -70,12 +79,31 @@ class MacroInverseKinematics(LeafSystem):
         return self._kinematics
 
     def joint_rates(self, q: np.ndarray, xd_ad: np.ndarray) -> np.ndarray:
-        """qd_d (5) rad/s: least-squares joint rates for tip velocity xd_ad, tool axis held."""
+        """qd_d (5) rad/s: joint rates for tip velocity xd_ad with the tool axis held (closed
+        form, or least squares by the Jacobian's pseudo-inverse for ``method = "numeric"``)."""
         kin = self._kinematics
+        if self._params.method == "closed_form":
+            return kin.joint_rates_closed_form(q, xd_ad)
         jac = kin.jacobian(q)
         z = kin.fk(q)[1][:, 2]
         task = np.vstack([jac[:3], -skew(z) @ jac[3:]])
         return np.linalg.pinv(task) @ np.concatenate([xd_ad, np.zeros(3)])
+
+    def solve(self, x_ad: np.ndarray, o_d: np.ndarray, q_prev: np.ndarray) -> np.ndarray:
+        """q_d for the target with q_prev as reference (raises ValueError if unreachable)."""
+        p = self._params
+        if p.method == "closed_form":
+            return self._kinematics.ik_closed_form(
+                x_ad, o_d, q_prev, reach_tolerance=p.position_tolerance
+            )
+        return self._kinematics.ik(
+            x_ad,
+            o_d,
+            q_prev,
+            position_tolerance=p.position_tolerance,
+            angle_tolerance=p.angle_tolerance,
+            max_restarts=p.max_restarts,
+        )
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         q_prev = context.get_discrete_state(self._q_d_state).get_value().copy()
@@ -85,14 +113,7 @@ class MacroInverseKinematics(LeafSystem):
         q_d, qd_d, fault = q_prev, np.zeros(5), True
         if np.all(np.isfinite(np.concatenate([x_ad, xd_ad, o_d]))):
             try:
-                q_d = self._kinematics.ik(
-                    x_ad,
-                    o_d,
-                    q_prev,
-                    position_tolerance=self._params.position_tolerance,
-                    angle_tolerance=self._params.angle_tolerance,
-                    max_restarts=self._params.max_restarts,
-                )
+                q_d = self.solve(x_ad, o_d, q_prev)
                 qd_d, fault = self.joint_rates(q_d, xd_ad), False
             except ValueError:
                 q_d = q_prev

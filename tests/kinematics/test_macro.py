@@ -1,15 +1,23 @@
 """Tests of the controller-side macro kinematics (mm_drake.kinematics.macro)."""
 
+import re
+
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, JacobianWrtVariable
 
-from mm_drake.kinematics.macro import JOINT_NAMES, MACRO_URDF, MacroKinematics
+from mm_drake.kinematics.macro import (
+    JOINT_NAMES,
+    MACRO_URDF,
+    MacroKinematics,
+    closed_form_branches,
+    skew,
+)
 from mm_drake.models import home_configuration
 from mm_drake.params import MicroParams, RobotParams
 
@@ -107,13 +115,28 @@ def test_motion_matches_finite_differences():
         np.testing.assert_allclose(motion.omega, KIN.jacobian(q0)[3:] @ q_dot, atol=1e-12)
 
 
+SIGMA_MIN = 0.02
+"""Smallest singular value of the 5-DOF task Jacobian [J_v; -[z_M]x J_w] (m/rad and 1/rad)
+below which a configuration counts as near a singularity: there the least squares converges
+linearly and may stop short of 1e-6 m (hypothesis found such a q at 5.6e-6 m)."""
+
+
+def _task_sigma_min(q):
+    jac = KIN.jacobian(q)
+    z = KIN.fk(q)[1][:, 2]
+    task = np.vstack([jac[:3], -skew(z) @ jac[3:]])
+    return np.linalg.svd(task, compute_uv=False).min()
+
+
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), spread=st.floats(0.0, 0.5))
 def test_ik_then_fk_returns_the_target(seed, spread):
-    """Targets inside the workspace (FK of in-limit joints); the guess is the true joints
-    perturbed by up to ``spread`` rad."""
+    """Targets inside the workspace: FK of joints 5 % of their range inside the limits and away
+    from singularities (SIGMA_MIN); the guess is the true joints perturbed by up to ``spread``
+    rad."""
     rng = np.random.default_rng(seed)
     q_true = _random_q(rng, 0.9)
+    assume(_task_sigma_min(q_true) > SIGMA_MIN)
     x_target, R_target = KIN.fk(q_true)
     o_d = R_target[:, 2]
     guess = np.clip(q_true + rng.uniform(-spread, spread, 5), KIN.lower, KIN.upper)
@@ -123,6 +146,179 @@ def test_ik_then_fk_returns_the_target(seed, spread):
     assert np.linalg.norm(x - x_target) < 1e-6
     angle = np.arctan2(np.linalg.norm(np.cross(R[:, 2], o_d)), R[:, 2] @ o_d)
     assert angle < 1e-6
+
+
+# --- closed-form IK -----------------------------------------------------------------------------
+
+
+def _regular(q, margin=0.05):
+    """Away from the waist (wrist centre off the waist axis), elbow (arm not straight) and wrist
+    (hand not along the forearm) singularities, and from the task Jacobian's rank loss."""
+    geometry = KIN.puma
+    r = geometry.l1 * np.sin(q[1]) + geometry.l2 * np.cos(q[1] + q[2])
+    return (
+        abs(r) > margin
+        and abs(np.cos(q[2])) > margin
+        and abs(np.sin(q[4])) > margin
+        and _task_sigma_min(q) > SIGMA_MIN
+    )
+
+
+def test_closed_form_geometry_read_from_the_urdf():
+    macro = RobotParams().macro
+    geometry = KIN.puma
+    assert geometry.h == pytest.approx(macro.shoulder_height, abs=1e-12)
+    assert geometry.l1 == pytest.approx(macro.upper_arm_length, abs=1e-12)
+    assert geometry.l2 == pytest.approx(macro.forearm_length, abs=1e-12)
+    assert geometry.reach == pytest.approx(macro.wrist_to_flange + D, abs=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_closed_form_round_trip_through_pinocchio_fk(seed):
+    """q -> Pinocchio FK -> closed form with q as reference returns q, every in-limit branch
+    reproduces the pose, and a reference perturbed by 0.05 rad still selects q."""
+    rng = np.random.default_rng(seed)
+    q_true = _random_q(rng, 0.9)
+    assume(_regular(q_true))
+    x_target, R_target = KIN.fk(q_true)
+    o_d = R_target[:, 2]
+    q = KIN.ik_closed_form(x_target, o_d, q_true)
+    np.testing.assert_allclose(q, q_true, atol=1e-9)
+    position, angle = KIN.pose_error(q, x_target, o_d)
+    assert position < 1e-9 and angle < 1e-9
+    nearby = KIN.ik_closed_form(x_target, o_d, q_true + rng.uniform(-0.05, 0.05, 5))
+    np.testing.assert_allclose(nearby, q_true, atol=1e-9)
+    branches, outside = closed_form_branches(KIN.puma, x_target, o_d, q_true)
+    assert outside == 0.0 and len(branches) == 8
+    for branch in branches:
+        position, angle = KIN.pose_error(np.asarray(branch), x_target, o_d)
+        assert position < 1e-9 and angle < 1e-9
+
+
+def test_closed_form_picks_the_branch_nearest_the_reference():
+    """For each in-limit branch of a target (here four: waist front and back, wrist flipped or
+    not; the elbow-down branches are past the elbow's limits), a reference near it selects it."""
+    home = home_configuration(RobotParams())
+    q_true = home + np.array([1.0, -0.8, 1.5, 0.5, -0.5])
+    x_target, R_target = KIN.fk(q_true)
+    branches, _ = closed_form_branches(KIN.puma, x_target, R_target[:, 2], q_true)
+    found = 0
+    for branch in branches:
+        q_branch = np.array([_wrap_into_limits(a, k) for k, a in enumerate(branch)])
+        if np.any(q_branch < KIN.lower) or np.any(q_branch > KIN.upper):
+            continue
+        found += 1
+        q = KIN.ik_closed_form(x_target, R_target[:, 2], q_branch + 0.02)
+        np.testing.assert_allclose(q, q_branch, atol=1e-9)
+    assert found == 4
+
+
+def _wrap_into_limits(angle, k):
+    return KIN.lower[k] + np.mod(angle - KIN.lower[k], 2 * np.pi)
+
+
+def test_closed_form_branch_continuity_along_a_path():
+    """A smooth joint path (elbow up, wrist not flipped) through FK; tracking it with the
+    previous solution as reference follows the same branch, without jumps."""
+    home = home_configuration(RobotParams())
+    start = home + np.array([-0.6, -0.2, 0.1, -1.0, -0.4])
+    end = home + np.array([0.6, 0.3, -0.3, 1.0, 0.4])
+    q = start.copy()
+    for s in np.linspace(0.0, 1.0, 401):
+        q_path = start + s * (end - start)
+        x_target, R_target = KIN.fk(q_path)
+        q_next = KIN.ik_closed_form(x_target, R_target[:, 2], q)
+        assert np.max(np.abs(q_next - q)) < 0.01
+        np.testing.assert_allclose(q_next, q_path, atol=1e-9)
+        q = q_next
+
+
+def test_closed_form_agrees_with_the_numeric_ik_over_the_work_area():
+    home = home_configuration(RobotParams())
+    down = np.array([0.0, 0.0, -1.0])
+    for x in (0.55, 0.8):
+        for y in (-0.25, 0.25):
+            for z in (0.3, 0.45):
+                target = np.array([x, y, z])
+                q_numeric = KIN.ik(target, down, home)
+                q = KIN.ik_closed_form(target, down, q_numeric)
+                np.testing.assert_allclose(q, q_numeric, atol=1e-6)
+                position, angle = KIN.pose_error(q, target, down)
+                assert position < 1e-9 and angle < 1e-9
+
+
+def test_closed_form_unreachable_says_how_far():
+    """Out of reach: the wrist centre's distance from the shoulder beyond l_1 + l_2."""
+    home = home_configuration(RobotParams())
+    down = np.array([0.0, 0.0, -1.0])
+    target = np.array([3.0, 0.0, 0.0])
+    geometry = KIN.puma
+    wrist = target - geometry.reach * down
+    expected = np.hypot(wrist[0], wrist[2] - geometry.h) - (geometry.l1 + geometry.l2)
+    with pytest.raises(ValueError, match=rf"unreachable: {expected:.3g} m and .* rad away"):
+        KIN.ik_closed_form(target, down, home)
+
+
+def test_closed_form_unreachable_because_of_joint_limits():
+    """The wrist centre of home, the tool axis pointing back along the forearm: q_5 = pi on
+    the home branch (limit 1.92 rad), no other branch fits either."""
+    home = home_configuration(RobotParams())
+    x_home, rotation = KIN.fk(home)
+    wrist = x_home - KIN.puma.reach * rotation[:, 2]
+    forearm = KIN.fk(np.array([home[0], home[1], home[2], 0.0, 0.0]))[1][:, 2]
+    target = wrist - KIN.puma.reach * forearm
+    with pytest.raises(ValueError, match=r"unreachable: 0 m and (\S+) rad away") as error:
+        KIN.ik_closed_form(target, -forearm, home)
+    excess = float(re.search(r"0 m and (\S+) rad", str(error.value)).group(1))
+    assert 0.0 < excess <= np.pi - KIN.upper[4] + 1e-3
+
+
+def test_closed_form_joint_rates_match_the_pseudo_inverse_and_finite_differences():
+    rng = np.random.default_rng(11)
+    checked = 0
+    while checked < 20:
+        q = _random_q(rng, 0.9)
+        if not _regular(q, 0.2):
+            continue
+        checked += 1
+        xd = rng.uniform(-0.3, 0.3, 3)
+        rates = KIN.joint_rates_closed_form(q, xd)
+        jac = KIN.jacobian(q)
+        z = KIN.fk(q)[1][:, 2]
+        task = np.vstack([jac[:3], -skew(z) @ jac[3:]])
+        np.testing.assert_allclose(task @ rates, np.concatenate([xd, np.zeros(3)]), atol=1e-6)
+        np.testing.assert_allclose(
+            rates, np.linalg.pinv(task) @ np.concatenate([xd, np.zeros(3)]), atol=1e-6
+        )
+        x_a, rotation = KIN.fk(q)
+        dt = 1e-6
+        q_plus = KIN.ik_closed_form(x_a + xd * dt, rotation[:, 2], q)
+        q_minus = KIN.ik_closed_form(x_a - xd * dt, rotation[:, 2], q)
+        np.testing.assert_allclose(rates, (q_plus - q_minus) / (2 * dt), atol=1e-6)
+
+
+def test_closed_form_refuses_a_non_puma_layout():
+    text = MACRO_URDF.read_text().replace('xyz="0 -0.15 0.45"', 'xyz="0 -0.1 0.45"')
+    assert text != MACRO_URDF.read_text()
+    other = MacroKinematics(text, D, urdf_is_text=True)
+    assert other.puma is None
+    with pytest.raises(ValueError, match="PUMA-like"):
+        other.ik_closed_form(np.array([0.7, 0.0, 0.4]), np.array([0.0, 0.0, -1.0]), np.zeros(5))
+
+
+@pytest.mark.parametrize(
+    "target, o_d, match",
+    [
+        ([0.7, 0.0, np.nan], [0, 0, -1], "x_a_target"),
+        ([0.7, 0.0, 0.4], [0, 0, 0], "o_d"),
+    ],
+)
+def test_bad_closed_form_inputs(target, o_d, match):
+    with pytest.raises(ValueError, match=match):
+        KIN.ik_closed_form(np.array(target, dtype=float), np.array(o_d, dtype=float), np.zeros(5))
+    with pytest.raises(ValueError, match="q_near"):
+        KIN.ik_closed_form(np.array([0.7, 0.0, 0.4]), np.array([0, 0, -1.0]), np.full(5, np.nan))
 
 
 def test_ik_from_home_over_the_work_area():

@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mm_drake.kinematics.macro import MacroKinematics
+from mm_drake.kinematics.macro import MACRO_URDF, MacroKinematics
 from mm_drake.models import home_configuration
-from mm_drake.params import MacroIkParams, RobotParams
+from mm_drake.params import MacroIkParams, MicroParams, RobotParams
 from mm_drake.systems.macro_ik import MacroInverseKinematics
 
 KIN = MacroKinematics()
@@ -96,3 +96,35 @@ def test_bad_construction_rejected():
         MacroInverseKinematics(np.zeros(4), kinematics=KIN)
     with pytest.raises(ValueError, match="ik.period"):
         MacroInverseKinematics(HOME, dataclasses.replace(MacroIkParams(), period=0.0), KIN)
+
+
+def test_numeric_method_gives_the_same_update(dut):
+    """The closed form (default) against the bounded least squares on the same tick."""
+    numeric = MacroInverseKinematics(
+        HOME, dataclasses.replace(MacroIkParams(), method="numeric"), KIN
+    )
+    target = KIN.fk(HOME)[0] + np.array([-0.05, 0.04, 0.02])
+    o_d, xd_ad = np.array([0.05, -0.1, -1.0]), np.array([0.05, -0.1, 0.02])
+    results = []
+    for system in (dut, numeric):
+        context = system.CreateDefaultContext()
+        _fix(system, context, target, xd_ad, o_d)
+        update = system.EvalUniquePeriodicDiscreteUpdate(context)
+        results.append([update.get_vector(k).get_value().copy() for k in range(3)])
+    (q_cf, qd_cf, fault_cf), (q_num, qd_num, fault_num) = results
+    assert fault_cf[0] == fault_num[0] == 0.0
+    np.testing.assert_allclose(q_cf, q_num, atol=1e-6)
+    np.testing.assert_allclose(qd_cf, qd_num, atol=1e-6)
+
+
+def test_bad_method_and_non_puma_model_rejected():
+    with pytest.raises(ValueError, match="ik.method"):
+        MacroInverseKinematics(HOME, dataclasses.replace(MacroIkParams(), method="jacobi"), KIN)
+    text = MACRO_URDF.read_text().replace('xyz="0 -0.15 0.45"', 'xyz="0 -0.1 0.45"')
+    other = MacroKinematics(text, MicroParams().flange_to_centre, urdf_is_text=True)
+    with pytest.raises(ValueError, match="closed_form"):
+        MacroInverseKinematics(HOME, kinematics=other)
+    numeric = MacroInverseKinematics(
+        HOME, dataclasses.replace(MacroIkParams(), method="numeric"), other
+    )
+    assert numeric.period == MacroIkParams().period
