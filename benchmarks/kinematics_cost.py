@@ -1,12 +1,16 @@
 """Cost of the micro's approximate (paper §1.1) versus exact forward kinematics.
 
-FLOPs are counted by running scalar re-implementations of the two methods (the same formulas as
-``mm_drake.kinematics.micro_approx`` and ``micro_exact``, written for one configuration as a
-DSP would run them) on a ``Counted`` number type that tallies every +, -, *, / and every call
-of sqrt, sin and cos. Constant geometry (A_k, L_k, r_k, C_k and their products) is
-precomputed, as on the controller, and not counted; products with the zero entries of r_k and
-e_k are skipped, as hand-written code would. The times are wall-clock per call of the
-vectorised numpy functions, for one configuration and per configuration in a batch.
+Two counts. (1) The tip alone: scalar re-implementations of the two methods (the same formulas
+as ``mm_drake.kinematics.micro_approx``, for each number of passes in PASSES, and
+``micro_exact``, written for one configuration as a DSP would run them) on a local ``Counted``
+number type that tallies every +, -, *, / and every call of sqrt, sin and cos. Constant geometry
+(A_k, L_k, r_k, C_k and their products) is precomputed, as on the controller, and not counted;
+products with the zero entries of r_k and e_k are skipped, as hand-written code would.
+(2) The full evaluation the control law uses (tip, J theta_dot, J, J_dot): the project's own
+``evaluate`` run unchanged on ``mm_drake.compute.flops.Counted`` arrays (its rules: known zeros
+and ones are free). The times are wall-clock per call of the vectorised numpy functions (tip
+for one configuration and per configuration in a batch, evaluate for one configuration) and of
+the scalar tip re-implementation; they vary with the machine's load.
 
 Run: ``.venv/bin/python benchmarks/kinematics_cost.py``
 """
@@ -20,11 +24,13 @@ import timeit
 
 import numpy as np
 
+from mm_drake.compute import flops
 from mm_drake.kinematics import micro_approx, micro_exact
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.params import MicroParams
 
 COUNTS: collections.Counter = collections.Counter()
+PASSES = (1, 2, 3, 4)
 
 
 class Counted:
@@ -92,23 +98,26 @@ def _nonzero(vector):
     return [(j, float(c)) for j, c in enumerate(vector) if c != 0.0]
 
 
-def approx_tip(g: MicroGeometry, theta):
-    """Paper §1.1, one pass (see micro_approx)."""
+def approx_tip(g: MicroGeometry, theta, passes: int = micro_approx.APPROXIMATION_PASSES):
+    """Paper §1.1, ``passes`` passes of the link-angle recipe (see micro_approx)."""
     s = [sin(t) for t in theta]
     c = [cos(t) for t in theta]
     first_order = [g.A[j] * s[j] for j in range(3)]
-    tip = []
-    for k in range(3):
-        drop = g.A[k] - g.A[k] * c[k]  # A_k (1 - c_k)
-        total = None
-        for j in range(3):
-            if j == k:
-                continue
-            numerator = first_order[j] + drop * g.r[k, j] if g.r[k, j] else first_order[j]
-            sigma = numerator * (1.0 / g.L[k])
-            term = 1.0 - sqrt(1.0 - sigma * sigma)
-            total = term if total is None else total + term
-        tip.append(first_order[k] - g.L[k] * total)
+    drop = [g.A[k] - g.A[k] * c[k] for k in range(3)]  # A_k (1 - c_k)
+    tip = first_order
+    for _ in range(passes):
+        new_tip = []
+        for k in range(3):
+            total = None
+            for j in range(3):
+                if j == k:
+                    continue
+                numerator = tip[j] + drop[k] * g.r[k, j] if g.r[k, j] else tip[j]
+                sigma = numerator * (1.0 / g.L[k])
+                term = 1.0 - sqrt(1.0 - sigma * sigma)
+                total = term if total is None else total + term
+            new_tip.append(first_order[k] - g.L[k] * total)
+        tip = new_tip
     return tip
 
 
@@ -157,39 +166,58 @@ def _count(function, *args):
     return [x.v for x in result], dict(counts, flops_arithmetic=flops)
 
 
-def measure() -> dict:
-    """FLOP counts and times of the two forward kinematics (tip only)."""
+def _per_call_us(statement, number: int) -> float:
+    return min(timeit.repeat(statement, number=number, repeat=5)) / number * 1e6
+
+
+def _evaluate_counts(function, *args) -> dict:
+    """Operation counts of a full ``evaluate`` (tip, J theta_dot, J, J_dot) as the project's
+    code runs it on arrays of ``mm_drake.compute.flops.Counted``."""
+    ops, _ = flops.count(function, *[flops.counted(a) for a in args])
+    counts = ops.as_dict()
+    return dict(counts, flops_arithmetic=counts["add"] + counts["mul"] + counts["div"])
+
+
+def measure(passes: tuple[int, ...] = PASSES) -> dict:
+    """FLOP counts and times of the approximate kinematics for each number of passes and of the
+    exact kinematics: the tip alone (scalar count) and the full evaluation (tip, J, J_dot)."""
     geometry = MicroGeometry.from_params(MicroParams())
     theta = np.array([0.12, -0.08, 0.1])
+    theta_dot = np.array([1.0, -2.0, 0.5])
     counted = [Counted(t) for t in theta]
-    approx_value, approx_counts = _count(approx_tip, geometry, counted)
-    exact_value, exact_counts = _count(exact_tip, geometry, counted)
-    np.testing.assert_allclose(approx_value, micro_approx.forward_kinematics(geometry, theta))
-    np.testing.assert_allclose(exact_value, micro_exact.forward_kinematics(geometry, theta))
-
-    def per_call(statement, number):
-        return min(timeit.repeat(statement, number=number, repeat=5)) / number
-
     batch = np.random.default_rng(0).uniform(-0.2, 0.2, (10000, 3))
-    times = dict(
-        approx_single_us=per_call(lambda: micro_approx.forward_kinematics(geometry, theta), 2000)
-        * 1e6,
-        exact_single_us=per_call(lambda: micro_exact.forward_kinematics(geometry, theta), 2000)
-        * 1e6,
-        approx_batch_us_per_config=per_call(
-            lambda: micro_approx.forward_kinematics(geometry, batch), 20
+
+    def timings(tip, evaluate, scalar) -> dict:
+        return dict(
+            tip_single_us=_per_call_us(lambda: tip(theta), 2000),
+            tip_batch_us_per_config=_per_call_us(lambda: tip(batch), 20) / len(batch),
+            evaluate_single_us=_per_call_us(lambda: evaluate(theta, theta_dot), 1000),
+            tip_scalar_python_us=_per_call_us(lambda: scalar(counted), 500),
         )
-        / len(batch)
-        * 1e6,
-        exact_batch_us_per_config=per_call(
-            lambda: micro_exact.forward_kinematics(geometry, batch), 20
+
+    results = {}
+    for n in passes:
+        value, tip_counts = _count(approx_tip, geometry, counted, n)
+        np.testing.assert_allclose(value, micro_approx.forward_kinematics(geometry, theta, n))
+        kinematics = micro_approx.ApproxMicroKinematics(geometry, n)
+        results[f"approx_{n}_pass"] = dict(
+            tip=tip_counts,
+            evaluate=_evaluate_counts(kinematics.evaluate, theta, theta_dot),
+            times=timings(
+                kinematics.tip,
+                kinematics.evaluate,
+                lambda t, n=n: approx_tip(geometry, t, n),
+            ),
         )
-        / len(batch)
-        * 1e6,
-        approx_scalar_python_us=per_call(lambda: approx_tip(geometry, counted), 500) * 1e6,
-        exact_scalar_python_us=per_call(lambda: exact_tip(geometry, counted), 500) * 1e6,
+    value, tip_counts = _count(exact_tip, geometry, counted)
+    np.testing.assert_allclose(value, micro_exact.forward_kinematics(geometry, theta))
+    exact = micro_exact.ExactMicroKinematics(geometry)
+    results["exact"] = dict(
+        tip=tip_counts,
+        evaluate=_evaluate_counts(exact.evaluate, theta, theta_dot),
+        times=timings(exact.tip, exact.evaluate, lambda t: exact_tip(geometry, t)),
     )
-    return dict(approx=approx_counts, exact=exact_counts, times=times)
+    return results
 
 
 if __name__ == "__main__":

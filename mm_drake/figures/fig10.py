@@ -14,16 +14,19 @@ torques are mapped to a tip force with the exact Jacobian, F_* = (J_exact^T)^-1 
 
 Figure 10a: tip offset along x_M, velocity 0. Figure 10b: the same offsets with tip velocities
 of several speeds along (1, 1, 1)/sqrt(3). A third set, a grid over the whole workspace
-(``MicroWorkspace``: the cube and links within max_link_angle) at velocity 0, checks the paper's
-claim "never exceeds 2 percent in magnitude and 1 degree in orientation" beyond the x axis.
-Near X = -K_s^-1 F (the static equilibrium under F) the commanded force nearly vanishes and the
-relative errors grow without bound, so the grid also reports the absolute error |F_a - F_e| [N]
-and that error as a percentage of |F|.
+(``MicroWorkspace``: the cube and links within max_link_angle) at velocity 0 and at each
+Figure 10b velocity, checks the paper's claim "never exceeds 2 percent in magnitude and 1 degree
+in orientation" beyond the x axis. The commanded force vanishes at one configuration inside the
+workspace (the static equilibrium under F, gravity and the law's inertia scaling, near
+(-11.6, -13.6, -17.5) mm at rest), where any non-zero error is an unbounded relative error; so
+the grid's relative maxima are taken where |F_exact| >= RELATIVE_ERROR_FLOOR |F|, and the
+absolute error |F_a - F_e| [N] (also as a percentage of |F|) is reported at every point.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 from pathlib import Path
 
@@ -47,6 +50,12 @@ from mm_drake.params.impedance import ImpedanceParams  # noqa: E402
 NEWTONS_PER_LBF = 4.4482216152605
 PAPER_MAGNITUDE_BOUND_PCT = 2.0
 PAPER_DIRECTION_BOUND_DEG = 1.0
+RELATIVE_ERROR_FLOOR = 0.1
+"""Fraction of |F| below which |F_exact| is too small for a relative error (see the module
+docstring); assumption: 10 %, i.e. 3.1 N of the 30.8 N external force."""
+FIGURE10_R_WM = np.diag([1.0, -1.0, -1.0])
+"""The base pose of the study: M at rest with the tool axis z_M pointing down (assumption: the
+paper's Figure 10 gives no pose; this is the polishing posture)."""
 
 
 @dataclasses.dataclass
@@ -67,13 +76,24 @@ class Figure10Params:
         "the arms' 10 rad/s limit at A = 0.1 m, far above polishing feeds",
     )
     grid: int = param(13, unit="-", source="assumption: points per axis of the workspace-wide grid")
+    approximation_passes: int = param(
+        micro_approx.APPROXIMATION_PASSES,
+        unit="-",
+        source="micro_approx.APPROXIMATION_PASSES: passes of the link-angle recipe, the default "
+        "the controller (ImpedanceController) runs",
+    )
+
+    def _validate_extra(self, prefix: str) -> None:
+        micro_approx.check_passes(self.approximation_passes, f"{prefix}approximation_passes")
 
 
 def _errors(f_approx: np.ndarray, f_exact: np.ndarray) -> tuple[float, float, float]:
     norm_e, norm_a = np.linalg.norm(f_exact), np.linalg.norm(f_approx)
     magnitude = abs(norm_a - norm_e) / norm_e * 100.0
-    cosine = np.clip(f_approx @ f_exact / (norm_a * norm_e), -1.0, 1.0)
-    direction = float(np.degrees(np.arccos(cosine)))
+    # atan2 of |a x b| and a . b resolves the tiny angles near the centre (arccos does not)
+    direction = float(
+        np.degrees(np.arctan2(np.linalg.norm(np.cross(f_approx, f_exact)), f_approx @ f_exact))
+    )
     force = np.linalg.norm(f_approx - f_exact) / norm_e * 100.0
     return float(magnitude), direction, float(force)
 
@@ -86,29 +106,37 @@ class ForceErrorStudy:
     impedance: ImpedanceParams
     force: np.ndarray
     base: BaseMotion
+    passes: int = micro_approx.APPROXIMATION_PASSES
 
     @classmethod
-    def nominal(cls, force_lbf: float = 4.0) -> ForceErrorStudy:
+    def nominal(
+        cls, force_lbf: float = 4.0, passes: int = micro_approx.APPROXIMATION_PASSES
+    ) -> ForceErrorStudy:
         return cls(
             robot=RobotParams(),
             impedance=ImpedanceParams(),
             force=np.full(3, force_lbf * NEWTONS_PER_LBF),
-            base=BaseMotion(R_WM=np.diag([1.0, -1.0, -1.0])),
+            base=BaseMotion(R_WM=FIGURE10_R_WM),
+            passes=passes,
         )
 
     def __post_init__(self) -> None:
         validate(self.robot)
         validate(self.impedance)
+        micro_approx.check_passes(self.passes)
+
+    @functools.cached_property
+    def _models(self) -> tuple[MicroWorkspace, MicroDynamics]:
+        return MicroWorkspace.from_params(self.robot.micro), MicroDynamics.from_params(self.robot)
 
     def forces(self, tip: np.ndarray, tip_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(F_exact, F_approx), the two law torques mapped to the tip by J_exact^-T, N."""
-        workspace = MicroWorkspace.from_params(self.robot.micro)
+        workspace, dynamics = self._models
         geometry = workspace.geometry
-        dynamics = MicroDynamics.from_params(self.robot)
         theta = workspace.inverse_kinematics(tip)
         theta_dot = np.linalg.solve(micro_exact.jacobian(geometry, theta), tip_velocity)
         exact = micro_exact.evaluate(geometry, theta, theta_dot)
-        approx = micro_approx.evaluate(geometry, theta, theta_dot)
+        approx = micro_approx.evaluate(geometry, theta, theta_dot, self.passes)
         forces = []
         for kinematics in (exact, approx):
             tau = impedance_torque(
@@ -134,11 +162,42 @@ class ForceErrorStudy:
         return _errors(f_approx, f_exact)
 
 
+def _grid_set(study: ForceErrorStudy, grid: np.ndarray, velocity: np.ndarray, floor: float):
+    rows = []
+    for tip in grid:
+        f_exact, f_approx = study.forces(tip, velocity)
+        rows.append(
+            (
+                *_errors(f_approx, f_exact),
+                np.linalg.norm(f_exact),
+                np.linalg.norm(f_approx - f_exact),
+            )
+        )
+    rows = np.array(rows)
+    relative = rows[:, 3] >= floor
+    worst_magnitude = np.flatnonzero(relative)[np.argmax(rows[relative, 0])]
+    worst_direction = np.flatnonzero(relative)[np.argmax(rows[relative, 1])]
+    return dict(
+        velocity_m_s=velocity.tolist(),
+        points_below_floor=int((~relative).sum()),
+        max_magnitude_error_pct=float(rows[worst_magnitude, 0]),
+        tip_at_max_magnitude_m=grid[worst_magnitude].tolist(),
+        exact_force_at_max_magnitude_N=float(rows[worst_magnitude, 3]),
+        max_direction_error_deg=float(rows[worst_direction, 1]),
+        tip_at_max_direction_m=grid[worst_direction].tolist(),
+        min_exact_force_N=float(rows[:, 3].min()),
+        max_force_error_N=float(rows[:, 4].max()),
+        max_force_error_pct_of_external=float(
+            rows[:, 4].max() / np.linalg.norm(study.force) * 100.0
+        ),
+    )
+
+
 def compute_fig10(params: Figure10Params | None = None) -> dict:
     """The data of Figure 10 as a JSON-ready dict (see the module docstring)."""
     params = Figure10Params() if params is None else params
     validate(params)
-    study = ForceErrorStudy.nominal(params.force_lbf)
+    study = ForceErrorStudy.nominal(params.force_lbf, int(params.approximation_passes))
     half_width = study.robot.micro.workspace_half_width
     offsets = np.linspace(-half_width, half_width, int(params.offsets))
 
@@ -159,18 +218,13 @@ def compute_fig10(params: Figure10Params | None = None) -> dict:
     axis = np.linspace(-half_width, half_width, int(params.grid))
     grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
     grid = grid[workspace.in_workspace(grid)]
-    grid_rows = []
-    for tip in grid:
-        f_exact, f_approx = study.forces(tip, np.zeros(3))
-        grid_rows.append(
-            (
-                *_errors(f_approx, f_exact),
-                np.linalg.norm(f_exact),
-                np.linalg.norm(f_approx - f_exact),
-            )
-        )
-    grid_rows = np.array(grid_rows)
-    worst_magnitude, worst_direction = np.argmax(grid_rows[:, 0]), np.argmax(grid_rows[:, 1])
+    floor = RELATIVE_ERROR_FLOOR * np.linalg.norm(study.force)
+    grid_sets = [
+        _grid_set(study, grid, velocity, floor)
+        for velocity in [np.zeros(3), *(speed * direction for speed in params.speeds)]
+    ]
+    grid_magnitude = max(g["max_magnitude_error_pct"] for g in grid_sets)
+    grid_direction = max(g["max_direction_error_deg"] for g in grid_sets)
 
     figure_sets = [fig10a, *fig10b]
     max_magnitude = max(max(s["magnitude_error_pct"]) for s in figure_sets)
@@ -183,6 +237,7 @@ def compute_fig10(params: Figure10Params | None = None) -> dict:
             f"F = {params.force_lbf} lbf per axis; gains M_s, C_s, K_s = "
             f"{study.impedance.mass}, {study.impedance.damping}, {study.impedance.stiffness}"
         ),
+        approximation_passes=study.passes,
         force_N=study.force.tolist(),
         offsets_m=offsets.tolist(),
         fig10a=fig10a,
@@ -193,17 +248,18 @@ def compute_fig10(params: Figure10Params | None = None) -> dict:
         workspace_grid=dict(
             points=int(grid.shape[0]),
             spacing_m=float(axis[1] - axis[0]),
-            max_magnitude_error_pct=float(grid_rows[worst_magnitude, 0]),
-            tip_at_max_magnitude_m=grid[worst_magnitude].tolist(),
-            exact_force_at_max_magnitude_N=float(grid_rows[worst_magnitude, 3]),
-            max_direction_error_deg=float(grid_rows[worst_direction, 1]),
-            tip_at_max_direction_m=grid[worst_direction].tolist(),
-            max_force_error_pct=float(grid_rows[:, 2].max()),
-            min_exact_force_N=float(grid_rows[:, 3].min()),
-            max_force_error_N=float(grid_rows[:, 4].max()),
+            max_link_angle_deg=float(np.degrees(workspace.link_angles(grid)).max()),
+            relative_error_floor_N=float(floor),
+            max_magnitude_error_pct=float(grid_magnitude),
+            max_direction_error_deg=float(grid_direction),
             max_force_error_pct_of_external=float(
-                grid_rows[:, 4].max() / np.linalg.norm(study.force) * 100.0
+                max(g["max_force_error_pct_of_external"] for g in grid_sets)
             ),
+            met_paper_bounds=bool(
+                grid_magnitude <= PAPER_MAGNITUDE_BOUND_PCT
+                and grid_direction <= PAPER_DIRECTION_BOUND_DEG
+            ),
+            sets=grid_sets,
         ),
         paper_bounds=dict(
             magnitude_pct=PAPER_MAGNITUDE_BOUND_PCT,

@@ -62,20 +62,20 @@ def arm_end_derivatives(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarra
 def _trilaterate(P: np.ndarray, L: np.ndarray) -> np.ndarray:
     u = P[..., 1, :] - P[..., 0, :]
     v = P[..., 2, :] - P[..., 0, :]
-    uu = np.einsum("...i,...i", u, u)
-    vv = np.einsum("...i,...i", v, v)
-    uv = np.einsum("...i,...i", u, v)
+    uu = (u * u).sum(axis=-1, keepdims=True)
+    vv = (v * v).sum(axis=-1, keepdims=True)
+    uv = (u * v).sum(axis=-1, keepdims=True)
     d1 = 0.5 * (uu + L[0] ** 2 - L[1] ** 2)
     d2 = 0.5 * (vv + L[0] ** 2 - L[2] ** 2)
     gram = uu * vv - uv**2
     a = (vv * d1 - uv * d2) / gram
     b = (uu * d2 - uv * d1) / gram
-    w_p = a[..., None] * u + b[..., None] * v
+    w_p = a * u + b * v
     n = np.cross(u, v)
-    t_squared = (L[0] ** 2 - np.einsum("...i,...i", w_p, w_p)) / gram
+    t_squared = (L[0] ** 2 - (w_p * w_p).sum(axis=-1, keepdims=True)) / gram
     if np.any(t_squared < 0.0):
         raise ValueError("theta: the three link spheres do not meet (joint angles unreachable)")
-    return P[..., 0, :] + w_p + np.sqrt(t_squared)[..., None] * n
+    return P[..., 0, :] + w_p + np.sqrt(t_squared) * n
 
 
 def forward_kinematics(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:

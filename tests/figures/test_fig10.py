@@ -6,17 +6,25 @@ import json
 
 import numpy as np
 import pytest
+import scipy.optimize
 
+from mm_drake.dynamics.micro_dynamics import BaseMotion, impedance_torque
 from mm_drake.figures.fig10 import (
+    FIGURE10_R_WM,
     NEWTONS_PER_LBF,
     PAPER_DIRECTION_BOUND_DEG,
     PAPER_MAGNITUDE_BOUND_PCT,
+    RELATIVE_ERROR_FLOOR,
     Figure10Params,
     ForceErrorStudy,
     write_fig10,
 )
+from mm_drake.kinematics import micro_approx
+from mm_drake.kinematics.micro_ik import MicroWorkspace
+from mm_drake.params import ImpedanceParams, RobotParams
+from mm_drake.systems.impedance import ImpedanceController, macro_state_vector
 
-SMALL = Figure10Params(offsets=21, grid=5)
+SMALL = Figure10Params(offsets=21, grid=9)
 
 
 @pytest.fixture(scope="module")
@@ -59,17 +67,48 @@ def test_error_vanishes_at_the_centre_and_grows_towards_the_edge(fig10):
     assert np.all(np.diff(magnitude[centre:]) > 0)
 
 
-def test_paper_bounds_hold_within_20_mm_of_the_centre(fig10):
-    # paper §3.0: <= 2 % and <= 1 deg. With this geometry they hold up to 20 mm along x; at the
-    # 25 mm edge (links at 9.6 deg) the one-pass approximation reaches about 2.9 % and 1.15 deg
+def test_paper_bounds_hold_on_the_figure_and_over_the_10_degree_workspace(fig10):
+    # paper §3.0: "never exceeds 2 percent in magnitude and 1 degree in orientation"; the
+    # workspace grid covers every point of the cube where the links stay within 10 deg, at rest
+    # and at each Figure 10b velocity
     _, data = fig10
-    offsets = np.array(data["offsets_m"])
-    inner = np.abs(offsets) <= 0.020 + 1e-12
-    for sweep in [data["fig10a"], *data["fig10b"]]:
-        assert np.max(np.array(sweep["direction_error_deg"])[inner]) <= PAPER_DIRECTION_BOUND_DEG
-    assert np.max(np.array(data["fig10a"]["magnitude_error_pct"])[inner]) <= (
-        PAPER_MAGNITUDE_BOUND_PCT
+    assert data["approximation_passes"] == micro_approx.APPROXIMATION_PASSES
+    assert data["max_magnitude_error_pct"] <= PAPER_MAGNITUDE_BOUND_PCT
+    assert data["max_direction_error_deg"] <= PAPER_DIRECTION_BOUND_DEG
+    grid = data["workspace_grid"]
+    assert grid["points"] > 300 and 9.0 < grid["max_link_angle_deg"] <= 10.0
+    assert len(grid["sets"]) == 1 + len(SMALL.speeds)
+    assert grid["max_magnitude_error_pct"] <= PAPER_MAGNITUDE_BOUND_PCT
+    assert grid["max_direction_error_deg"] <= PAPER_DIRECTION_BOUND_DEG
+    assert grid["met_paper_bounds"] and data["paper_bounds"]["met_by_figure"]
+    # where |F_exact| is below the relative-error floor the absolute error is still small
+    assert grid["max_force_error_pct_of_external"] <= PAPER_MAGNITUDE_BOUND_PCT
+    np.testing.assert_allclose(
+        grid["relative_error_floor_N"], RELATIVE_ERROR_FLOOR * np.linalg.norm(data["force_N"])
     )
+
+
+def test_one_pass_of_the_link_angle_recipe_misses_the_paper_bound_at_the_edge():
+    # why micro_approx.APPROXIMATION_PASSES > 1: the link angles taken from the first-order tip
+    # A sin(theta) give 2.9 % / 1.15 deg at the +25 mm edge along x (links at 9.6 deg)
+    edge = np.array([0.025, 0.0, 0.0])
+    magnitude, direction, _ = ForceErrorStudy.nominal(passes=1).errors(edge, np.zeros(3))
+    assert magnitude > PAPER_MAGNITUDE_BOUND_PCT and direction > PAPER_DIRECTION_BOUND_DEG
+    magnitude, direction, _ = ForceErrorStudy.nominal().errors(edge, np.zeros(3))
+    assert magnitude < 0.1 * PAPER_MAGNITUDE_BOUND_PCT
+    assert direction < 0.1 * PAPER_DIRECTION_BOUND_DEG
+
+
+def test_the_commanded_force_vanishes_inside_the_workspace():
+    # the reason for RELATIVE_ERROR_FLOOR: at this configuration any error is infinite in %
+    study = ForceErrorStudy.nominal()
+    solution = scipy.optimize.root(
+        lambda tip: study.forces(tip, np.zeros(3))[0], np.array([-0.01, -0.01, -0.015])
+    )
+    assert solution.success
+    assert np.abs(study.forces(solution.x, np.zeros(3))[0]).max() < 1e-9
+    workspace = MicroWorkspace.from_params(study.robot.micro)
+    assert workspace.in_workspace(solution.x[None])[0]
 
 
 def test_the_two_laws_agree_exactly_at_the_centre_for_any_velocity():
@@ -90,3 +129,63 @@ def test_the_two_laws_agree_exactly_at_the_centre_for_any_velocity():
 def test_bad_sampling_is_rejected(tmp_path):
     with pytest.raises(ValueError, match="offsets"):
         write_fig10(tmp_path, Figure10Params(offsets=0))
+    for passes in (0, 2.5):
+        with pytest.raises(ValueError, match="approximation_passes"):
+            write_fig10(tmp_path, Figure10Params(approximation_passes=passes))
+
+
+@pytest.mark.parametrize("kinematics", ["approx", "exact"])
+def test_figure_10_law_is_the_law_the_controller_runs(kinematics):
+    # ImpedanceController (world frame, two rate groups) and micro_dynamics.impedance_torque
+    # (frame M, used by Figure 10) give the same torque for the same inputs: base at rest at the
+    # Figure 10 pose, X_0 = 0, nominal gains (diagonal, so the same in W and in M)
+    robot, params = RobotParams(), ImpedanceParams(kinematics=kinematics)
+    controller = ImpedanceController(robot, params)
+    workspace = MicroWorkspace.from_params(robot.micro)
+    f_tip = np.array([17.8, -9.0, 12.5])
+    rng = np.random.default_rng(10)
+    tips = [np.zeros(3), np.array([0.024, 0.0, 0.0]), np.array([-0.012, 0.015, 0.009])]
+    tips += list(rng.uniform(-0.014, 0.014, (3, 3)))
+    gains = np.concatenate([params.mass, params.damping, params.stiffness])
+    for tip in tips:
+        theta = workspace.inverse_kinematics(tip)
+        theta_dot = rng.uniform(-2.0, 2.0, 3)
+        context = controller.CreateDefaultContext()
+        inputs = dict(
+            x_eq=np.zeros(3),
+            xd_eq=np.zeros(3),
+            xdd_eq=np.zeros(3),
+            Ms=params.mass,
+            Cs=params.damping,
+            Ks=params.stiffness,
+            theta=theta,
+            theta_dot=theta_dot,
+            f=np.concatenate([f_tip, [0.0, 0.0]]),
+            f_valid=np.ones(5),
+            macro_state=macro_state_vector(R_WM=FIGURE10_R_WM),
+        )
+        for name, value in inputs.items():
+            controller.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
+        position = controller.position_update(context)
+        update = controller.force_update(context, position, gains_before=gains)
+        assert not np.any(update.fault)
+        expected = impedance_torque(
+            controller.dynamics,
+            theta,
+            theta_dot,
+            controller.kinematics.evaluate(theta, theta_dot),
+            np.zeros(3),
+            np.zeros(3),
+            np.zeros(3),
+            f_tip,
+            np.asarray(params.mass),
+            np.asarray(params.damping),
+            np.asarray(params.stiffness),
+            BaseMotion(R_WM=FIGURE10_R_WM),
+        )
+        np.testing.assert_allclose(update.tau, expected, rtol=1e-10, atol=1e-12)
+    if kinematics == "approx":
+        assert controller.kinematics == micro_approx.ApproxMicroKinematics(
+            controller.kinematics.geometry
+        )
+        assert controller.kinematics.passes == Figure10Params().approximation_passes

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -23,17 +24,65 @@ def test_exact_at_the_centre():
     np.testing.assert_allclose(approx.J, exact.J, atol=1e-15)
 
 
-def test_error_grows_towards_the_edge_along_each_axis():
+def test_one_pass_error_grows_towards_the_edge_along_each_axis():
     offsets = np.linspace(0.0, 0.025, 11)
     for axis in range(3):
         tips = np.zeros((offsets.size, 3))
         tips[:, axis] = offsets
         theta = inverse_kinematics_unchecked(GEOMETRY, tips)
-        error = np.linalg.norm(micro_approx.forward_kinematics(GEOMETRY, theta) - tips, axis=1)
+        error = np.linalg.norm(
+            micro_approx.forward_kinematics(GEOMETRY, theta, passes=1) - tips, axis=1
+        )
         assert np.all(np.diff(error) > 0.0)
         # a first-order tip error feeds a quadratic link term: fourth order in the offset
         assert 12.0 < error[2] / error[1] < 20.0
         assert error[-1] < 1e-4
+
+
+def test_each_pass_shrinks_the_error_on_the_axes():
+    # on an axis every link has at most one non-zero link angle, so the separable form is exact
+    # there and the passes converge to the exact tip (contraction factor ~ the link sines)
+    tips = np.array([[0.025, 0.0, 0.0], [0.0, -0.025, 0.0], [0.0, 0.0, 0.025]])
+    theta = inverse_kinematics_unchecked(GEOMETRY, tips)
+    exact_J = micro_exact.jacobian(GEOMETRY, theta)
+    tip_errors, J_errors = [], []
+    for passes in range(1, 6):
+        state = micro_approx.evaluate(GEOMETRY, theta, passes=passes)
+        tip_errors.append(np.abs(state.tip - tips).max())
+        J_errors.append(np.abs(state.J - exact_J).max())
+    assert np.all(np.diff(np.log(tip_errors)) < np.log(0.25))
+    assert np.all(np.diff(np.log(J_errors)) < np.log(0.25))
+    assert tip_errors[-1] < 1e-8
+
+
+def test_many_passes_reach_the_fixed_point_of_the_paper_formula():
+    # Tip = A s - L sum (1 - sqrt(1 - sigma(Tip)^2)) off the axes; it differs from the exact tip
+    # X only by the separable form's terms d_k = L_k sin^2(alpha_k) sin^2(beta_k) / 4, fed
+    # through the other links: (I + Q) (Tip - X) = d to first order, Q_kj = d(1 - cos)/d sigma
+    tip = np.array([0.015, -0.015, 0.015])
+    theta = inverse_kinematics_unchecked(GEOMETRY, tip)
+    fixed = micro_approx.forward_kinematics(GEOMETRY, theta, passes=40)
+    sigma = micro_approx._link_sines(GEOMETRY, fixed, np.cos(theta))
+    residual = GEOMETRY.A * np.sin(theta) - GEOMETRY.L * (1 - np.sqrt(1 - sigma**2)).sum(-1)
+    np.testing.assert_allclose(residual, fixed, atol=1e-15)
+    exact_sigma = micro_approx._link_sines(GEOMETRY, tip, np.cos(theta))
+    separable = GEOMETRY.L * (exact_sigma**2).prod(axis=-1, where=exact_sigma != 0) / 4
+    q = exact_sigma / np.sqrt(1 - exact_sigma**2)
+    np.testing.assert_allclose(fixed - tip, np.linalg.solve(np.eye(3) + q, separable), rtol=0.02)
+    # each pass is a contraction towards the fixed point (factor ~ the link sines, here 0.1)
+    distance = [
+        np.abs(micro_approx.forward_kinematics(GEOMETRY, theta, n) - fixed).max()
+        for n in range(1, 6)
+    ]
+    assert np.all(np.diff(np.log(distance)) < np.log(0.25))
+
+
+def test_bad_pass_counts_are_rejected():
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="passes"):
+            micro_approx.ApproxMicroKinematics(GEOMETRY, bad)
+        with pytest.raises(ValueError, match="passes"):
+            micro_approx.forward_kinematics(GEOMETRY, np.zeros(3), passes=bad)
 
 
 def test_each_branch_uses_its_own_link_length():
@@ -43,28 +92,36 @@ def test_each_branch_uses_its_own_link_length():
     geometry = MicroGeometry.from_params(params)
     tip = np.array([0.004, -0.003, 0.002])
     theta = inverse_kinematics_unchecked(geometry, tip)
-    error = np.abs(micro_approx.forward_kinematics(geometry, theta) - tip).max()
+    error = np.abs(micro_approx.forward_kinematics(geometry, theta, passes=1) - tip).max()
     assert error < 3e-6
     s = np.sin(theta)
-    sigma = micro_approx._link_sines(geometry, s, np.cos(theta))
+    sigma = micro_approx._link_sines(geometry, geometry.A * s, np.cos(theta))
     with_l1 = geometry.A * s - geometry.L[0] * (1.0 - np.sqrt(1.0 - sigma**2)).sum(axis=-1)
     assert np.abs(with_l1 - tip).max() > 10 * error
 
 
-@settings(max_examples=30, deadline=None)
-@given(theta=angles, theta_dot=rates)
-def test_jacobian_and_its_derivative_match_finite_differences(theta, theta_dot):
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(theta=angles, theta_dot=rates, passes=st.integers(1, 5))
+def test_jacobian_and_its_derivative_match_finite_differences(theta, theta_dot, passes):
     h = 1e-6
-    state = micro_approx.evaluate(GEOMETRY, theta, theta_dot)
-    columns = [
-        micro_approx.forward_kinematics(GEOMETRY, theta + h * u)
-        - micro_approx.forward_kinematics(GEOMETRY, theta - h * u)
-        for u in np.eye(3)
-    ]
+    kinematics = micro_approx.ApproxMicroKinematics(GEOMETRY, passes)
+    state = kinematics.evaluate(theta, theta_dot)
+    columns = [kinematics.tip(theta + h * u) - kinematics.tip(theta - h * u) for u in np.eye(3)]
     np.testing.assert_allclose(state.J, np.stack(columns, axis=1) / (2 * h), atol=1e-9)
     J_dot = (
-        micro_approx.jacobian(GEOMETRY, theta + h * theta_dot)
-        - micro_approx.jacobian(GEOMETRY, theta - h * theta_dot)
+        kinematics.jacobian(theta + h * theta_dot) - kinematics.jacobian(theta - h * theta_dot)
     ) / (2 * h)
     np.testing.assert_allclose(state.J_dot, J_dot, atol=1e-8 * (1 + np.abs(theta_dot).max()))
-    np.testing.assert_allclose(state.tip, micro_approx.forward_kinematics(GEOMETRY, theta))
+    np.testing.assert_allclose(state.tip, kinematics.tip(theta), rtol=0, atol=1e-16)
+    np.testing.assert_allclose(state.tip_dot, state.J @ theta_dot, rtol=1e-12, atol=1e-15)
+
+
+def test_batched_evaluation_matches_single_calls():
+    theta = np.random.default_rng(3).uniform(-0.2, 0.2, (4, 3))
+    theta_dot = np.random.default_rng(4).uniform(-3, 3, (4, 3))
+    batch = micro_approx.evaluate(GEOMETRY, theta, theta_dot)
+    for i in range(4):
+        single = micro_approx.evaluate(GEOMETRY, theta[i], theta_dot[i])
+        np.testing.assert_allclose(batch.J[i], single.J, rtol=1e-14, atol=1e-17)
+        np.testing.assert_allclose(batch.J_dot[i], single.J_dot, rtol=1e-14, atol=1e-16)
+        np.testing.assert_allclose(batch.tip[i], single.tip, rtol=1e-14, atol=1e-18)
