@@ -26,6 +26,54 @@ def _fig10(args: argparse.Namespace) -> None:
     )
 
 
+def _scenarios(args: argparse.Namespace) -> None:
+    from mm_drake.scenario import bundled_scenarios, load_scenario
+
+    names = bundled_scenarios()
+    width = max(len(name) for name in names)
+    for name in names:
+        scenario = load_scenario(name)
+        print(f"{name:<{width}}  {scenario.duration_s:5.1f} s  {scenario.description}")
+
+
+def _run(args: argparse.Namespace) -> None:
+    from mm_drake.run import run_scenario
+    from mm_drake.scenario import load_scenario
+
+    overrides = list(args.set)
+    if args.duration is not None:
+        overrides.append(f"duration_s={args.duration}")
+    scenario = load_scenario(args.scenario, overrides)
+    out = Path(args.out or f"out/{scenario.name}")
+    summary = run_scenario(scenario, out, html=not args.no_html, progress=not args.quiet)
+    figures = summary["figures"]
+    print(
+        f"{scenario.name}: {summary['sim_time_s']:.2f} s simulated in "
+        f"{summary['wall_time_s']:.1f} s (real-time factor {summary['realtime_factor']:.2f})"
+    )
+    for key in (
+        "normal_force_rms_error_N",
+        "normal_force_max_error_N",
+        "first_touch_peak_ratio",
+        "max_force_N",
+        "max_micro_offset_m",
+        "deflection_m",
+        "expected_deflection_m",
+    ):
+        if key in figures:
+            print(f"  {key}: {figures[key]}")
+    print(
+        f"wrote {out}/log.npz, summary.json, plots.png"
+        + ("" if args.no_html else ", animation.html")
+    )
+
+
+def _replay(args: argparse.Namespace) -> None:
+    from mm_drake.run import replay
+
+    print(f"wrote {replay(Path(args.dir))}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mm-drake", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -43,6 +91,28 @@ def build_parser() -> argparse.ArgumentParser:
     fig10.add_argument("--out", default="out/fig10", help="output directory")
     fig10.set_defaults(func=_fig10)
     add_partition_parser(sub)
+
+    scenarios = sub.add_parser("scenarios", help="list the bundled scenarios")
+    scenarios.set_defaults(func=_scenarios)
+
+    run = sub.add_parser("run", help="run a scenario headless: log, summary, plots, animation")
+    run.add_argument("scenario", help="a bundled scenario name or a .yaml path")
+    run.add_argument("--duration", type=float, help="simulated time, s (overrides duration_s)")
+    run.add_argument("--out", help="output directory (default out/<scenario>)")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUE",
+        help="override a scenario field, e.g. impedance.stiffness=[800,800,1500]",
+    )
+    run.add_argument("--no-html", action="store_true", help="skip the MeshCat animation")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_run)
+
+    replay = sub.add_parser("replay", help="redraw DIR/animation.html from DIR/log.npz")
+    replay.add_argument("dir", help="a run's output directory")
+    replay.set_defaults(func=_replay)
     return parser
 
 

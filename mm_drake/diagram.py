@@ -280,6 +280,7 @@ def build_diagram(scenario: Scenario, *, base_motion_terms: bool = True) -> Macr
         "X0_W": planner.GetOutputPort("x_eq"),
         "desired_force_W": planner.GetOutputPort("f_desired"),
         "phase": planner.GetOutputPort("phase"),
+        "o_d": planner.GetOutputPort("o_d"),
         "f_disturbance_W": pulse.get_output_port(),
         "x_ad": macro_trajectory.GetOutputPort("x_ad"),
         "limit_active": macro_trajectory.GetOutputPort("limit_active"),

@@ -250,11 +250,19 @@ def add_micro(
 
 
 def plant_config(time_step: float) -> MultibodyPlantConfig:
-    """Discrete plant, SAP solver, point contact (DESIGN §8: keep SAP)."""
+    """Discrete plant, SAP solver with the "similar" contact approximation, point contact.
+
+    All of Drake's SAP approximations ("sap", "similar", "lagged") run the SAP solver, which the
+    micro's distance constraints need (DESIGN §8). "similar" is chosen because it models the
+    pad's Hunt-Crossley dissipation: with the "sap" approximation (which ignores it and uses a
+    relaxation time instead) the pad pressed at 11 N on a plate sliding at 50 mm/s with
+    friction 0.3 chattered between 0 and ~20 N from step to step (standard deviation 9.8 N,
+    plant alone, arms at constant torque), with "similar" it slid at a constant 11.38 N.
+    """
     if not (math.isfinite(time_step) and time_step > 0):
         raise ValueError(f"time_step = {time_step!r}: must be a finite number > 0 s")
     return MultibodyPlantConfig(
-        time_step=time_step, discrete_contact_approximation="sap", contact_model="point"
+        time_step=time_step, discrete_contact_approximation="similar", contact_model="point"
     )
 
 

@@ -171,6 +171,11 @@ def _load_data(data: dict, defaults: Scenario | None = None) -> Scenario:
     return scenario
 
 
+def scenario_from_dict(data: dict) -> Scenario:
+    """A validated Scenario from plain data (e.g. the ``scenario`` entry of a summary.json)."""
+    return _load_data(data)
+
+
 def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scenario:
     """Loads a bundled scenario by name (or a YAML file by path), applies ``key.path=value``
     overrides and validates every field.

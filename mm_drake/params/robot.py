@@ -327,11 +327,13 @@ class WorkpieceParams:
 
     kind: str = "flat_plate"
     position: list[float] = param(
-        [0.75, 0.0, 0.30],
+        [0.62, 0.0, 0.30],
         unit="m",
         size=3,
         check=FINITE,
-        source=_ASSUMED + "centre of the work piece's top surface in W, inside the macro's reach",
+        source=_ASSUMED + "centre of the work piece's top surface in W: with the tool down the "
+        "wrist centre is then 0.62 m from the shoulder, leaving room in the 0.9 m reach for "
+        "the 15 deg incline, the curved surface's tilted tool and the burr edge 0.2 m further",
     )
     friction: float = param(
         0.3,

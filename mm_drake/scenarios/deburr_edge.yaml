@@ -3,6 +3,11 @@ description: "Deburring: follow the raised edge, 6 N down on the plate and 5 N i
 duration_s: 6.0
 robot:
   workpiece: {kind: burr_plate}
+impedance:
+  # Small target mass and damping for force precision (§3.0); 10 N needs 1 cm of X_0 offset.
+  mass: [0.2, 0.2, 0.2]
+  damping: [12.0, 12.0, 12.0]
+  stiffness: [1000.0, 1000.0, 1000.0]
 task:
   kind: deburr
   desired_force_N: 6.0

@@ -27,6 +27,6 @@
   <joint name="weld" type="fixed">
     <parent link="world" />
     <child link="workpiece" />
-    <origin xyz="0.75 0 0.3" rpy="0 0 0" />
+    <origin xyz="0.62 0 0.3" rpy="0 0 0" />
   </joint>
 </robot>
