@@ -47,25 +47,41 @@ rate, the velocity and base-motion terms and the force term at the faster rates.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
 from mm_drake.kinematics.micro_exact import MicroKinematicState
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.params import RobotParams, validate
-from mm_drake.vec import cross3
 
 STANDARD_GRAVITY_W = np.array([0.0, 0.0, -9.81])
 _SELECTIONS = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]])
+_EYE3 = np.eye(3)
+_BASE_VECTORS = ("w_WM_W", "alpha_WM_W", "a_WMo_W")
 
 
 def _vector3(value: np.ndarray, name: str) -> np.ndarray:
     array = np.asarray(value, dtype=float)
     if array.shape != (3,):
         raise ValueError(f"{name}: expected 3 values, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise ValueError(f"{name} = {array.tolist()}: must be finite")
     return array
+
+
+def _determinant3(R: np.ndarray) -> float:
+    """det(R) of a 3x3 matrix by cofactors (np.linalg.det costs ~3 us a call here)."""
+    return float(
+        R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+        - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+        + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
+    )
+
+
+def _skew_transpose(w: np.ndarray) -> np.ndarray:
+    """[w]x^T, so that P @ [w]x^T has the rows w x p_i for the rows p_i of P."""
+    return np.array([[0.0, w[2], -w[1]], [-w[2], 0.0, w[0]], [w[1], -w[0], 0.0]])
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,13 +101,18 @@ class BaseMotion:
 
     def __post_init__(self) -> None:
         R = np.asarray(self.R_WM, dtype=float)
-        if R.shape != (3, 3) or not np.all(np.isfinite(R)):
-            raise ValueError(f"R_WM: expected a finite (3, 3) rotation, got {R!r}")
-        if np.abs(R.T @ R - np.eye(3)).max() > 1e-9 or np.linalg.det(R) < 0.0:
+        vectors = [np.asarray(getattr(self, name), dtype=float) for name in _BASE_VECTORS]
+        shapes_ok = R.shape == (3, 3) and all(v.shape == (3,) for v in vectors)
+        if not (shapes_ok and np.isfinite(np.concatenate([R.reshape(-1), *vectors])).all()):
+            if R.shape != (3, 3) or not np.isfinite(R).all():
+                raise ValueError(f"R_WM: expected a finite (3, 3) rotation, got {R!r}")
+            for name in _BASE_VECTORS:
+                _vector3(getattr(self, name), name)
+        if np.abs(R.T @ R - _EYE3).max() > 1e-9 or _determinant3(R) < 0.0:
             raise ValueError(f"R_WM = {R.tolist()}: must be a rotation matrix")
         object.__setattr__(self, "R_WM", R)
-        for name in ("w_WM_W", "alpha_WM_W", "a_WMo_W"):
-            object.__setattr__(self, name, _vector3(getattr(self, name), name))
+        for name, value in zip(_BASE_VECTORS, vectors, strict=True):
+            object.__setattr__(self, name, value)
 
     @property
     def omega_M(self) -> np.ndarray:
@@ -136,10 +157,15 @@ class MicroDynamics:
             gravity_W=_vector3(gravity_W, "gravity_W"),
         )
 
+    @functools.cached_property
+    def tip_mass_diagonal(self) -> np.ndarray:
+        """The diagonal of M_T, kg (computed once: the per-tick terms multiply by it)."""
+        return self.stage_masses @ _SELECTIONS
+
     @property
     def tip_mass(self) -> np.ndarray:
         """M_T, the diagonal translational mass matrix of the tip in M, kg."""
-        return np.diag(self.stage_masses @ _SELECTIONS)
+        return np.diag(self.tip_mass_diagonal)
 
     def mass_matrix(self, J: np.ndarray) -> np.ndarray:
         """M(theta) = J^T M_T J + I, kg*m^2."""
@@ -154,7 +180,7 @@ class MicroDynamics:
         self, J: np.ndarray, J_dot: np.ndarray, theta_dot: np.ndarray
     ) -> np.ndarray:
         """J^T M_T J_dot theta_dot, N*m."""
-        return J.T @ (self.tip_mass @ (J_dot @ theta_dot))
+        return J.T @ (self.tip_mass_diagonal * (J_dot @ theta_dot))
 
     def spring_torque(self, theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
         """K_F theta + D_F theta_dot, the torque the motors must supply against the flex
@@ -163,24 +189,28 @@ class MicroDynamics:
 
     def gravity_torque(self, J: np.ndarray, R_WM: np.ndarray) -> np.ndarray:
         """-J^T M_T R^T g_W, the torque the motors must supply against gravity, N*m."""
-        return -J.T @ (self.tip_mass @ (R_WM.T @ self.gravity_W))
+        return -J.T @ (self.tip_mass_diagonal * (R_WM.T @ self.gravity_W))
 
     def base_motion_torque(
         self, tip: np.ndarray, tip_dot: np.ndarray, J: np.ndarray, base: BaseMotion
     ) -> np.ndarray:
-        """Torque due to the base's acceleration and rotation (zero for a base at rest), N*m."""
+        """Torque due to the base's acceleration and rotation (zero for a base at rest), N*m.
+
+        All four stages at once: with P and V the (4, 3) arrays of rows S_i X and S_i X_dot,
+        the rows of A = a_o + 2 V [omega]x^T + P [omega_dot]x^T + P [omega]x^T [omega]x^T are
+        the stages' accelerations in M, and the force is sum_i m_i S_i A_i.
+        """
         omega, omega_dot = base.omega_M, base.omega_dot_M
         a_o = base.R_WM.T @ base.a_WMo_W
-        force = np.zeros(3)
-        for m, selection in zip(self.stage_masses, _SELECTIONS, strict=True):
-            p = selection * tip
-            a = (
-                a_o
-                + 2.0 * cross3(omega, selection * tip_dot)
-                + cross3(omega_dot, p)
-                + cross3(omega, cross3(omega, p))
-            )
-            force += m * selection * a
+        W_t = _skew_transpose(omega)
+        positions = _SELECTIONS * tip
+        accelerations = (
+            a_o
+            + 2.0 * ((_SELECTIONS * tip_dot) @ W_t)
+            + positions @ _skew_transpose(omega_dot)
+            + (positions @ W_t) @ W_t
+        )
+        force = self.stage_masses @ (_SELECTIONS * accelerations)
         return J.T @ force + self.arm_inertia * (self.arm_axes @ omega_dot)
 
     def bias_torque(

@@ -62,6 +62,7 @@ class DacAmplifier(LeafSystem):
         self.volts_per_code = p.full_scale / 2.0 ** (p.bits - 1)
         self.torque_per_volt = ratio * np.asarray(p.amplifier_gain) * np.asarray(p.torque_constant)
         self.lsb = self.torque_per_volt * self.volts_per_code
+        self._all_valid = np.ones(DAC_CHANNELS)
         self._tau_command = self.DeclareVectorInputPort("tau_command", DAC_CHANNELS)
         self._tau = self.DeclareDiscreteState(DAC_CHANNELS)
         self._valid = self.DeclareDiscreteState(np.ones(DAC_CHANNELS))
@@ -76,14 +77,22 @@ class DacAmplifier(LeafSystem):
         return self.lsb * self.code_min, self.lsb * self.code_max
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        t = context.get_time()
         command = np.asarray(self._tau_command.Eval(context), dtype=float)
+        finite = np.isfinite(command)
+        if not self._params.faults and finite.all():
+            # No fault configured and every command finite: every channel follows.
+            raw = np.floor(command / self.lsb + 0.5)
+            code = np.clip(raw, self.code_min, self.code_max)
+            state.get_mutable_vector(self._tau).SetFromVector(self.lsb * code)
+            state.get_mutable_vector(self._valid).SetFromVector(self._all_valid)
+            state.get_mutable_vector(self._saturated).SetFromVector((raw != code).astype(float))
+            return
+        t = context.get_time()
         held = state.get_vector(self._tau).CopyToVector()
         stuck = np.zeros(DAC_CHANNELS, dtype=bool)
         for fault in self._params.faults:
             if fault.start <= t < fault.end:
                 stuck[fault.channel] = True
-        finite = np.isfinite(command)
         raw = np.floor(np.where(finite, command, 0.0) / self.lsb + 0.5)
         code = np.clip(raw, self.code_min, self.code_max)
         ok = finite & ~stuck

@@ -90,6 +90,7 @@ class QuadratureEncoder(LeafSystem):
         self.bits = self._params.position_bits
         self.period = self._params.sample_period
         self.index_angle = np.asarray(self._params.index_angle, dtype=float)
+        self._fault_free = not (self._params.glitches or self._params.dropouts)
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._counts = self.DeclareDiscreteState(n)
         self._theta_measured = self.DeclareDiscreteState(n)
@@ -149,7 +150,32 @@ class QuadratureEncoder(LeafSystem):
 
     def _seen(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         theta = np.asarray(self._theta.Eval(context), dtype=float)
+        if self._fault_free:
+            return theta, np.isfinite(theta)
         return theta, np.isfinite(theta) & ~self._dropped(context.get_time())
+
+    def _update_clean(self, state: DiscreteValues, theta: np.ndarray, internal: np.ndarray) -> None:
+        """``_update`` when no fault is configured, every channel is seen now and was seen at
+        the last sample (so theta_prev is known), and no error is latched: the same result
+        with the terms that are then constant dropped (no dropout to resume from, no first
+        sight, no glitch; only an index passage can change offset, error counts and homing)."""
+        offset, error_counts, theta_prev = internal[0], internal[1], internal[2]
+        passed = (theta < self.index_angle) != (theta_prev < self.index_angle)
+        homed = state.get_vector(self._homed).CopyToVector() > 0.5
+        if passed.any():
+            homed = homed | passed
+            offset = np.where(passed, 0.0, offset)
+            error_counts = np.where(passed, 0.0, error_counts)
+        counts = wrap_register(count_of_angle(theta, self.kappa) - offset - error_counts, self.bits)
+        held = state.get_vector(self._theta_measured).CopyToVector()
+        state.get_mutable_vector(self._counts).SetFromVector(counts)
+        state.get_mutable_vector(self._theta_measured).SetFromVector(
+            np.where(homed, counts / self.kappa, held)
+        )
+        state.get_mutable_vector(self._homed).SetFromVector(homed.astype(float))
+        state.get_mutable_vector(self._valid).SetFromVector(homed.astype(float))
+        internal[0], internal[1], internal[2] = offset, error_counts, theta
+        state.get_mutable_vector(self._internal).SetFromVector(internal.reshape(-1))
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
         theta, seen = self._seen(context)
@@ -164,6 +190,9 @@ class QuadratureEncoder(LeafSystem):
         n = ENCODER_CHANNELS
         theta, seen = self._seen(context)
         internal = state.get_vector(self._internal).CopyToVector().reshape(5, n)
+        if self._fault_free and seen.all() and internal[3].min() > 0.5 and internal[4].max() < 0.5:
+            self._update_clean(state, theta, internal)
+            return
         offset, error_counts, theta_prev = internal[0], internal[1], internal[2]
         prev_seen, error = internal[3] > 0.5, internal[4] > 0.5
         homed = state.get_vector(self._homed).CopyToVector() > 0.5

@@ -14,6 +14,10 @@ WRENCH_SIZE = 6
 # Rows of the 6-vector wrench [m_x, m_y, m_z, f_x, f_y, f_z] that the gauge channels
 # [f_x, f_y, f_z, m_x, m_y] sense; m_z (about the tool axis) is not sensed (paper §1).
 SENSED_ROWS = (3, 4, 5, 0, 1)
+NOISE_BLOCK = 4096
+"""Reads per block of gauge noise: block b holds the standard normals of reads b * NOISE_BLOCK
+.. (b + 1) * NOISE_BLOCK - 1, drawn at once from numpy's generator seeded with (noise_seed, b)
+(one generator per 2 s at 2 kHz instead of one per read, which costs ~15 us)."""
 
 
 def gauge_matrix(params: StrainGaugeParams) -> np.ndarray:
@@ -38,14 +42,22 @@ class StrainGaugeADC(LeafSystem):
       f = C (q code),   C = inverse of G[:, SENSED_ROWS]: f = [f_x, f_y, f_z, m_x, m_y]
     where w = [m_x, m_y, m_z, f_x, f_y, f_z] is the wrench on the tool at the tip, expressed in
     the micro frame M (Drake's SpatialForce order), b = adc_bits, V_fs = full_scale, and n_i,k
-    is a standard normal drawn from numpy's generator seeded with (noise_seed, k) for read k,
-    so every run is bitwise reproducible.
+    is a standard normal of read k: row k mod NOISE_BLOCK of the block drawn from numpy's
+    generator seeded with (noise_seed, k // NOISE_BLOCK), so every run is bitwise reproducible.
 
     Multiplexer: the converter scans the n = 5 enabled channels in ``scan_order``, 3 us
     (``conversion_time`` tau) each, finishing as the controller reads at t_k = k T. The channel
     in scan place p (0-based) is sampled at t_i = t_k - (n - p) tau: the first is the oldest,
-    n tau old, the paper's "maximum delay ... 3 us x number of selected channels". Each place
-    has its own periodic sampling event at that instant, so the age is exact for any input.
+    n tau old, the paper's "maximum delay ... 3 us x number of selected channels".
+
+    Sampling modes (``input_period`` h):
+      * h = 0: each place has its own periodic sampling event at its instant, so the age is
+        exact for any input (n events per read);
+      * h > 0 (the default, h = the plant step): the input is declared piecewise constant on
+        the grid j h, so one event at the oldest place, t_k - n tau, samples every channel:
+        no grid instant falls inside (t_k - n tau, t_k - tau] (the parameters check that
+        gcd(T, h) >= n tau), so each channel gets the value it would have sampled at its own
+        place, exactly, with one event per read.
     The initialization event samples every channel at t = 0 (age 0 for that first reading).
 
     Invalid readings: a code at either rail (clipped), a non-finite v (the converter's code is
@@ -73,6 +85,8 @@ class StrainGaugeADC(LeafSystem):
         self.gauge = gauge_matrix(p)
         self.calibration = np.linalg.inv(self.gauge[:, SENSED_ROWS])
         self.scan_order = list(p.scan_order)
+        self._weights = np.abs(self.calibration) > 0.0
+        self._noise_block: tuple[int | None, np.ndarray | None] = (None, None)
         self._wrench = self.DeclareVectorInputPort("wrench", WRENCH_SIZE)
         self._samples = self.DeclareDiscreteState(n)
         self._counts = self.DeclareDiscreteState(n)
@@ -85,10 +99,18 @@ class StrainGaugeADC(LeafSystem):
         self.DeclareStateOutputPort("valid", self._valid)
         self.DeclareStateOutputPort("channel_valid", self._channel_valid)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        for channel in self.scan_order:
+        if p.input_period > 0.0:
+            oldest = GAUGE_CHANNELS * p.conversion_time
             self.DeclarePeriodicDiscreteUpdateEvent(
-                self.period, self.period - self.sample_age(channel), self._make_sampler(channel)
+                self.period, self.period - oldest, self._sample_all
             )
+        else:
+            for channel in self.scan_order:
+                self.DeclarePeriodicDiscreteUpdateEvent(
+                    self.period,
+                    self.period - self.sample_age(channel),
+                    self._make_sampler(channel),
+                )
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._read)
 
     def sample_age(self, channel: int) -> float:
@@ -107,6 +129,19 @@ class StrainGaugeADC(LeafSystem):
 
         return sample
 
+    def _sample_all(self, context: Context, state: DiscreteValues) -> None:
+        state.get_mutable_vector(self._samples).SetFromVector(self._voltages(context))
+
+    def noise(self, k: int) -> np.ndarray:
+        """The 5 standard normals of read k (see NOISE_BLOCK)."""
+        block, row = divmod(k, NOISE_BLOCK)
+        cached_block, normals = self._noise_block
+        if block != cached_block:
+            rng = np.random.default_rng((self._params.noise_seed, block))
+            normals = rng.standard_normal((NOISE_BLOCK, GAUGE_CHANNELS))
+            self._noise_block = (block, normals)  # one assignment: a consistent pair
+        return normals[row]
+
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
         state.get_mutable_vector(self._samples).SetFromVector(self._voltages(context))
         state.get_mutable_vector(self._counts).SetFromVector(np.zeros(GAUGE_CHANNELS))
@@ -120,9 +155,7 @@ class StrainGaugeADC(LeafSystem):
         k = int(round(t / self.period))
         volts = state.get_vector(self._samples).CopyToVector()
         if p.noise_std > 0.0:
-            volts = volts + p.noise_std * np.random.default_rng((p.noise_seed, k)).standard_normal(
-                GAUGE_CHANNELS
-            )
+            volts = volts + p.noise_std * self.noise(k)
         previous = state.get_vector(self._counts).CopyToVector()
         stuck = np.zeros(GAUGE_CHANNELS, dtype=bool)
         for fault in p.faults:
@@ -134,18 +167,27 @@ class StrainGaugeADC(LeafSystem):
                 else:
                     volts[fault.channel] = np.nan
         finite = np.isfinite(volts)
-        code = np.clip(
-            np.floor(np.where(finite, volts, 0.0) / self.lsb + 0.5), self.code_min, self.code_max
-        )
-        keep = stuck & ~first
-        code = np.where(finite & ~keep, code, previous)
-        channel_ok = finite & ~stuck & (code > self.code_min) & (code < self.code_max)
         held = state.get_vector(self._held).CopyToVector()
-        held = np.where(channel_ok, code, held)
-        weights = np.abs(self.calibration) > 0.0
-        f_ok = ~np.any(weights & ~channel_ok[np.newaxis, :], axis=1)
-        f_held = state.get_vector(self._f).CopyToVector()
-        f = np.where(f_ok, self.calibration @ (self.lsb * held), f_held)
+        if finite.all() and not stuck.any():
+            code = np.clip(np.floor(volts / self.lsb + 0.5), self.code_min, self.code_max)
+        else:
+            code = np.clip(
+                np.floor(np.where(finite, volts, 0.0) / self.lsb + 0.5),
+                self.code_min,
+                self.code_max,
+            )
+            keep = stuck & ~first
+            code = np.where(finite & ~keep, code, previous)
+        channel_ok = finite & ~stuck & (code > self.code_min) & (code < self.code_max)
+        if channel_ok.all():
+            held = code
+            f_ok = np.ones(GAUGE_CHANNELS, dtype=bool)
+            f = self.calibration @ (self.lsb * held)
+        else:
+            held = np.where(channel_ok, code, held)
+            f_ok = ~np.any(self._weights & ~channel_ok[np.newaxis, :], axis=1)
+            f_held = state.get_vector(self._f).CopyToVector()
+            f = np.where(f_ok, self.calibration @ (self.lsb * held), f_held)
         state.get_mutable_vector(self._counts).SetFromVector(code)
         state.get_mutable_vector(self._held).SetFromVector(held)
         state.get_mutable_vector(self._f).SetFromVector(f)

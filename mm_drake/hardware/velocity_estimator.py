@@ -90,6 +90,7 @@ class VelocityEstimator(LeafSystem):
         self.clock = self._params.timer_clock
         self.threshold = self._params.threshold
         self.period_max = float(2**self._params.velocity_bits - 1)
+        self._fault_free = not (self._encoder.glitches or self._encoder.dropouts)
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._theta_dot = self.DeclareDiscreteState(n)
         self._mode = self.DeclareDiscreteState(n)
@@ -106,13 +107,23 @@ class VelocityEstimator(LeafSystem):
         return self.clock / (self.kappa * self.period_max)
 
     def _seen(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        t = context.get_time()
         theta = np.asarray(self._theta.Eval(context), dtype=float)
+        if self._fault_free:
+            return theta, np.isfinite(theta)
+        t = context.get_time()
         dropped = np.zeros(ENCODER_CHANNELS, dtype=bool)
         for dropout in self._encoder.dropouts:
             if dropout.start <= t < dropout.end:
                 dropped[dropout.channel] = True
         return theta, np.isfinite(theta) & ~dropped
+
+    def _glitched(self, t: float) -> np.ndarray:
+        """Channels with a glitch in (t - period, t]."""
+        glitch = np.zeros(ENCODER_CHANNELS, dtype=bool)
+        for g in self._encoder.glitches:
+            if t - self.period < g.time <= t:
+                glitch[g.channel] = True
+        return glitch
 
     def _ticks(self, t: np.ndarray | float) -> np.ndarray:
         return np.floor(np.asarray(t) * self.clock + TICK_EPSILON)
@@ -136,19 +147,20 @@ class VelocityEstimator(LeafSystem):
         internal = state.get_vector(self._internal).CopyToVector().reshape(6, n_ch)
         theta_prev, prev_seen, last_tick, period, direction, have_edge = internal
         prev_seen, have_edge = prev_seen > 0.5, have_edge > 0.5
-        glitch = np.zeros(n_ch, dtype=bool)
-        for g in self._encoder.glitches:
-            if t - self.period < g.time <= t:
-                glitch[g.channel] = True
-        ok = seen & prev_seen & ~glitch
-
-        now = np.where(ok, theta, 0.0)
-        before = np.where(ok, theta_prev, 0.0)
-        counts = count_of_angle(now, self.kappa) - count_of_angle(before, self.kappa)
+        ok = seen & prev_seen
+        if not self._fault_free:
+            ok = ok & ~self._glitched(t)
+        # Every channel usable (the usual case): the np.where(ok, ...) selections below are
+        # the identity and are skipped.
+        all_ok = bool(ok.all())
+        now = theta if all_ok else np.where(ok, theta, 0.0)
+        before = theta_prev if all_ok else np.where(ok, theta_prev, 0.0)
+        count_now = count_of_angle(now, self.kappa)
+        counts = count_now - count_of_angle(before, self.kappa)
         moved = counts != 0.0
         sign = np.sign(counts)
         step = np.where(moved, now - before, 1.0)
-        edge_last = (count_of_angle(now, self.kappa) - 0.5 * sign) / self.kappa
+        edge_last = (count_now - 0.5 * sign) / self.kappa
         tick_last = self._ticks(t - self.period * (1.0 - (edge_last - before) / step))
         edge_second = edge_last - sign / self.kappa
         tick_second = self._ticks(t - self.period * (1.0 - (edge_second - before) / step))
@@ -161,9 +173,10 @@ class VelocityEstimator(LeafSystem):
         last_tick = np.where(moved, tick_last, last_tick)
         direction = np.where(moved, sign, direction)
         have_edge = have_edge | moved
-        # Lost signal or a glitch: the edge timing is no longer known; start again.
-        period = np.where(ok, period, self.period_max)
-        have_edge = have_edge & ok
+        if not all_ok:
+            # Lost signal or a glitch: the edge timing is no longer known; start again.
+            period = np.where(ok, period, self.period_max)
+            have_edge = have_edge & ok
 
         elapsed = self._ticks(t) - last_tick
         stopped = (period >= self.period_max) | ~have_edge | (elapsed >= self.period_max)
@@ -172,14 +185,14 @@ class VelocityEstimator(LeafSystem):
             stopped, 0.0, direction * self.clock / (self.kappa * np.maximum(period, 1.0))
         )
         estimate = np.where(slow, timer, counts / (self.kappa * self.period))
-        held = state.get_vector(self._theta_dot).CopyToVector()
-        mode = state.get_vector(self._mode).CopyToVector()
-        state.get_mutable_vector(self._theta_dot).SetFromVector(np.where(ok, estimate, held))
-        state.get_mutable_vector(self._mode).SetFromVector(
-            np.where(ok, np.where(slow, MODE_TIMER, MODE_COUNT_DIFFERENCE), mode)
-        )
+        mode = np.where(slow, MODE_TIMER, MODE_COUNT_DIFFERENCE)
+        if not all_ok:
+            estimate = np.where(ok, estimate, state.get_vector(self._theta_dot).CopyToVector())
+            mode = np.where(ok, mode, state.get_vector(self._mode).CopyToVector())
+        state.get_mutable_vector(self._theta_dot).SetFromVector(estimate)
+        state.get_mutable_vector(self._mode).SetFromVector(mode)
         state.get_mutable_vector(self._valid).SetFromVector(ok.astype(float))
-        theta_prev = np.where(seen, theta, theta_prev)
+        theta_prev = theta if seen.all() else np.where(seen, theta, theta_prev)
         state.get_mutable_vector(self._internal).SetFromVector(
             np.concatenate([theta_prev, seen, last_tick, period, direction, have_edge]).astype(
                 float

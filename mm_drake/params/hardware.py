@@ -11,7 +11,6 @@ Channel order used throughout ``mm_drake.hardware``:
 Faults are scenario inputs: every fault list is empty by default (no fault injected).
 """
 
-
 import dataclasses
 import math
 
@@ -35,6 +34,15 @@ def _check_bits(prefix: str, name: str, value: int) -> None:
 def _check_channel(prefix: str, value: int, channels: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < channels:
         raise ValueError(f"{prefix}channel = {value!r}: must be an integer in [0, {channels - 1}]")
+
+
+def _common_period(a: float, b: float) -> float | None:
+    """gcd(a, b) in seconds when both are whole numbers of nanoseconds (within 1e-6 ns),
+    else None: the spacing of the instants where a grid of period a meets one of period b."""
+    a_ns, b_ns = a * 1e9, b * 1e9
+    if abs(a_ns - round(a_ns)) > 1e-6 or abs(b_ns - round(b_ns)) > 1e-6:
+        return None
+    return math.gcd(round(a_ns), round(b_ns)) * 1e-9
 
 
 def _check_window(prefix: str, start: float, end: float) -> None:
@@ -155,10 +163,14 @@ class VelocityParams:
         10, unit="bit", upper=32, source="paper §2.0: 'velocity is stored to 10-bit accuracy'"
     )
     threshold: float = param(
-        10.0,
+        7.5,
         unit="tick",
-        source="derived: both schemes have the same relative quantisation, 1/n = 1/P, at "
-        "n = sqrt(timer_clock * sample_period) = 10 counts per sample, i.e. P = 10 ticks",
+        source="derived: at P ticks per count a read sees n = timer_clock * sample_period / P "
+        "counts, so the timer's relative quantisation 1/P beats the count difference's 1/n "
+        "for P > sqrt(timer_clock * sample_period) = sqrt(1e5 Hz * 0.5 ms) = 7.07 ticks; P is "
+        "a whole number, so every threshold in (7, 8] picks the timer exactly for P >= 8, and "
+        "7.5, the middle of that interval, keeps the choice when the clock or the period is "
+        "rounded (at the former 1 ms read it was sqrt(100) = 10)",
     )
     sample_period: float = param(
         5.0e-4, unit="s", source=_ASSUMED + "velocity read with the position, at 2 kHz"
@@ -246,6 +258,18 @@ class StrainGaugeParams:
         source=_ASSUMED + "bridge amplifier noise of about half an LSB (LSB = 4.9 mV)",
     )
     noise_seed: int = param(0, unit="-", check=NONNEGATIVE, source=_ASSUMED + "any fixed seed")
+    input_period: float = param(
+        5.0e-4,
+        unit="s",
+        check=NONNEGATIVE,
+        source=_ASSUMED + "the wrench input changes only at multiples of this period, so one "
+        "sample per read at the oldest scan place gives every channel the value it would have "
+        "sampled at its own place (exact when gcd(sample_period, input_period) >= one scan, "
+        "checked); 0.5 ms is the step of the diagram's discrete MultibodyPlant, whose contact "
+        "results and body poses (ToolWrench's inputs) change only at its steps. 0 = unknown: "
+        "every channel is sampled at its own instant (exact for any input, one event per "
+        "channel)",
+    )
     faults: list[GaugeFault] = dataclasses.field(default_factory=list)
 
     def _validate_extra(self, prefix: str) -> None:
@@ -265,6 +289,15 @@ class StrainGaugeParams:
                 f"{prefix}conversion_time = {self.conversion_time} s: one scan "
                 f"({scan} s) must be shorter than sample_period = {self.sample_period} s"
             )
+        if self.input_period > 0.0:
+            grid = _common_period(self.sample_period, self.input_period)
+            if grid is None or grid < scan * (1.0 - 1e-9):
+                raise ValueError(
+                    f"{prefix}input_period = {self.input_period} s: with sample_period = "
+                    f"{self.sample_period} s the input may change inside a scan ({scan} s); "
+                    "use 0 (sample every channel at its own instant) or a period whose "
+                    "common grid with sample_period (gcd, whole nanoseconds) is >= one scan"
+                )
         for k, fault in enumerate(self.faults):
             where = f"{prefix}faults[{k}]."
             validate(fault, where)

@@ -23,15 +23,26 @@ class ToolForce(LeafSystem):
         self._body = tool_body.index()
         self._p = np.asarray(p_ToolPad, dtype=float)
         self._f = self.DeclareVectorInputPort("f_disturbance_W", 3)
+        # Depends on the input only (not on time). Drake's sources declare their outputs on
+        # every source (time included), so the port is still recomputed at each step; the
+        # list built for the last input value is reused (a cache of a pure function of f_W).
+        self._last: tuple[bytes | None, list[ExternallyAppliedSpatialForce]] = (None, [])
         self.DeclareAbstractOutputPort(
             "applied_force",
             lambda: Value[list[ExternallyAppliedSpatialForce]]([]),
             self._calc,
+            prerequisites_of_calc={self.input_port_ticket(self._f.get_index())},
         )
 
     def _calc(self, context: Context, output) -> None:
-        force = ExternallyAppliedSpatialForce()
-        force.body_index = self._body
-        force.p_BoBq_B = self._p
-        force.F_Bq_W = SpatialForce(np.zeros(3), self._f.Eval(context))
-        output.set_value([force])
+        f_W = self._f.Eval(context)
+        key = f_W.tobytes()
+        last_key, forces = self._last
+        if key != last_key:
+            force = ExternallyAppliedSpatialForce()
+            force.body_index = self._body
+            force.p_BoBq_B = self._p
+            force.F_Bq_W = SpatialForce(np.zeros(3), f_W)
+            forces = [force]
+            self._last = (key, forces)  # one assignment: a consistent pair for any reader
+        output.set_value(forces)

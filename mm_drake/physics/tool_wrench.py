@@ -26,7 +26,8 @@ class ToolWrench(LeafSystem):
       contact_results (abstract ContactResults) from the plant;
       body_poses (abstract list of RigidTransform) from the plant;
       f_disturbance_W (3) the force pushed onto the pad centre, N.
-    Output ports (evaluated on demand; the plant is discrete, so they change only at its steps):
+    Output ports (evaluated on demand and cached on the inputs alone; the plant is discrete, so
+    they change only at its steps):
       wrench (6) on the tool about the tip, in M [N*m, N] (the strain gauges' input);
       contact_force_W (3) the force of the work piece on the tool, N (logged).
     """
@@ -58,8 +59,19 @@ class ToolWrench(LeafSystem):
             "body_poses", plant.get_body_poses_output_port().Allocate()
         )
         self._f_disturbance = self.DeclareVectorInputPort("f_disturbance_W", 3)
-        self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench)
-        self.DeclareVectorOutputPort("contact_force_W", 3, self._calc_contact_force)
+        # Functions of the inputs only (not of time): evaluated once per change of the plant's
+        # outputs, however many samplers read them between two plant steps.
+        inputs = {
+            self.input_port_ticket(port.get_index())
+            for port in (self._contact_results, self._body_poses, self._f_disturbance)
+        }
+        self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench, prerequisites_of_calc=inputs)
+        self.DeclareVectorOutputPort(
+            "contact_force_W",
+            3,
+            self._calc_contact_force,
+            prerequisites_of_calc={self.input_port_ticket(self._contact_results.get_index())},
+        )
 
     def _contacts(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """(sum of contact forces on the tool, their moment about the origin of W)."""

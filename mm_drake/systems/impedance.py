@@ -4,6 +4,7 @@ Figure 9 "impedance control law", multirate as Figure 11)."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
@@ -13,6 +14,7 @@ from mm_drake.kinematics.micro_approx import ApproxMicroKinematics
 from mm_drake.kinematics.micro_exact import ExactMicroKinematics
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.params import ImpedanceParams, RobotParams, validate
+from mm_drake.vec import cross3
 
 MACRO_STATE_LAYOUT = {
     "x_a": slice(0, 3),
@@ -48,6 +50,11 @@ any but the gain fault, tau is the safe torque (gravity and flex-spring compensa
 _ROTATION_TOLERANCE = 1e-6
 _ROTATION_EXACT = 1e-12
 _SINGULAR_DETERMINANT = 1e-12
+_EYE3 = np.eye(3)
+_ZEROS3 = np.zeros(3)
+_R_WM = MACRO_STATE_LAYOUT["R_WM"]
+_TAU_STATIC = POSITION_GROUP_LAYOUT["tau_static"]
+_POSITION_FAULT = POSITION_GROUP_SIZE - 1
 
 
 def macro_state_vector(
@@ -182,6 +189,7 @@ class ImpedanceController(LeafSystem):
         self._f_valid = self.DeclareVectorInputPort("f_valid", 5)
         self._macro_state = self.DeclareVectorInputPort("macro_state", MACRO_STATE_SIZE)
 
+        self._last_rotation: tuple[bytes | None, np.ndarray | None] = (None, None)
         initial_position = self._position_terms(np.zeros(3), np.eye(3))
         self._position_group = self.DeclareDiscreteState(initial_position)
         self._tau_group = self.DeclareDiscreteState(
@@ -244,8 +252,8 @@ class ImpedanceController(LeafSystem):
         """
         held = context.get_discrete_state(self._position_group).get_value().copy()
         theta = np.asarray(self._theta.Eval(context), dtype=float)
-        R_WM = _rotation_or_none(self._macro_state.Eval(context)[MACRO_STATE_LAYOUT["R_WM"]])
-        if R_WM is None or not np.all(np.isfinite(theta)):
+        R_WM = self._rotation(self._macro_state.Eval(context)[_R_WM])
+        if R_WM is None or not np.isfinite(theta).all():
             held[POSITION_GROUP_LAYOUT["fault"]] = 1.0
             return held
         terms = self._position_terms(theta, R_WM)
@@ -269,38 +277,58 @@ class ImpedanceController(LeafSystem):
         gains, gains_target, gain_fault = self._filtered_gains(context, gains_before)
         fault = np.zeros(len(FAULT_NAMES))
         fault[0] = gain_fault
-        estimate = context.get_discrete_state(self._estimate_group).get_value().copy()
-        tau_safe = np.array(position[POSITION_GROUP_LAYOUT["tau_static"]])
-
         signals = {
-            name: np.asarray(port.Eval(context), dtype=float)
-            for name, port in (
-                ("x_eq", self._x_eq),
-                ("xd_eq", self._xd_eq),
-                ("xdd_eq", self._xdd_eq),
-                ("theta", self._theta),
-                ("theta_dot", self._theta_dot),
-                ("macro_state", self._macro_state),
-            )
+            "x_eq": self._x_eq.Eval(context),
+            "xd_eq": self._xd_eq.Eval(context),
+            "xdd_eq": self._xdd_eq.Eval(context),
+            "theta": self._theta.Eval(context),
+            "theta_dot": self._theta_dot.Eval(context),
+            "macro_state": self._macro_state.Eval(context),
         }
-        macro = signals["macro_state"]
-        R_WM = _rotation_or_none(macro[MACRO_STATE_LAYOUT["R_WM"]])
-        f = np.asarray(self._f.Eval(context), dtype=float)
-        f_valid = np.asarray(self._f_valid.Eval(context), dtype=float)
-        if R_WM is None or not all(np.all(np.isfinite(v)) for v in signals.values()):
+        R_WM = self._rotation(signals["macro_state"][_R_WM])
+        f = self._f.Eval(context)
+        f_valid = self._f_valid.Eval(context)
+        if R_WM is None or not np.isfinite(np.concatenate(list(signals.values()))).all():
             fault[2] = 1.0
-        if not (np.all(np.isfinite(f[:3])) and np.all(f_valid[:3] > 0.5)):
+        f_tip = f[:3]
+        if not (np.isfinite(f_tip).all() and f_valid[:3].min() > 0.5):
             fault[1] = 1.0
-        if position[POSITION_GROUP_LAYOUT["fault"]][0] > 0.0:
+        if position[_POSITION_FAULT] > 0.0:
             fault[3] = 1.0
-        if np.any(fault[1:] > 0.0):
-            return ForceUpdate(tau_safe, gains, gains_target, estimate, fault)
+        if fault[1] or fault[2] or fault[3]:
+            return self._safe_update(context, position, gains, gains_target, fault)
 
-        tau, estimate = self._impedance_torque(signals, R_WM, f[:3], gains, position)
-        if not np.all(np.isfinite(tau)):
+        tau, estimate = self._impedance_torque(signals, R_WM, f_tip, gains, position)
+        if not np.isfinite(tau).all():
             fault[3] = 1.0
-            return ForceUpdate(tau_safe, gains, gains_target, estimate, fault)
+            return self._safe_update(context, position, gains, gains_target, fault)
         return ForceUpdate(tau, gains, gains_target, estimate, fault)
+
+    def _safe_update(
+        self,
+        context: Context,
+        position: np.ndarray,
+        gains: np.ndarray,
+        gains_target: np.ndarray,
+        fault: np.ndarray,
+    ) -> ForceUpdate:
+        """The update under a fault: the safe torque of the held position group, the estimate
+        held."""
+        estimate = context.get_discrete_state(self._estimate_group).get_value().copy()
+        tau_safe = np.array(position[_TAU_STATIC])
+        return ForceUpdate(tau_safe, gains, gains_target, estimate, fault)
+
+    def _rotation(self, row_major: np.ndarray) -> np.ndarray | None:
+        """``_rotation_or_none`` of the 9 row-major entries, remembered for the last input: the
+        macro_state input changes only at the estimator's rate, so both rate groups reuse one
+        check (and projection) per estimator sample."""
+        key = row_major.tobytes()
+        last_key, last_value = self._last_rotation
+        if key == last_key:
+            return last_value
+        value = _rotation_or_none(row_major)
+        self._last_rotation = (key, value)  # one assignment: a consistent pair for any reader
+        return value
 
     # ----------------------------------------------------------------------------------------
     # The law.
@@ -323,9 +351,10 @@ class ImpedanceController(LeafSystem):
 
     def _requested_gains(self, context: Context) -> np.ndarray | None:
         requested = np.concatenate(
-            [np.asarray(p.Eval(context), dtype=float) for p in (self._Ms, self._Cs, self._Ks)]
+            [self._Ms.Eval(context), self._Cs.Eval(context), self._Ks.Eval(context)]
         )
-        if np.all(np.isfinite(requested)) and np.all(requested > 0.0):
+        # min > 0 rejects NaN (every comparison with NaN is false) and max < inf rejects inf.
+        if requested.min() > 0.0 and requested.max() < math.inf:
             return requested
         return None
 
@@ -366,19 +395,20 @@ class ImpedanceController(LeafSystem):
         xd_i = J @ theta_dot
         p_WR = R_WM @ x_i
         X_R = x_a + p_WR
-        X_R_dot = xd_a + _cross(w_WM_W, p_WR) + R_WM @ xd_i
+        X_R_dot = xd_a + cross3(w_WM_W, p_WR) + R_WM @ xd_i
         F_ext = R_WM @ f_tip
         X_R_ddot_desired = (
             signals["xdd_eq"]
             + (F_ext - C_s * (X_R_dot - signals["xd_eq"]) - K_s * (X_R - signals["x_eq"])) / M_s
         )
-        omega = R_WM.T @ w_WM_W
-        omega_dot = R_WM.T @ alpha_WM_W
+        R_MW = R_WM.T
+        omega = R_MW @ w_WM_W
+        omega_dot = R_MW @ alpha_WM_W
         xdd_i_desired = (
-            R_WM.T @ (X_R_ddot_desired - xdd_a)
-            - _cross(omega_dot, x_i)
-            - _cross(omega, _cross(omega, x_i))
-            - 2.0 * _cross(omega, xd_i)
+            R_MW @ (X_R_ddot_desired - xdd_a)
+            - cross3(omega_dot, x_i)
+            - cross3(omega, cross3(omega, x_i))
+            - 2.0 * cross3(omega, xd_i)
         )
         theta_ddot = J_inv @ (xdd_i_desired - state.J_dot @ theta_dot)
 
@@ -386,12 +416,11 @@ class ImpedanceController(LeafSystem):
         tau = (
             mass_matrix @ theta_ddot
             + dynamics.velocity_torque(J, state.J_dot, theta_dot)
-            + dynamics.spring_torque(np.zeros(3), theta_dot)
+            + dynamics.spring_torque(_ZEROS3, theta_dot)
             + tau_static
             - J.T @ f_tip
         )
-        base_moves = np.any(xdd_a != 0.0) or np.any(w_WM_W != 0.0) or np.any(alpha_WM_W != 0.0)
-        if self._base_motion_terms and base_moves:
+        if self._base_motion_terms and _any_nonzero(xdd_a, w_WM_W, alpha_WM_W):
             base = BaseMotion(R_WM=R_WM, w_WM_W=w_WM_W, alpha_WM_W=alpha_WM_W, a_WMo_W=xdd_a)
             tau = tau + dynamics.base_motion_torque(x_i, xd_i, J, base)
         return tau, np.concatenate([x_i, X_R])
@@ -428,20 +457,28 @@ class ImpedanceController(LeafSystem):
 
 def _rotation_or_none(row_major: np.ndarray) -> np.ndarray | None:
     """R from 9 row-major entries, projected onto SO(3); None if not finite or not a rotation
-    within 1e-6."""
+    within 1e-6. The SVD projection runs only when R^T R is off the identity by 1e-12 or more."""
     R = np.asarray(row_major, dtype=float).reshape(3, 3)
-    if not np.all(np.isfinite(R)):
+    if not np.isfinite(R).all():
         return None
-    if np.abs(R.T @ R - np.eye(3)).max() > _ROTATION_TOLERANCE or np.linalg.det(R) <= 0.0:
+    error = np.abs(R.T @ R - _EYE3).max()
+    if error > _ROTATION_TOLERANCE or _determinant3(R) <= 0.0:
         return None
-    if np.abs(R.T @ R - np.eye(3)).max() < _ROTATION_EXACT:
+    if error < _ROTATION_EXACT:
         return R
     U, _, Vt = np.linalg.svd(R)
     return U @ Vt
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for 3-vectors (np.cross costs ~35 us a call here; this ~2 us)."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+def _determinant3(R: np.ndarray) -> float:
+    """det(R) of a 3x3 matrix by cofactors (np.linalg.det costs ~3 us a call here)."""
+    return (
+        R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+        - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+        + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
     )
+
+
+def _any_nonzero(*vectors: np.ndarray) -> bool:
+    """Whether any entry of the 3-vectors is non-zero (works on counted scalars too)."""
+    return any(bool(value != 0.0) for vector in vectors for value in vector)

@@ -10,9 +10,10 @@ from mm_drake.hardware.dac_amplifier import DacAmplifier
 from mm_drake.params import DacFault, DacParams, MacroParams, MicroParams, ToolParams
 
 N = 9
+T = DacParams().sample_period  # write period, s
 
 
-def run(command, until=0.0005, params=None):
+def run(command, until=0.5 * T, params=None):
     dut = DacAmplifier(params)
     context = dut.CreateDefaultContext()
     dut.get_input_port().FixValue(context, np.asarray(command, float))
@@ -48,9 +49,9 @@ def test_known_answer_and_hold():
     dut, context, simulator = run(command)
     assert out(dut, context, "tau")[0] == pytest.approx(683 * 0.146484375, rel=1e-15)
     dut.get_input_port().FixValue(context, np.full(N, 0.0))
-    simulator.AdvanceTo(0.0009)  # held until the next write at 1 ms
+    simulator.AdvanceTo(0.9 * T)  # held until the next write at T
     assert out(dut, context, "tau")[0] == pytest.approx(683 * 0.146484375, rel=1e-15)
-    simulator.AdvanceTo(0.0011)
+    simulator.AdvanceTo(1.1 * T)
     assert out(dut, context, "tau")[0] == 0.0
 
 
@@ -78,13 +79,13 @@ def test_quantisation_within_half_lsb(fractions):
 
 
 def test_stuck_channel_and_nan_are_flagged():
-    params = DacParams(faults=[DacFault(channel=5, start=0.0015)])
+    params = DacParams(faults=[DacFault(channel=5, start=1.5 * T)])
     command = np.full(N, 1.0)
-    dut, context, simulator = run(command, until=0.0012, params=params)
+    dut, context, simulator = run(command, until=1.2 * T, params=params)
     before = out(dut, context, "tau")
     command[[3, 5]] = [np.nan, 4.0]
     dut.get_input_port().FixValue(context, command)
-    simulator.AdvanceTo(0.0022)
+    simulator.AdvanceTo(2.2 * T)
     tau, valid = out(dut, context, "tau"), out(dut, context, "valid")
     assert tau[5] == before[5] and valid[5] == 0.0  # stuck
     assert tau[3] == before[3] and valid[3] == 0.0  # NaN command: held, never output

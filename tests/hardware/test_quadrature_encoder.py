@@ -15,6 +15,7 @@ from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
 from mm_drake.params import EncoderDropout, EncoderGlitch, EncoderParams
 
 N = 8
+T = EncoderParams().sample_period  # read period, s
 # Counts per joint radian, by hand: 1000 lines x 4 x gear ratio / (2 pi) (params/hardware.py).
 KAPPA = np.array([4000 * 250] * 3 + [4000 * 100] * 2 + [40000] * 3) / (2 * math.pi)
 
@@ -42,6 +43,14 @@ def ramp_simulator(theta0, theta1, duration, params=None):
 
 def out(dut, context, name):
     return dut.GetOutputPort(name).Eval(context).copy()
+
+
+def advance(simulator, t):
+    """Runs through the read at k T, the read instant nearest t (not past the next); returns
+    k T."""
+    k = round(t / T)
+    simulator.AdvanceTo((k + 0.5) * T)
+    return k * T
 
 
 def test_ports():
@@ -94,13 +103,14 @@ def test_homing_at_index():
     dut, simulator, context = ramp_simulator(theta0, theta0 + 0.1, 0.1, params)
     simulator.Initialize()
     assert out(dut, context, "homed")[0] == 0.0 and out(dut, context, "valid")[0] == 0.0
-    simulator.AdvanceTo(0.0305)  # last sample t = 0.030, theta = 0.0423 (before the index)
-    theta = 0.0123 + 0.030
+    t = advance(simulator, 0.030)  # theta = 0.0423 at the last read (before the index)
+    theta = 0.0123 + t
     relative = np.floor(KAPPA[0] * theta + 0.5) - np.floor(KAPPA[0] * 0.0123 + 0.5)
     assert out(dut, context, "counts")[0] == relative
     assert out(dut, context, "homed")[0] == 0.0
-    simulator.AdvanceTo(0.0395)  # sample t = 0.039: theta = 0.0513 > index passed at t=0.0382
-    theta = 0.0123 + 0.039
+    t = advance(simulator, 0.039)  # theta = 0.0513 > index, passed at t = 0.0382
+    theta = 0.0123 + t
+    assert t > 0.0382
     assert out(dut, context, "homed")[0] == 1.0 and out(dut, context, "valid")[0] == 1.0
     assert out(dut, context, "counts")[0] == np.floor(KAPPA[0] * theta + 0.5)
     assert abs(out(dut, context, "theta_measured")[0] - theta) <= 0.5 / KAPPA[0]
@@ -114,33 +124,33 @@ def test_dropout_freezes_flags_and_rehoming_clears():
     )
     theta0 = np.full(N, 0.0123)
     dut, simulator, context = ramp_simulator(theta0, theta0 + 0.1, 0.1, params)
-    simulator.AdvanceTo(0.0195)
+    t_last = advance(simulator, 0.02 - T)  # the last read before the dropout at 0.02
     frozen = out(dut, context, "counts")[2]
     held = out(dut, context, "theta_measured")[2]
-    simulator.AdvanceTo(0.0305)
+    advance(simulator, 0.030)
     assert out(dut, context, "counts")[2] == frozen
     assert out(dut, context, "theta_measured")[2] == held
     assert out(dut, context, "valid")[2] == 0.0
-    simulator.AdvanceTo(0.0505)  # signal back at 0.04; register resumes from the frozen value
-    theta = 0.0123 + 0.050
-    a_back = np.floor(KAPPA[2] * (0.0123 + 0.040) + 0.5)  # first sample with signal again
+    t = advance(simulator, 0.050)  # signal back at 0.04; register resumes from the frozen value
+    theta = 0.0123 + t
+    a_back = np.floor(KAPPA[2] * (0.0123 + 0.040) + 0.5)  # first read with signal again
     expected = frozen + np.floor(KAPPA[2] * theta + 0.5) - a_back
-    assert frozen == np.floor(KAPPA[2] * (0.0123 + 0.019) + 0.5)
+    assert frozen == np.floor(KAPPA[2] * (0.0123 + t_last) + 0.5)
     assert out(dut, context, "counts")[2] == expected
     assert out(dut, context, "valid")[2] == 0.0 and out(dut, context, "theta_measured")[2] == held
-    simulator.AdvanceTo(0.0705)  # index at 0.0805 passed at t = 0.069: absolute again
-    theta = 0.0123 + 0.070
+    t = advance(simulator, 0.070)  # index at 0.0805 passed at t = 0.0682: absolute again
+    theta = 0.0123 + t
     assert out(dut, context, "valid")[2] == 1.0
     assert out(dut, context, "counts")[2] == np.floor(KAPPA[2] * theta + 0.5)
     assert np.all(out(dut, context, "valid")[[0, 1, 3, 4, 5, 6, 7]] == 1.0)
 
 
 def test_glitch_adds_counts_and_flags():
-    params = EncoderParams(glitches=[EncoderGlitch(channel=1, time=0.0305, counts=5)])
+    params = EncoderParams(glitches=[EncoderGlitch(channel=1, time=0.0302, counts=5)])
     theta0 = np.full(N, 0.0123)
     dut, simulator, context = ramp_simulator(theta0, theta0 + 0.1, 0.1, params)
-    simulator.AdvanceTo(0.0315)  # glitch seen by the sample at t = 0.031
-    theta = 0.0123 + 0.031
+    t = advance(simulator, math.ceil(0.0302 / T) * T)  # the first read after the glitch
+    theta = 0.0123 + t
     assert out(dut, context, "counts")[1] == np.floor(KAPPA[1] * theta + 0.5) + 5
     assert out(dut, context, "valid")[1] == 0.0
     assert out(dut, context, "valid")[0] == 1.0
@@ -151,12 +161,12 @@ def test_glitch_adds_counts_and_flags():
 def test_nan_never_passes(channels):
     theta0 = np.full(N, 0.2)
     dut, simulator, context = ramp_simulator(theta0, theta0, 1.0)
-    simulator.AdvanceTo(0.0025)
+    simulator.AdvanceTo(2.5 * T)
     held = out(dut, context, "theta_measured")
     bad = theta0.copy()
     bad[channels] = np.nan
     dut.get_input_port().FixValue(context, bad)
-    simulator.AdvanceTo(0.0055)
+    simulator.AdvanceTo(5.5 * T)
     for name in ("counts", "theta_measured", "homed", "valid"):
         assert np.all(np.isfinite(out(dut, context, name)))
     valid = out(dut, context, "valid")

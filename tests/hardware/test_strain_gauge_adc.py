@@ -9,12 +9,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
+from mm_drake.hardware.strain_gauge_adc import NOISE_BLOCK, StrainGaugeADC
 from mm_drake.params import GaugeFault, StrainGaugeParams
 
 LSB = 10.0 / 2048  # V per code: +/-10 V over 12 bits
 TAU = 3.0e-6
-T = 1.0e-3
+T = StrainGaugeParams().sample_period  # read period, s
 # Hand-built gauge matrix for the defaults: 10 V at 50 N / 5 N*m, 2 % cross-talk.
 SCALE = np.array([10 / 50] * 3 + [10 / 5] * 2)
 COUPLING = np.eye(5) + 0.02 * (np.ones((5, 5)) - np.eye(5))
@@ -108,11 +108,11 @@ def test_sample_age_per_channel(order):
         [0.0, 0.006], np.stack([w_read - rate * 0.003, w_read + rate * 0.003], 1)
     )
     source = builder.AddSystem(TrajectorySource(traj))
-    dut = builder.AddSystem(StrainGaugeADC(quiet(scan_order=order)))
+    dut = builder.AddSystem(StrainGaugeADC(quiet(scan_order=order, input_period=0.0)))
     builder.Connect(source.get_output_port(), dut.get_input_port())
     simulator = Simulator(builder.Build())
     context = dut.GetMyContextFromRoot(simulator.get_mutable_context())
-    k = 3
+    k = round(0.003 / T)  # the read at 3 ms
     simulator.AdvanceTo(k * T + 0.5e-4)
     counts = out(dut, context, "counts")
     for channel in range(5):
@@ -123,6 +123,68 @@ def test_sample_age_per_channel(order):
         assert counts[channel] == expected, channel
         # and the reading is distinguishable from one taken at the read instant
         assert expected != quantise(G5 @ sensed(w_read))[channel]
+
+
+def ramp_counts(params, reads):
+    """Counts of the reads 1..reads for a wrench ramp fast enough to move codes within a scan
+    (as in test_sample_age_per_channel)."""
+    rate = np.array([3.0e3, -2.0e3, 0.0, 3.0e4, -2.5e4, 2.0e4])
+    w0 = np.array([0.1, -0.2, 0.0, 5.0, -3.0, 10.0]) - rate * 0.003
+    traj = PiecewisePolynomial.FirstOrderHold([0.0, 0.006], np.stack([w0, w0 + rate * 0.006], 1))
+    return hold_counts(TrajectorySource(traj), params, reads)
+
+
+def hold_counts(source_system, params, reads):
+    builder = DiagramBuilder()
+    source = builder.AddSystem(source_system)
+    dut = builder.AddSystem(StrainGaugeADC(params))
+    builder.Connect(source.get_output_port(), dut.get_input_port())
+    simulator = Simulator(builder.Build())
+    context = dut.GetMyContextFromRoot(simulator.get_mutable_context())
+    series = []
+    for k in range(1, reads + 1):
+        simulator.AdvanceTo(k * T + 0.5 * T)
+        series.append(out(dut, context, "counts"))
+    return np.array(series)
+
+
+@pytest.mark.parametrize("h_over_t", [1.0, 0.2, 2.0])
+def test_per_read_sampling_equals_per_channel_for_a_held_input(h_over_t):
+    # A wrench that jumps at every multiple of h (a zero-order hold on the grid, as a discrete
+    # plant's output) and moves codes at each jump: one sample at the oldest scan place gives
+    # exactly the per-channel samples, read after read.
+    h = h_over_t * T
+    reads = 40
+    breaks = np.arange(0.0, (reads + 2) * T + h, h)
+    values = np.random.default_rng(7).uniform(-1.0, 1.0, (6, len(breaks)))
+    values *= np.array([4.0, 4.0, 1.0, 40.0, 40.0, 40.0])[:, None]
+    source = TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values))
+    per_channel = hold_counts(source, quiet(input_period=0.0), reads)
+    source = TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values))
+    per_read = hold_counts(source, quiet(input_period=h), reads)
+    np.testing.assert_array_equal(per_read, per_channel)
+    changes = min(reads, reads / h_over_t)  # reads that see a new input value
+    assert len(np.unique(per_channel, axis=0)) >= changes - 1  # the input did move the codes
+
+
+def test_per_read_sampling_takes_every_channel_at_the_oldest_place():
+    # On an input that is NOT held (the declared input_period is then wrong), the per-read mode
+    # shows what it does: every channel sampled at t_k - 5 tau, and so differs from the exact
+    # per-channel samples.
+    k = round(0.003 / T)
+    exact = ramp_counts(quiet(input_period=0.0), k)[-1]
+    per_read = ramp_counts(quiet(input_period=T), k)[-1]
+    rate = np.array([3.0e3, -2.0e3, 0.0, 3.0e4, -2.5e4, 2.0e4])
+    w_read = np.array([0.1, -0.2, 0.0, 5.0, -3.0, 10.0])
+    np.testing.assert_array_equal(per_read, quantise(G5 @ sensed(w_read - rate * 5 * TAU)))
+    assert np.any(per_read != exact)
+
+
+def test_noise_blocks_are_seeded_by_block():
+    dut = StrainGaugeADC(StrainGaugeParams(noise_seed=11))
+    block = np.random.default_rng((11, 2)).standard_normal((NOISE_BLOCK, 5))
+    np.testing.assert_array_equal(dut.noise(2 * NOISE_BLOCK + 17), block[17])
+    np.testing.assert_array_equal(dut.noise(0), np.random.default_rng((11, 0)).standard_normal(5))
 
 
 def test_noise_is_seeded_and_reproducible():
@@ -147,7 +209,7 @@ def test_noise_is_seeded_and_reproducible():
 
 @pytest.mark.parametrize("kind", ["stuck", "saturated", "nan"])
 def test_gauge_faults_flagged_and_held(kind):
-    params = quiet(faults=[GaugeFault(channel=2, kind=kind, start=0.0025)])
+    params = quiet(faults=[GaugeFault(channel=2, kind=kind, start=2.5e-3)])
     builder = DiagramBuilder()
     w0 = np.array([0.0, 0.0, 0.0, 1.0, 2.0, 3.0])
     traj = PiecewisePolynomial.FirstOrderHold([0.0, 0.01], np.stack([w0, w0 * 4], 1))
@@ -200,8 +262,16 @@ def test_nan_wrench_never_passes(elements):
         ("sample_period", 1.0e-5),  # shorter than one 15 us scan
         ("scan_order", [0, 0, 1, 2, 3]),
         ("conversion_time", 0.0),
+        ("input_period", -1.0e-4),
+        ("input_period", 7.0e-6),  # the 7 us grid meets the 0.5 ms reads every 1 us < 15 us
+        ("input_period", 1.0e-3 / 3.0),  # not a whole number of nanoseconds
     ],
 )
 def test_bad_parameters(field, value):
     with pytest.raises(ValueError, match=field):
         StrainGaugeADC(StrainGaugeParams(**{field: value}))
+
+
+@pytest.mark.parametrize("value", [0.0, 1.0e-4, 5.0e-4, 1.0e-3, 2.0e-3])
+def test_input_periods_on_a_common_grid_are_accepted(value):
+    assert StrainGaugeADC(StrainGaugeParams(input_period=value)).sample_age(0) == 5 * TAU

@@ -16,10 +16,10 @@ from mm_drake.params import EncoderDropout, EncoderGlitch, EncoderParams, Veloci
 
 N = 8
 KAPPA = np.array([4000 * 250] * 3 + [4000 * 100] * 2 + [40000] * 3) / (2 * math.pi)
-F = 1.0e5  # timer clock, Hz
-T = 1.0e-3  # read period, s
+F = VelocityParams().timer_clock  # Hz
+T = VelocityParams().sample_period  # read period, s
 P_MAX = 1023  # 10-bit period register
-THRESHOLD = 10
+THRESHOLD = VelocityParams().threshold  # ticks
 
 
 def simulator_for(breaks, points, velocity=None, encoder=None):
@@ -99,23 +99,27 @@ def test_constant_velocity_matches_closed_form():
 
 
 def test_at_the_threshold():
-    # Edges every 100 us = exactly 10 ticks on channel 0 (timer mode, exact value), every
-    # 90 us = 9 ticks on channel 1 (count difference: 11 or 12 counts per 1 ms sample).
+    # The smallest whole period the timer mode takes, P_on = ceil(threshold) ticks (8 at the
+    # default 7.5), on channel 0 (timer mode, exact value); one tick less on channel 1 (count
+    # difference: floor or ceil of F T / P_off counts per read).
+    p_on = math.ceil(THRESHOLD)
+    p_off = p_on - 1
     speeds = np.zeros(N)
-    speeds[0] = F / (THRESHOLD * KAPPA[0])
-    speeds[1] = F / ((THRESHOLD - 1) * KAPPA[1])
+    speeds[0] = F / (p_on * KAPPA[0])
+    speeds[1] = F / (p_off * KAPPA[1])
     theta0 = np.zeros(N)
     theta0[:2] = 0.5 / KAPPA[:2] + speeds[:2] * 5.0e-6  # edges in the middle of a tick
     duration = 0.05
     dut, simulator, context = simulator_for(
         [0.0, duration], np.stack([theta0, theta0 + speeds * duration], axis=1)
     )
-    simulator.AdvanceTo(0.0205)
+    simulator.AdvanceTo(round(0.02 / T) * T + 0.5 * T)
     theta_dot, mode, _ = read(dut, context)
     assert mode[0] == 1.0 and theta_dot[0] == pytest.approx(speeds[0], rel=1e-12)
     assert mode[1] == 0.0
     assert theta_dot[1] * KAPPA[1] * T == pytest.approx(round(theta_dot[1] * KAPPA[1] * T))
-    assert round(theta_dot[1] * KAPPA[1] * T) in (11, 12)
+    per_read = F * T / p_off
+    assert round(theta_dot[1] * KAPPA[1] * T) in (math.floor(per_read), math.ceil(per_read))
 
 
 def test_latency_after_a_stop():
@@ -133,7 +137,7 @@ def test_latency_after_a_stop():
     last, before = edges[-1], edges[-2]
     period = math.floor(F * last) - math.floor(F * before)
     moving = F / (kappa * period)
-    for k in range(100, 125):
+    for k in range(round(0.1 / T), round(0.125 / T)):  # the reads from the stop to 25 ms after
         simulator.AdvanceTo(k * T + 0.5 * T)
         theta_dot = read(dut, context)[0][5]
         if math.floor(F * k * T) - math.floor(F * last) >= P_MAX:
@@ -163,26 +167,28 @@ def test_quantisation_bound(v):
 
 
 def test_faults_and_nan_are_flagged_and_held():
+    glitch_time = 0.0252  # between two reads for any read period dividing 0.1 ms
     encoder = EncoderParams(
         dropouts=[EncoderDropout(channel=3, start=0.02, end=0.03)],
-        glitches=[EncoderGlitch(channel=4, time=0.0255, counts=7)],
+        glitches=[EncoderGlitch(channel=4, time=glitch_time, counts=7)],
     )
     speeds = np.full(N, 0.01)
     theta0 = np.full(N, 1.0e-6)
     dut, simulator, context = simulator_for(
         [0.0, 0.1], np.stack([theta0, theta0 + speeds * 0.1], axis=1), encoder=encoder
     )
-    simulator.AdvanceTo(0.0195)
+    k_glitch = math.ceil(glitch_time / T)  # the read that sees the glitch
+    simulator.AdvanceTo(round(0.02 / T) * T - 0.5 * T)  # the last read before the dropout
     before = read(dut, context)[0]
-    simulator.AdvanceTo(0.0255)
+    simulator.AdvanceTo(k_glitch * T - 0.5 * T)  # in the dropout, before the glitch
     theta_dot, _, valid = read(dut, context)
     assert valid[3] == 0.0 and theta_dot[3] == before[3]
     assert valid[4] == 1.0
-    simulator.AdvanceTo(0.0265)
+    simulator.AdvanceTo(k_glitch * T + 0.5 * T)
     theta_dot, _, valid = read(dut, context)
     assert valid[4] == 0.0 and valid[3] == 0.0
     assert np.all(valid[[0, 1, 2, 5, 6, 7]] == 1.0)
-    simulator.AdvanceTo(0.0505)
+    simulator.AdvanceTo(0.05 + 0.5 * T)
     assert np.all(read(dut, context)[2] == 1.0)
 
 
@@ -194,10 +200,10 @@ def test_nan_never_passes(channels):
     theta = np.full(N, 0.1)
     dut.get_input_port().FixValue(context, theta)
     simulator = Simulator(dut, context)
-    simulator.AdvanceTo(0.0025)
+    simulator.AdvanceTo(2.5 * T)
     theta[channels] = np.nan
     dut.get_input_port().FixValue(context, theta)
-    simulator.AdvanceTo(0.0045)
+    simulator.AdvanceTo(4.5 * T)
     theta_dot, mode, valid = read(dut, context)
     assert np.all(np.isfinite(theta_dot)) and np.all(np.isfinite(mode))
     assert np.all(valid[channels] == 0.0)
