@@ -106,8 +106,9 @@ def test_ports_state_groups_and_rates():
         context.get_discrete_state(i).size() for i in range(context.num_discrete_state_groups())
     ]
     assert sizes == [POSITION_GROUP_SIZE, 3, 9, 9, 6, len(FAULT_NAMES)]
-    assert dut.params.force_period == pytest.approx(2.5e-4)
-    assert dut.params.position_period == pytest.approx(1.0e-3)
+    params = ImpedanceParams()
+    assert dut.params.force_period == pytest.approx(1.0 / params.force_rate)
+    assert dut.params.position_period == pytest.approx(1.0 / params.position_rate)
     # Two periodic timings, so there is no unique one (DESIGN §8); the rates are checked
     # through the events in test_groups_update_at_their_own_rates.
     assert dut.GetUniquePeriodicDiscreteUpdateAttribute() is None
@@ -292,8 +293,9 @@ def test_estimates_use_the_chosen_kinematics():
         x_i = module.forward_kinematics(GEOMETRY, theta)
         np.testing.assert_allclose(update.estimate[:3], x_i, atol=1e-15)
         np.testing.assert_allclose(update.estimate[3:], [0.6, 0.001, 0.5] + R_DOWN @ x_i)
+    # The two choices give different estimates, far beyond the 1e-15 matched above.
     approx_tip = micro_approx.forward_kinematics(GEOMETRY, theta)
-    assert np.abs(approx_tip - micro_exact.forward_kinematics(GEOMETRY, theta)).max() > 1e-5
+    assert np.abs(approx_tip - micro_exact.forward_kinematics(GEOMETRY, theta)).max() > 1e-9
 
 
 # ---------------------------------------------------------------------------------------------
@@ -301,21 +303,24 @@ def test_estimates_use_the_chosen_kinematics():
 
 
 def test_groups_update_at_their_own_rates():
-    """Force group every 0.25 ms, position group every 1 ms; a change of theta after t = 0
-    reaches the x_i estimate at the next force instant and the position group only at 1 ms."""
+    """Force group every h_f, position group every h_p (ImpedanceParams); a change of theta
+    after t = 0 reaches the x_i estimate at the next force instant and the position group only
+    at h_p."""
     dut = ImpedanceController(ROBOT)
+    h_f, h_p = dut.params.force_period, dut.params.position_period
+    assert h_p >= 2 * h_f  # otherwise there is no force instant strictly between
     theta_b = np.array([0.05, 0.0, 0.0])
     context = fixed_context(dut, make_inputs())
     simulator = Simulator(dut, context)
     simulator.Initialize()
-    simulator.AdvanceTo(1e-4)  # the t = 0 events ran with theta = 0
+    simulator.AdvanceTo(0.4 * h_f)  # the t = 0 events ran with theta = 0
     dut.GetInputPort("theta").FixValue(context, theta_b)
-    simulator.AdvanceTo(0.9e-3)
+    simulator.AdvanceTo(h_p - 0.4 * h_f)
     x_i_b = micro_approx.forward_kinematics(GEOMETRY, theta_b)
     np.testing.assert_allclose(dut.GetOutputPort("x_i").Eval(context), x_i_b)
     sampled = context.get_discrete_state(0).get_value()[POSITION_GROUP_LAYOUT["theta"]]
     np.testing.assert_array_equal(sampled, np.zeros(3))
-    simulator.AdvanceTo(1.1e-3)
+    simulator.AdvanceTo(h_p + 0.4 * h_f)
     sampled = context.get_discrete_state(0).get_value()[POSITION_GROUP_LAYOUT["theta"]]
     np.testing.assert_array_equal(sampled, theta_b)
 

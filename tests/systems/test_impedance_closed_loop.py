@@ -126,6 +126,7 @@ def hardware_at(rate_period: float) -> HardwareParams:
     hardware = HardwareParams()
     for unit in (hardware.encoder, hardware.velocity, hardware.gauges, hardware.dac):
         unit.sample_period = rate_period
+    hardware.gauges.input_period = rate_period  # the plant runs at the same step
     return hardware
 
 
