@@ -27,6 +27,8 @@ FRAMES_PER_SECOND = 50.0
 """Animation frame rate, 1/s."""
 ARROW_M_PER_N = 0.005
 """Drawn length of the contact-force arrow per newton, m/N (10 N -> 5 cm)."""
+CAMERA_POSITION_W = np.array([1.5, -1.1, 0.9])
+"""Where the animation's camera starts (it looks at the work piece), m."""
 _ARROW = "contact_force"
 
 
@@ -62,6 +64,7 @@ def animation_html(
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = robot.plant.GetMyMutableContextFromRoot(context)
+    meshcat.SetCameraPose(CAMERA_POSITION_W, np.asarray(scenario.robot.workpiece.position))
     meshcat.SetObject(_ARROW, Cylinder(0.003, 1.0), Rgba(0.1, 0.8, 0.2, 1.0))
     recording = visualizer.StartRecording(set_transforms_while_recording=False)
     frames = np.arange(0.0, t[-1] + 1e-9, 1.0 / FRAMES_PER_SECOND)

@@ -116,11 +116,16 @@ class EquilibriumPlan:
         self._add_hold(t, task.start_hold_s, HOLD, start, n0)
         t += task.start_hold_s
         press0 = self._rest_point(path[0])
+        touch0 = self._rest_point(path[0], edge=False)
         self._segments.append(
-            _Segment(t, t + task.approach_s, APPROACH, "blend", dict(a=start, b=press0, n=n0, c=c0))
+            _Segment(t, t + task.approach_s, APPROACH, "blend", dict(a=start, b=touch0, n=n0, c=c0))
         )
         t += task.approach_s
-        self._add_hold(t, task.press_s, PRESS, press0, n0)
+        if task.kind == "deburr" and task.press_s > 0.0:
+            press = dict(a=touch0, b=press0, n=n0, c=c0)
+            self._segments.append(_Segment(t, t + task.press_s, PRESS, "blend", press))
+        else:
+            self._add_hold(t, task.press_s, PRESS, press0, n0)
         t += task.press_s
         for a, b in zip(path[:-1], path[1:], strict=True):
             length = float(np.linalg.norm(b - a))
@@ -149,29 +154,31 @@ class EquilibriumPlan:
         if duration > 0.0:
             self._segments.append(_Segment(t, t + duration, phase, "hold", dict(x=x, n=n)))
 
-    def _force(self, n: np.ndarray) -> np.ndarray:
-        """F_des: the surface's push F_d n plus, for deburring, the edge's push along -x_W."""
+    def _force(self, n: np.ndarray, edge: bool = True) -> np.ndarray:
+        """F_des: the surface's push F_d n plus, for deburring (and ``edge``), the raised
+        edge's push along -x_W. The approach ends on the plate beside the edge; the press
+        phase then blends the push into the edge in."""
         force = self._task.desired_force_N * n
-        if self._task.kind == "deburr":
+        if edge and self._task.kind == "deburr":
             force = force - self._task.edge_force_N * np.array([1.0, 0.0, 0.0])
         return force
 
-    def _offset(self, n: np.ndarray) -> np.ndarray:
+    def _offset(self, n: np.ndarray, edge: bool = True) -> np.ndarray:
         """X_0 - c at rest in contact: l n - F_des / k_e - K_s^-1 F_des."""
-        force = self._force(n)
+        force = self._force(n, edge)
         return self._reach * n - force / self._k_contact - force / self._K_s
 
-    def _rest_point(self, uv: np.ndarray) -> np.ndarray:
+    def _rest_point(self, uv: np.ndarray, edge: bool = True) -> np.ndarray:
         c, n = self._surface.point_and_normal(uv)
-        return c + self._offset(n)
+        return c + self._offset(n, edge)
 
     def _nominal_force(self, x: np.ndarray, n: np.ndarray, c: np.ndarray) -> np.ndarray:
         """The force implied by X_0's depth below the touch point, F_des at full depth."""
         touch = c + self._reach * n
-        full = float(n @ (touch - (c + self._offset(n))))
+        full = float(n @ (touch - (c + self._offset(n, edge=False))))
         depth = float(n @ (touch - x))
         fraction = min(max(depth / full, 0.0), 1.0) if full > 0.0 else 0.0
-        return fraction * self._force(n)
+        return fraction * self._force(n, edge=False)
 
     def phase_times(self, phase: int) -> tuple[float, float]:
         """First start and last end time of a phase (nan, nan if it does not occur)."""
@@ -198,7 +205,10 @@ class EquilibriumPlan:
             s, ds, dds = min_jerk((t - segment.t0) / duration)
             delta = d["b"] - d["a"]
             x = d["a"] + s * delta
-            force = self._nominal_force(x, d["n"], d["c"])
+            if segment.phase == PRESS:
+                force = self._force(d["n"])
+            else:
+                force = self._nominal_force(x, d["n"], d["c"])
             xd, xdd = ds / duration * delta, dds / duration**2 * delta
             return PlanSample(x, xd, xdd, -d["n"], force, segment.phase)
         s, v, a = cruise(t - segment.t0, d["length"], self._task.speed_m_s, self._task.ramp_s)

@@ -160,18 +160,29 @@ def task_figures(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
                 np.linalg.norm(log["p_WTool"][sliding[-1]] - log["p_WTool"][sliding[0]])
             ),
         )
+        if scenario.task.kind == "deburr":
+            edge = -force[window, 0]
+            figures.update(
+                edge_force_mean_N=float(edge.mean()) if edge.size else None,
+                edge_force_rms_error_N=float(
+                    np.sqrt(np.mean((edge - scenario.task.edge_force_N) ** 2))
+                )
+                if edge.size
+                else None,
+            )
     disturbance = scenario.disturbance
-    if disturbance.duration_s > 0.0 and np.any(disturbance.force_W):
-        end = disturbance.start_s + disturbance.duration_s
-        late = (t >= end - 0.2 * disturbance.duration_s) & (t < end)
-        deflection = (log["X_R_W"] - log["X0_W"])[late].mean(axis=0)
+    end = disturbance.start_s + disturbance.duration_s
+    late = (t >= end - 0.2 * disturbance.duration_s) & (t < end)
+    if disturbance.duration_s > 0.0 and np.any(disturbance.force_W) and late.any():
+        error = log["X_R_W"] - log["X0_W"]
         expected = np.asarray(disturbance.force_W) / np.asarray(scenario.impedance.stiffness)
-        after = t >= min(end + 0.5, t[-1])
         figures.update(
-            deflection_m=deflection.tolist(),
+            deflection_m=error[late].mean(axis=0).tolist(),
             expected_deflection_m=expected.tolist(),
-            return_error_m=float(np.abs(log["X_R_W"][after] - log["X0_W"][after]).max()),
         )
+        after = t >= end + 0.5
+        if after.any():
+            figures["return_error_m"] = float(np.abs(error[after]).max())
     return figures
 
 
