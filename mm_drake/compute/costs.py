@@ -9,9 +9,11 @@ Three methods, each named in the :class:`TaskCost` it returns:
   C++ passes, OSQP's C iterations, LAPACK's SVD) as formulas below, each next to the code path
   it counts; the SE(3) product formula they build on is cross-checked by instrumentation in the
   tests;
-* ``measured iterations``: iterative solvers (OSQP, the IK's trust-region least squares) are run
-  on the ``approach_slide_leave`` trajectory and their worst iteration count is used (a
-  real-time budget needs the worst case, not the mean).
+* iteration bounds: OSQP in the macro trajectory generator runs at most
+  ``MacroTrajectoryParams.max_iterations`` iterations (a bound by construction, used as the
+  worst case); the numeric IK (``MacroIkParams.method = "numeric"``) is run on the
+  ``approach_slide_leave`` trajectory and its worst evaluation count is used (a real-time
+  budget needs the worst case, not the mean). The default closed-form IK is instrumented.
 """
 
 import dataclasses
@@ -189,32 +191,6 @@ def _cached(kind: str, key: str, compute):
     return _CACHE[(kind, key)]
 
 
-def _qp_iterations(trajectory_params) -> tuple[int, float, int]:
-    """Worst and mean OSQP iteration counts and the worst rho updates of the generator run on
-    the approach_slide_leave plan (tool following X_0)."""
-    from mm_drake.plan import EquilibriumPlan
-    from mm_drake.scenario import load_scenario
-    from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
-
-    scenario = load_scenario("approach_slide_leave")
-    plan = EquilibriumPlan(scenario)
-    start = plan.evaluate(0.0).x
-    generator = MacroTrajectoryGenerator(start, trajectory_params)
-    p0, v0 = start.copy(), np.zeros(3)
-    iterations, rho_updates = [], []
-    for k in range(int(scenario.duration_s / generator.period)):
-        sample = plan.evaluate(k * generator.period)
-        q, lower, upper = generator.qp_vectors(p0, v0, sample.x, sample.xd, sample.xdd)
-        generator._solver.update(q=q, l=lower, u=upper)
-        result = generator._solver.solve(raise_error=False)
-        iterations.append(result.info.iter)
-        rho_updates.append(result.info.rho_updates)
-        a0, v0_next, _ = generator._project(result.x.reshape(3, -1)[:, 0], v0)
-        p0 = p0 + generator.period * v0 + 0.5 * generator.period**2 * a0
-        v0 = v0_next
-    return int(max(iterations)), float(np.mean(iterations)), int(max(rho_updates))
-
-
 def kkt_factor_nonzeros(generator) -> tuple[int, float]:
     """(nnz of L, numeric LDL^T flops) of OSQP's KKT matrix [[P + sigma I, A^T], [A, -I/rho]]
     for one axis (the problem is three identical axes), ordered duals first: eliminating the
@@ -232,35 +208,46 @@ def kkt_factor_nonzeros(generator) -> tuple[int, float]:
     return nnz, flops
 
 
-def osqp_iteration_flops(n: int, m: int, nnz_l: int, nnz_p: int, nnz_a: int) -> OpCounts:
+def osqp_iteration_flops(n: int, m: int, nnz_l: int) -> OpCounts:
     """One ADMM iteration of OSQP (Stellato et al. 2020, Algorithm 1) on n variables and m
     constraints: right-hand side sigma x - q, z - y / rho (2n + 2m); the KKT solve with the
     factor, L and L^T substitutions (2 nnz(L) mul + 2 nnz(L) add) and D^-1 (n + m mul);
     z~ = z + (nu - y)/rho (3m); relaxation of x and z (3n + 3m); z's projection onto [l, u]
-    (2m cmp + 2m add for the y / rho term); the y update (4m); and the residuals and
-    termination test (A x, P x, A^T y: 2 nnz(A) + 2 nnz(P) + 2 nnz(A), norms 2(n + m)) counted
-    at every iteration (OSQP checks every 25 by default; an upper bound)."""
-    mul = 2 * nnz_l + (n + m) + n + m + 2 * n + 2 * m + 2 * m + nnz_p + 2 * nnz_a + (n + m)
-    add = 2 * nnz_l + n + 2 * m + 2 * m + n + m + 2 * m + 2 * m + nnz_p + 2 * nnz_a + (n + m)
-    return OpCounts(add=float(add), mul=float(mul), div=1.0, sqrt=2.0, cmp=float(2 * m + 4))
+    (2m cmp + 2m add for the y / rho term); the y update (4m)."""
+    mul = 2 * nnz_l + (n + m) + n + m + 2 * n + 2 * m + 2 * m
+    add = 2 * nnz_l + n + 2 * m + 2 * m + n + m + 2 * m + 2 * m
+    return OpCounts(add=float(add), mul=float(mul), cmp=float(2 * m))
+
+
+def osqp_check_flops(n: int, m: int, nnz_p: int, nnz_a: int) -> OpCounts:
+    """One termination check of OSQP: the residuals A x - z, P x + q + A^T y (A x, P x, A^T y:
+    2 nnz(A) + 2 nnz(P) + 2 nnz(A) mul and add, with P stored as its upper triangle counted
+    twice), their infinity norms and the tolerances eps_abs + eps_rel max(...) (2 (n + m) cmp,
+    a few mul/add, a divide and two square roots of the scaled norms)."""
+    mul = 2 * nnz_p + 4 * nnz_a + (n + m) + 4
+    add = 2 * nnz_p + 4 * nnz_a + (n + m) + 4
+    return OpCounts(add=float(add), mul=float(mul), div=1.0, sqrt=2.0, cmp=float(2 * (n + m) + 4))
 
 
 def macro_trajectory_cost(generator) -> TaskCost:
-    """``MacroTrajectoryGenerator._update``: input checks (formula), X_R = x_a + R x_i and the
-    QP vectors ``qp_vectors`` (instrumented), OSQP (worst measured iterations times
-    :func:`osqp_iteration_flops`, plus one refactorisation per rho update), the move projection
-    ``_project`` and the state update (instrumented)."""
+    """``MacroTrajectoryGenerator._update``: input checks (formula), X_R = x_a + R x_i, the QP
+    vectors ``qp_vectors`` and the warm start ``warm_start`` (instrumented), OSQP at its
+    iteration cap ``max_iterations`` (:func:`osqp_iteration_flops` each, plus
+    :func:`osqp_check_flops` every ``CHECK_TERMINATION`` iterations and at the last; adaptive
+    rho is off, so no refactorisation), the move projection ``_project`` and the state update
+    (instrumented)."""
+    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION
+
     n_axis = generator.horizon
     n, m = 3 * n_axis, 6 * n_axis
-    params = generator._params
-    worst, _, rho_updates = _cached("qp", repr(params), lambda: _qp_iterations(params))
-    nnz_l_axis, factor_flops_axis = kkt_factor_nonzeros(generator)
+    iterations = generator._params.max_iterations
+    checks = -(-iterations // CHECK_TERMINATION)
+    nnz_l_axis, _ = kkt_factor_nonzeros(generator)
     nnz_p = 3 * n_axis * (n_axis + 1) // 2
     nnz_a = 3 * (n_axis + int(np.count_nonzero(generator._s_v)))
-    solver = osqp_iteration_flops(n, m, 3 * nnz_l_axis, nnz_p, nnz_a).scaled(worst)
-    refactor = OpCounts(add=factor_flops_axis * 1.5, mul=factor_flops_axis * 1.5).scaled(
-        rho_updates
-    )
+    solver = osqp_iteration_flops(n, m, 3 * nnz_l_axis).scaled(iterations) + osqp_check_flops(
+        n, m, nnz_p, nnz_a
+    ).scaled(checks)
 
     x_i, x_a = counted([1e-3, -2e-3, 5e-4]), counted([0.6, 0.0, 0.4])
     rotation = counted(np.eye(3))
@@ -269,15 +256,16 @@ def macro_trajectory_cost(generator) -> TaskCost:
 
     def vectors_and_move():
         x_r = x_a + rotation @ x_i
-        generator.qp_vectors(p0, v0, x_r, xd_eq, xdd_eq)
+        q, _, _ = generator.qp_vectors(p0, v0, x_r, xd_eq, xdd_eq)
+        generator.warm_start(q, v0)
         a0, v1, _ = generator._project(counted([0.1, -0.1, 0.05]), v0)
         return p0 + generator.period * v0 + 0.5 * generator.period**2 * a0, v1
 
     around, _ = count(vectors_and_move)
-    ops = around + solver + refactor + ROTATION_CHECK + _validation(21)
+    ops = around + solver + ROTATION_CHECK + _validation(21)
     method = (
-        f"instrumented qp_vectors/_project + OSQP formula x {worst} iterations (worst on "
-        f"approach_slide_leave), nnz(L) = {3 * nnz_l_axis}, {rho_updates} refactorisation(s)"
+        f"instrumented qp_vectors/warm_start/_project + OSQP formula x {iterations} iterations "
+        f"(the cap) and {checks} termination check(s), nnz(L) = {3 * nnz_l_axis}"
     )
     return TaskCost(ops, 0.0, method)
 
@@ -326,13 +314,49 @@ def _ik_evaluations(ik_params, trajectory_period: float) -> tuple[int, int]:
     return max(f for f, _ in per_update), max(j for _, j in per_update)
 
 
-def macro_ik_cost(ik_params, trajectory_period: float) -> TaskCost:
-    """``MacroInverseKinematics._update``: the bounded least squares (scipy 'trf') with the
-    worst measured evaluations: nfev residuals (FK + 6 subtractions), njev Jacobians (Pinocchio
-    Jacobian + the -[z]x J_w product, 5 x (6 mul + 3 add)), one trust-region step per Jacobian
-    (SVD of the 6x5 scaled Jacobian, Golub-Reinsch, plus 6 x 5 scaling and products, ~4 m n),
-    the pose check (FK, a cross product, two norms, atan2), then the joint rates (a Jacobian
-    and a 6x5 pseudo-inverse by SVD and its product)."""
+def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
+    """The closed-form update (``MacroKinematics.ik_closed_form`` and
+    ``joint_rates_closed_form``) instrumented at the pose FK(q): the eight branches, the
+    wrap/limit check and nearest-branch choice, the joint rates; plus o_d's normalisation
+    (norm: 3 mul, 2 add, 1 sqrt; 1 reciprocal and 3 mul) and the 9 finiteness compares
+    (formula). The work does not depend on the pose except at the singularities (cheaper)."""
+    from mm_drake.kinematics.macro import (
+        closed_form_branches,
+        closed_form_rates,
+        nearest_branch,
+    )
+
+    x_a, rotation = kinematics.fk(q)
+    geometry = kinematics.puma
+
+    def update():
+        target, axis, near = counted(x_a), counted(rotation[:, 2]), counted(q)
+        branches, _ = closed_form_branches(geometry, target, axis, near)
+        q_d, _ = nearest_branch(branches, near, kinematics.lower, kinematics.upper)
+        return closed_form_rates(geometry, np.array(q_d, dtype=object), counted([0.1, 0.0, 0.0]))
+
+    ops, _ = count(update)
+    ops = ops + OpCounts(mul=6.0, add=2.0, sqrt=1.0, div=1.0) + _validation(9)
+    return TaskCost(ops, 0.0, "instrumented closed-form IK (8 branches) and joint rates")
+
+
+def macro_ik_cost(ik_params, trajectory_period: float, kinematics=None, q=None) -> TaskCost:
+    """``MacroInverseKinematics._update``. Closed form (default method):
+    :func:`macro_ik_closed_form_cost` at q (default: the default robot's home pose). Numeric:
+    the bounded least squares (scipy 'trf') with the worst measured evaluations: nfev
+    residuals (FK + 6 subtractions), njev Jacobians (Pinocchio Jacobian + the -[z]x J_w product,
+    5 x (6 mul + 3 add)), one trust-region step per Jacobian (SVD of the 6x5 scaled Jacobian,
+    Golub-Reinsch, plus 6 x 5 scaling and products, ~4 m n), the pose check (FK, a cross
+    product, two norms, atan2), then the joint rates (a Jacobian and a 6x5 pseudo-inverse by
+    SVD and its product)."""
+    if ik_params.method == "closed_form":
+        from mm_drake.kinematics.macro import MacroKinematics
+        from mm_drake.models import home_configuration
+        from mm_drake.params import RobotParams
+
+        kinematics = MacroKinematics() if kinematics is None else kinematics
+        q = home_configuration(RobotParams()) if q is None else q
+        return macro_ik_closed_form_cost(kinematics, q)
     nfev, njev = _cached(
         "ik",
         repr((ik_params, trajectory_period)),

@@ -85,6 +85,8 @@ def tasks_from_params(
       robot: RobotParams of the controllers' models (default RobotParams());
       scenario: the Scenario the planner runs (default the bundled approach_slide_leave).
     """
+    from mm_drake.kinematics.macro import MacroKinematics
+    from mm_drake.models import home_configuration
     from mm_drake.params import RobotParams
     from mm_drake.scenario import load_scenario
     from mm_drake.systems.impedance import ImpedanceController
@@ -121,14 +123,23 @@ def tasks_from_params(
             planner.period,
             costs.planner_cost(TrajectoryPlanner(scenario, planner), planner.period),
         ),
-        "macro_state": (sensor_period, costs.macro_state_cost()),
+        # The diagram runs the macro state estimator at the position group's period.
+        "macro_state": (impedance.position_period, costs.macro_state_cost()),
         "impedance_force": (impedance.force_period, costs.impedance_force_cost(controller)),
         "impedance_position": (
             impedance.position_period,
             costs.impedance_position_cost(controller),
         ),
         "macro_trajectory": (macro_trajectory.period, costs.macro_trajectory_cost(generator)),
-        "macro_ik": (macro_ik.period, costs.macro_ik_cost(macro_ik, macro_trajectory.period)),
+        "macro_ik": (
+            macro_ik.period,
+            costs.macro_ik_cost(
+                macro_ik,
+                macro_trajectory.period,
+                MacroKinematics.from_params(robot),
+                home_configuration(robot),
+            ),
+        ),
         "joint_servos": (servo.period, costs.joint_servo_cost(JointServos(servo, robot.macro))),
         "micro_dac_write": (hardware.dac.sample_period, costs.dac_write_cost(3, io_word)),
         "macro_dac_write": (hardware.dac.sample_period, costs.dac_write_cost(6, io_word)),

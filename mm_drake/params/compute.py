@@ -96,18 +96,24 @@ def _default_units() -> list[ComputeUnitConfig]:
 
 
 _PAPER_ASSIGNMENT = (
+    # §4.0: "One of the compute units is used for a trajectory planner."
     ("planner", "unit1"),
+    # The micro's force loop with its own sensors and D/A (the fastest loop, read and written
+    # on the unit that computes it: no mailbox latency inside the 2 kHz loop).
     ("impedance_force", "unit2"),
     ("adc_read", "unit2"),
     ("micro_sensor_read", "unit2"),
     ("micro_dac_write", "unit2"),
+    # Everything at the position rates (Figure 11's slower level): the micro's position-only
+    # terms, the macro's state from its encoders, its closed-form IK and joint servos.
     ("impedance_position", "unit3"),
+    ("macro_state", "unit3"),
     ("macro_ik", "unit3"),
-    ("macro_state", "unit4"),
+    ("joint_servos", "unit3"),
+    ("macro_sensor_read", "unit3"),
+    ("macro_dac_write", "unit3"),
+    # The macro trajectory generator's QP (OSQP at its iteration cap) alone.
     ("macro_trajectory", "unit4"),
-    ("joint_servos", "unit4"),
-    ("macro_sensor_read", "unit4"),
-    ("macro_dac_write", "unit4"),
 )
 
 
@@ -150,10 +156,12 @@ def _default_messages() -> list[MessageConfig]:
 @dataclasses.dataclass
 class ComputeConfig:
     """The compute units, the task-to-unit assignment, the messages between tasks and the I/O
-    costs. The default is the paper's manual partition (§4.0): the planner alone on unit 1,
-    the control law on units 2-4 (micro force loop and its I/O on unit 2, the position-only
-    terms and the macro IK on unit 3, the macro trajectory generator and servos with their I/O
-    on unit 4)."""
+    costs. The default follows the paper's manual partition (§4.0): the planner alone on
+    unit 1, the control law on units 2-4, by hand for balanced loads and short latencies: the
+    micro force loop and its I/O on unit 2; the position-rate work (impedance position group,
+    macro state, macro IK, joint servos and the macro's I/O) on unit 3; the macro trajectory
+    QP alone on unit 4. Measured loads (``mm-drake partition``): see the module's tests, every
+    unit at most ``max_utilisation``."""
 
     units: list[ComputeUnitConfig] = dataclasses.field(default_factory=_default_units)
     assignment: list[TaskAssignment] = dataclasses.field(default_factory=_default_assignment)

@@ -88,12 +88,15 @@ class MacroTrajectoryParams:
         "micro reacts within its own workspace in between (§3.0)",
     )
     horizon: int = param(
-        20,
+        5,
         unit="-",
         upper=200,
-        source=_ASSUMED + "20 steps of 5 ms = 0.1 s look-ahead: longer than the time to stop "
-        "from the velocity limit at the acceleration limit would cost more (0.25 s), but the "
-        "effort weight keeps the first move well inside the limits; a 60-variable QP",
+        source=_ASSUMED + "5 steps of 5 ms = 25 ms look-ahead, a 15-variable QP (5 per axis): "
+        "the terminal LQ cost-to-go makes the first move that of the infinite horizon while "
+        "no limit is active (the scenarios' case), and the applied move is projected onto the "
+        "limits, so a longer look-ahead only refines the moves under saturation; it cost "
+        "~12x more flops at 20 steps (the KKT factor grows as N^2), which a C31 cannot "
+        "afford at 200 Hz (mm-drake partition)",
     )
     velocity_limit: float = param(
         0.5,
@@ -132,10 +135,25 @@ class MacroTrajectoryParams:
         source=_ASSUMED + "OSQP absolute and relative tolerance; the applied move is then "
         "projected onto the limits, so they hold exactly",
     )
+    max_iterations: int = param(
+        25,
+        unit="-",
+        upper=100000,
+        source=_ASSUMED + "cap on OSQP's ADMM iterations, a fixed real-time budget (early "
+        "termination with warm start, Wang & Boyd 2010), equal to OSQP's default termination "
+        "check interval so that one residual check is paid: with no limit active the warm "
+        "start is exact; with limits active the projected first move is within 3.2e-3 m/s^2 "
+        "of the converged one on 300 random saturated cases and within 0.014 m/s^2 (0.7 % of "
+        "the acceleration limit) in the worst case found (tests/systems/"
+        "test_macro_trajectory.py); 10 iterations gave 0.09 m/s^2 and missed an active "
+        "velocity limit by 0.01 m/s^2",
+    )
 
     def _validate_extra(self, prefix: str) -> None:
-        if not isinstance(self.horizon, int) or isinstance(self.horizon, bool):
-            raise ValueError(f"{prefix}horizon = {self.horizon!r}: must be an int in [1, 200]")
+        for name, top in (("horizon", 200), ("max_iterations", 100000)):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ValueError(f"{prefix}{name} = {value!r}: must be an int in [1, {top}]")
 
 
 @dataclasses.dataclass

@@ -15,6 +15,12 @@ from mm_drake.params.macro_control import MacroTrajectoryParams
 
 ROTATION_TOLERANCE = 1e-6  # |R^T R - I| above which R_WM is not a rotation (a fault)
 ACTIVE_FRACTION = 1.0 - 1e-6  # a move within this fraction of a limit is put on the limit
+CHECK_TERMINATION = 25  # OSQP checks its residuals every 25 iterations (its default)
+_ACCEPTED = (
+    osqp.SolverStatus.OSQP_SOLVED,
+    osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+    osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
+)
 
 
 def double_integrator(step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -78,7 +84,17 @@ class MacroTrajectoryGenerator(LeafSystem):
     e_N = (p_N - T_N, v_N - Td_N) and S is the infinite-horizon LQ cost-to-go
     (:func:`lq_terminal_cost`): with no limit active the first move is the LQ law
     a_0 = Xdd_0 - K (p_0 - X_R, v_0 - Xd_0). The problem is set up once in OSQP; each update
-    changes only the vectors q, l, u and warm-starts from the previous solution.
+    changes only the vectors q, l, u. The three axes are independent (P and A are block
+    diagonal), so this one QP is three small ones solved together.
+
+    Warm start and iteration cap (a fixed real-time budget, as in early-terminated MPC: Wang &
+    Boyd, "Fast model predictive control using online optimization", IEEE TCST 18(2), 2010):
+    every solve starts from x = the unconstrained optimum -P^-1 q (P^-1 precomputed, N^2
+    multiplies per axis) made feasible step by step (:meth:`warm_start`) and y = 0. While no
+    limit is active that start is ADMM's fixed point, so OSQP returns the exact answer at its
+    first termination check; when limits are active it runs at most ``params.max_iterations``
+    iterations (adaptive rho off, so no refactorisation). The applied move is projected onto
+    the limits below in any case, so an early stop can cost optimality but never a limit.
 
     The first move a_0 is then applied: xdd_ad = a_0, xd_ad += h a_0, x_ad += h xd_ad +
     h^2/2 a_0. It is projected onto [-a_max, a_max] and onto |v_0 + h a_0| <= v_max, and a
@@ -88,8 +104,9 @@ class MacroTrajectoryGenerator(LeafSystem):
     A non-finite input, or an R_WM that is not a rotation, sets fault = 1 and the desired
     trajectory brakes to rest at the acceleration limit without using the bad data.
 
-    The OSQP workspace is a solver cache, not state: every update sets all of its data and the
-    solution does not depend on the warm start beyond the solver tolerance.
+    The OSQP workspace is a solver cache, not state: every update sets all of its data (q, l,
+    u and the starting x, y; rho is fixed), so an update depends only on its inputs and the
+    discrete state.
 
     Input ports:
       x_i (3) micro tip offset from its workspace centre in M, m;
@@ -152,6 +169,7 @@ class MacroTrajectoryGenerator(LeafSystem):
             + p.weight_effort * np.eye(n)
         )
         self._hessian = hessian
+        self._free_gain = -np.linalg.inv(hessian)
         constraint = np.vstack([np.eye(n), s_v])
         big_p = sparse.triu(sparse.kron(sparse.eye(3), sparse.csc_matrix(hessian)), format="csc")
         big_a = sparse.kron(sparse.eye(3), sparse.csc_matrix(constraint), format="csc")
@@ -167,7 +185,9 @@ class MacroTrajectoryGenerator(LeafSystem):
             warm_starting=True,
             eps_abs=p.solver_tolerance,
             eps_rel=p.solver_tolerance,
-            max_iter=20000,
+            max_iter=p.max_iterations,
+            check_termination=CHECK_TERMINATION,
+            adaptive_rho=False,
         )
 
     def qp_vectors(
@@ -199,21 +219,49 @@ class MacroTrajectoryGenerator(LeafSystem):
             )
         return np.concatenate(q_parts), np.concatenate(l_parts), np.concatenate(u_parts)
 
-    def solve(
+    def warm_start(self, q: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """The starting x (axis-major, like q): per axis the unconstrained optimum -P^-1 q,
+        made feasible step by step: a_k clipped to [max(-a_max, (-v_max - v_k) / h),
+        min(a_max, (v_max - v_k) / h)] with v_k+1 = v_k + h a_k from v_0."""
+        n, h = self.horizon, self.period
+        parts = []
+        for axis in range(3):
+            free = self._free_gain @ q[axis * n : (axis + 1) * n]
+            v = v0[axis]
+            start = []
+            for a in free:
+                low = max(-self.a_max, (-self.v_max - v) / h)
+                high = min(self.a_max, (self.v_max - v) / h)
+                a = min(max(a, low), high)
+                v = v + h * a
+                start.append(a)
+            parts.append(start)
+        return np.concatenate(parts)
+
+    def solve_qp(
         self, p0: np.ndarray, v0: np.ndarray, x_r: np.ndarray, xd_eq: np.ndarray, xdd_eq: np.ndarray
-    ) -> np.ndarray:
-        """Solves the QP; returns the accelerations as a (3, N) array (axis, step), m/s^2.
+    ):
+        """Runs OSQP on the QP for these data from :meth:`warm_start`; returns its result
+        (``x`` axis-major, ``info.iter`` the iterations used).
 
         Raises:
-          RuntimeError: if OSQP does not report a solution (the problem is always feasible,
-            since a = 0 keeps |v| <= v_max, so this means a numerical failure).
+          RuntimeError: if OSQP reports neither a solution nor the iteration cap (the problem
+            is always feasible, since a = 0 keeps |v| <= v_max, so this means a numerical
+            failure).
         """
         q, lower, upper = self.qp_vectors(p0, v0, x_r, xd_eq, xdd_eq)
         self._solver.update(q=q, l=lower, u=upper)
+        self._solver.warm_start(x=self.warm_start(q, v0), y=np.zeros(6 * self.horizon))
         result = self._solver.solve(raise_error=False)
-        if result.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+        if result.info.status_val not in _ACCEPTED:
             raise RuntimeError(f"macro trajectory QP: OSQP status {result.info.status!r}")
-        return result.x.reshape(3, self.horizon)
+        return result
+
+    def solve(
+        self, p0: np.ndarray, v0: np.ndarray, x_r: np.ndarray, xd_eq: np.ndarray, xdd_eq: np.ndarray
+    ) -> np.ndarray:
+        """The accelerations of :meth:`solve_qp` as a (3, N) array (axis, step), m/s^2."""
+        return self.solve_qp(p0, v0, x_r, xd_eq, xdd_eq).x.reshape(3, self.horizon)
 
     def _project(
         self, a0: np.ndarray, v0: np.ndarray

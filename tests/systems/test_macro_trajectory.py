@@ -201,6 +201,8 @@ def test_non_rotation_is_a_fault():
         ("velocity_limit", -0.5),
         ("acceleration_limit", float("nan")),
         ("weight_effort", 0.0),
+        ("max_iterations", 0),
+        ("max_iterations", 2.5),
     ],
 )
 def test_bad_parameters_rejected(field, bad):
@@ -317,3 +319,57 @@ def test_closed_loop_centring(acceleration):
     settle = max(late.max() - stop, 0.0) if late.size else 0.0
     assert settle < 1.0
     assert offsets[times > stop + 1.0].max() < 1e-3
+
+
+def test_update_is_a_function_of_inputs_and_state_only():
+    """The OSQP workspace is a cache: the same tick after an unrelated saturated solve gives
+    bit-identical results."""
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    context = dut.CreateDefaultContext()
+    _set_desired(dut, context, np.zeros(3), [0.3, -0.2, 0.1])
+    _fix(dut, context, [0.03, -0.01, 0.02], np.zeros(3), xd_eq=[0.4, 0.0, -0.3])
+    first = [v.copy() for v in _update_values(dut, context)]
+    dut.solve(np.zeros(3), -0.4 * np.ones(3), np.full(3, -0.05), np.zeros(3), np.full(3, -3.0))
+    again = _update_values(dut, context)
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def _update_values(dut, context):
+    update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+    return [update.get_vector(k).get_value().copy() for k in range(5)]
+
+
+CONVERGED = MacroTrajectoryGenerator(
+    np.zeros(3), dataclasses.replace(PARAMS, max_iterations=100000, solver_tolerance=1e-11)
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(v_fraction=vec3, offset=vec3, xd_eq=vec3, xdd_eq=vec3)
+def test_iteration_cap_costs_little_optimality(v_fraction, offset, xd_eq, xdd_eq):
+    """At most ``max_iterations`` iterations; the applied (projected) first move within
+    0.02 m/s^2 (1 % of the acceleration limit) of the converged QP's, also when limits are
+    active (the worst case found, 0.0137 m/s^2, is an acceleration limit active at 94 % of the
+    speed limit)."""
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    v0 = v_fraction * PARAMS.velocity_limit
+    data = (np.zeros(3), v0, 0.05 * offset, 0.4 * xd_eq, 3.0 * xdd_eq)
+    result = dut.solve_qp(*data)
+    assert result.info.iter <= PARAMS.max_iterations
+    capped, _, _ = dut._project(result.x.reshape(3, -1)[:, 0], v0)
+    converged, _, _ = CONVERGED._project(CONVERGED.solve(*data)[:, 0], v0)
+    np.testing.assert_allclose(capped, converged, atol=0.02)
+
+
+def test_without_active_limits_the_warm_start_is_the_answer():
+    """A small offset: OSQP stops at its first termination check (iteration 25) on the
+    unconstrained optimum, built independently by least squares, to 1e-9 m/s^2."""
+    dut = MacroTrajectoryGenerator(np.zeros(3))
+    p0, v0 = np.zeros(3), np.array([0.01, 0.0, -0.02])
+    x_r, xd0, xdd0 = np.array([1e-3, -2e-3, 5e-4]), np.array([0.05, 0.0, 0.0]), np.zeros(3)
+    result = dut.solve_qp(p0, v0, x_r, xd0, xdd0)
+    assert result.info.iter == 25
+    for axis in range(3):
+        expected, _ = _horizon_least_squares(p0[axis], v0[axis], x_r[axis], xd0[axis], 0.0)
+        np.testing.assert_allclose(result.x.reshape(3, -1)[axis], expected, atol=1e-9)
