@@ -52,7 +52,7 @@ def test_animation_is_self_contained(tmp_path):
     # Nothing is fetched: no script, style or image is loaded from elsewhere.
     external = r"""<(script|link|img)\b[^>]*\b(src|href)\s*=\s*["']?(https?:)?//"""
     assert re.search(external, html) is None
-    assert "<script" in html and "robot" in html
+    assert "embedded-json" in html and len(html) > 100_000
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed here")
