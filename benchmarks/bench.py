@@ -1,0 +1,294 @@
+"""``make bench``: wall time of the whole Figure 9 diagram against the plant alone, and where the
+time goes.
+
+In one process, pinned to one CPU:
+
+1. the full diagram of the default scenario (``build_diagram``), simulated for ``--duration``
+   seconds from the scenario's start: wall seconds per simulated second;
+2. the same MultibodyPlant alone (``mm_drake.plant.add_robot`` with the scenario's robot and time
+   step), from the same initial state, with constant actuation holding the actuated joints
+   against gravity at that state (u = -B^T tau_g), no controllers and no hardware;
+3. a second run of the full diagram for ``--profile-duration`` seconds with every Python
+   system's callbacks wrapped by a timer (how: below), giving each system's share.
+
+Shares: before the diagram is built, every method of the project's Python ``LeafSystem``
+classes whose first argument is ``context`` (the event, output and helper callbacks) is wrapped
+by a timer that keeps a stack of the systems being run, so each system is charged its
+exclusive time: time in a callback minus the time of other systems' callbacks it triggers
+(e.g. the A/D sampler evaluating ToolWrench through its input port). What is left of the wall
+time is Drake's own work: the plant's step (SAP, contact), the simulator's event handling, the
+C++ primitives and loggers. The timers add about a microsecond per call, so the profiled run is
+slightly slower than the timed one; its shares are reported against its own wall time.
+
+Writes ``--out`` (JSON): full_wall_s_per_sim_s, plant_wall_s_per_sim_s, ratio,
+realtime_factor, shares (per system: seconds per simulated second, share of the profiled wall
+time, calls into the system per simulated second, microseconds per call), and the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import inspect
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pydrake
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from mm_drake.diagram import build_diagram
+from mm_drake.plant import add_robot
+from mm_drake.scenario import Scenario, load_scenario
+
+DEFAULT_SCENARIO = "approach_slide_leave"
+PROGRESS_STEP = 0.25  # s of simulated time between progress lines
+
+
+def advance_with_progress(simulator: Simulator, duration: float, label: str) -> float:
+    """Advances ``simulator`` by ``duration`` from its current time, printing progress; returns
+    the wall time, s."""
+    start_time = simulator.get_context().get_time()
+    wall = 0.0
+    steps = max(1, int(round(duration / PROGRESS_STEP)))
+    for k in range(1, steps + 1):
+        target = start_time + duration * k / steps
+        tic = time.perf_counter()
+        simulator.AdvanceTo(target)
+        wall += time.perf_counter() - tic
+        done = target - start_time
+        end = "\n" if k == steps or not sys.stdout.isatty() else ""
+        print(
+            f"\r  {label}: {done:5.2f} / {duration:.2f} sim s, {wall:6.2f} wall s",
+            end=end,
+            flush=True,
+        )
+    return wall
+
+
+def full_diagram_simulator(scenario: Scenario):
+    """The Figure 9 diagram at the scenario's start, initialized."""
+    built = build_diagram(scenario)
+    simulator = Simulator(built.diagram)
+    built.initialize(simulator.get_mutable_context())
+    simulator.Initialize()
+    return built, simulator
+
+
+def time_full(scenario: Scenario, duration: float) -> tuple[float, np.ndarray]:
+    """Wall s per simulated s of the full diagram, and the plant's initial state."""
+    built, simulator = full_diagram_simulator(scenario)
+    plant = built.station.robot.plant
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    x0 = plant.GetPositionsAndVelocities(context).copy()
+    wall = advance_with_progress(simulator, duration, "full diagram")
+    return wall / duration, x0
+
+
+def time_plant_alone(scenario: Scenario, x0: np.ndarray, duration: float) -> float:
+    """Wall s per simulated s of the plant alone with constant gravity-holding actuation."""
+    builder = DiagramBuilder()
+    robot = add_robot(builder, scenario.robot, time_step=scenario.time_step)
+    plant = robot.plant
+    scratch = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(scratch, x0)
+    tau_g = plant.CalcGravityGeneralizedForces(scratch)
+    B = plant.MakeActuationMatrix()
+    source = builder.AddNamedSystem("holding_torque", ConstantVectorSource(-B.T @ tau_g))
+    builder.Connect(source.get_output_port(), plant.get_actuation_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    plant.SetPositionsAndVelocities(
+        plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), x0
+    )
+    simulator.Initialize()
+    wall = advance_with_progress(simulator, duration, "plant alone ")
+    return wall / duration
+
+
+# --- per-system exclusive time -------------------------------------------------------------------
+
+
+class SystemTimer:
+    """Exclusive wall time and call count per Python system (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+        self._stack: list[list] = []  # [name, start, time of nested other systems]
+
+    def wrap(self, name: str, function):
+        timer = self
+
+        @functools.wraps(function)
+        def timed(*args, **kwargs):
+            stack = timer._stack
+            if stack and stack[-1][0] == name:
+                return function(*args, **kwargs)
+            timer.calls[name] = timer.calls.get(name, 0) + 1  # one call in from outside
+            frame = [name, time.perf_counter(), 0.0]
+            stack.append(frame)
+            try:
+                return function(*args, **kwargs)
+            finally:
+                stack.pop()
+                elapsed = time.perf_counter() - frame[1]
+                timer.seconds[name] = timer.seconds.get(name, 0.0) + elapsed - frame[2]
+                if stack:
+                    stack[-1][2] += elapsed
+
+        return timed
+
+
+def python_system_classes(diagram: Diagram) -> dict[type, str]:
+    """The project's Python LeafSystem classes in ``diagram`` (recursively), with a name."""
+    found: dict[type, str] = {}
+
+    def visit(system) -> None:
+        if isinstance(system, Diagram):
+            for child in system.GetSystems():
+                visit(child)
+        elif isinstance(system, LeafSystem) and type(system).__module__.startswith("mm_drake"):
+            found.setdefault(type(system), type(system).__name__)
+
+    visit(diagram)
+    return found
+
+
+def instrument(classes: dict[type, str], timer: SystemTimer) -> None:
+    """Wraps the methods taking ``context`` first of each class (before any is constructed)."""
+    for cls, name in classes.items():
+        for attribute, function in list(vars(cls).items()):
+            if not inspect.isfunction(function):
+                continue
+            parameters = list(inspect.signature(function).parameters)
+            if len(parameters) >= 2 and parameters[1] == "context":
+                setattr(cls, attribute, timer.wrap(name, function))
+
+
+def profile_shares(scenario: Scenario, duration: float) -> tuple[dict, float]:
+    """Per-system exclusive seconds per simulated second etc., and the profiled run's wall
+    s per sim s."""
+    probe = build_diagram(scenario)
+    classes = python_system_classes(probe.diagram)
+    del probe
+    timer = SystemTimer()
+    instrument(classes, timer)
+    _, simulator = full_diagram_simulator(scenario)
+    timer.seconds.clear()
+    timer.calls.clear()
+    wall = advance_with_progress(simulator, duration, "profiled run")
+    shares = {}
+    for name in sorted(timer.seconds, key=timer.seconds.get, reverse=True):
+        seconds, calls = timer.seconds[name], timer.calls[name]
+        shares[name] = {
+            "wall_s_per_sim_s": seconds / duration,
+            "share": seconds / wall,
+            "callbacks_per_sim_s": calls / duration,
+            "us_per_callback": 1e6 * seconds / calls if calls else None,
+        }
+    python_total = sum(timer.seconds.values())
+    shares["Drake (plant step, simulator, C++ primitives, loggers)"] = {
+        "wall_s_per_sim_s": (wall - python_total) / duration,
+        "share": (wall - python_total) / wall,
+        "callbacks_per_sim_s": None,
+        "us_per_callback": None,
+    }
+    return shares, wall / duration
+
+
+# --- machine -------------------------------------------------------------------------------------
+
+
+def pin_to_one_cpu() -> int | None:
+    """Pins the process to the first CPU it may use; returns it (None where unsupported)."""
+    if not hasattr(os, "sched_setaffinity"):
+        return None
+    cpu = min(os.sched_getaffinity(0))
+    os.sched_setaffinity(0, {cpu})
+    return cpu
+
+
+def machine_info(cpu: int | None) -> dict:
+    model = platform.processor()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    return {
+        "cpu_model": model,
+        "cpus_online": os.cpu_count(),
+        "pinned_cpu": cpu,
+        "load_average_1_5_15": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "platform": platform.platform(),
+        "python": sys.version.split()[0],
+        "drake": pydrake.__version__ if hasattr(pydrake, "__version__") else None,
+        "numpy": np.__version__,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("benchmarks/results.json"))
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO)
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated s per timing")
+    parser.add_argument(
+        "--profile-duration", type=float, default=1.0, help="simulated s of the profiled run"
+    )
+    args = parser.parse_args(argv)
+    if not (args.duration > 0.0 and args.profile_duration > 0.0):
+        parser.error("--duration and --profile-duration must be > 0")
+    cpu = pin_to_one_cpu()
+    scenario = load_scenario(args.scenario)
+    duration = min(args.duration, scenario.duration_s)
+    print(f"{args.scenario}: plant step {scenario.time_step * 1e3:.2f} ms, {duration} sim s")
+
+    full, x0 = time_full(scenario, duration)
+    plant_only = time_plant_alone(scenario, x0, duration)
+    shares, profiled = profile_shares(scenario, min(args.profile_duration, duration))
+    results = {
+        "scenario": args.scenario,
+        "time_step_s": scenario.time_step,
+        "simulated_s": duration,
+        "full_wall_s_per_sim_s": full,
+        "plant_wall_s_per_sim_s": plant_only,
+        "ratio": full / plant_only,
+        "realtime_factor": 1.0 / full,
+        "profiled_wall_s_per_sim_s": profiled,
+        "shares": shares,
+        "share_method": "exclusive wall time of each Python system's callbacks (timer wrappers "
+        "on the methods taking context); the rest is Drake's",
+        "machine": machine_info(cpu),
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    temporary = args.out.with_suffix(".json.tmp")
+    temporary.write_text(json.dumps(results, indent=2) + "\n")
+    temporary.replace(args.out)
+
+    print(f"\n{'':50s} {'wall s/sim s':>12s}")
+    print(f"{'full diagram':50s} {full:12.3f}   real-time factor {1.0 / full:.2f}")
+    print(f"{'plant alone':50s} {plant_only:12.3f}   ratio full/plant {full / plant_only:.1f}")
+    print(f"\nwhere the time goes (profiled run, {profiled:.3f} wall s/sim s):")
+    print(f"{'system':50s} {'s/sim s':>8s} {'share':>6s} {'calls/s':>8s} {'us/call':>8s}")
+    for name, row in shares.items():
+        calls = row["callbacks_per_sim_s"]
+        per_call = row["us_per_callback"]
+        print(
+            f"{name:50s} {row['wall_s_per_sim_s']:8.3f} {100 * row['share']:5.1f}% "
+            f"{'' if calls is None else f'{calls:8.0f}':>8s} "
+            f"{'' if per_call is None else f'{per_call:8.1f}':>8s}"
+        )
+    print(f"\nwrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
