@@ -144,6 +144,8 @@ _MESSAGES = (
     ("impedance_force", "macro_trajectory", 3),
     ("impedance_force", "micro_dac_write", 3),
     ("macro_trajectory", "macro_ik", 6),
+    # The generator's x_ad'' fed forward into the macro state estimate (its xdd_a).
+    ("macro_trajectory", "macro_state", 3),
     ("macro_ik", "joint_servos", 10),
     ("joint_servos", "macro_dac_write", 5),
 )

@@ -1,0 +1,144 @@
+"""The partition's latencies applied as delays on the diagram's wires: a signal crossing two
+units arrives late by the computed latency."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from mm_drake.compute.apply import WireDelay, connect_with_latency, wire_delays
+from mm_drake.compute.costs import TaskCost
+from mm_drake.compute.flops import OpCounts
+from mm_drake.compute.partition import Task, analyse
+from mm_drake.params.compute import (
+    ComputeConfig,
+    ComputeUnitConfig,
+    MessageConfig,
+    TaskAssignment,
+)
+
+
+class _Ticker(LeafSystem):
+    """A sampled producer: output k on [k T, (k + 1) T) (a discrete update at every tick)."""
+
+    def __init__(self, period):
+        super().__init__()
+        self._period = period
+        self._state = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("y", self._state)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._start)
+
+    def _start(self, context, state):
+        state.get_mutable_vector(0).SetFromVector([0.0])
+
+    def _update(self, context, state):
+        k = round(context.get_time() / self._period)
+        state.get_mutable_vector(0).SetFromVector([float(k)])
+
+
+class _Sink(LeafSystem):
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("u", 1)
+
+
+def _report():
+    # 1 flop-eq = 0.2 us. planner on unit b: 1000 flops = 200 us every 1 ms; the force task on
+    # a. Message planner -> force (10 words, 4.8 us written by the planner, read on a by an
+    # interrupt of 4.8 us): L = (200 + 4.8) + 4.8 = 209.6 us.
+    units = [ComputeUnitConfig(name=n, peak_mflops=10.0, efficiency=0.5) for n in ("a", "b")]
+    tasks = [
+        Task("planner", 1e-3, TaskCost(OpCounts(add=1000.0), 0.0, "hand")),
+        Task("impedance_force", 0.25e-3, TaskCost(OpCounts(add=250.0), 0.0, "hand")),
+        Task("macro_ik", 1e-3, TaskCost(OpCounts(add=100.0), 0.0, "hand")),
+    ]
+    config = ComputeConfig(
+        units=units,
+        assignment=[
+            TaskAssignment(task="planner", unit="b"),
+            TaskAssignment(task="impedance_force", unit="a"),
+            TaskAssignment(task="macro_ik", unit="b"),
+        ],
+        messages=[
+            MessageConfig(sender="planner", receiver="impedance_force", words=10),
+            MessageConfig(sender="planner", receiver="macro_ik", words=3),
+        ],
+    )
+    return analyse(tasks, config)
+
+
+def test_latency_by_hand_and_same_unit_gets_no_delay():
+    delays = wire_delays(_report())
+    assert set(delays) == {("planner", "impedance_force")}
+    assert delays[("planner", "impedance_force")].latency == pytest.approx(209.6e-6)
+    assert delays[("planner", "impedance_force")].period == 1e-3
+
+
+def _simulate(build, times):
+    builder = DiagramBuilder()
+    ticker = builder.AddSystem(_Ticker(1e-3))
+    sink = builder.AddSystem(_Sink())
+    delay = build(builder, ticker.get_output_port(), sink.get_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    out = []
+    for t in times:
+        simulator.AdvanceTo(t)
+        context = delay.GetMyContextFromRoot(simulator.get_context())
+        out.append(delay.get_output_port().Eval(context)[0])
+    return np.array(out)
+
+
+def test_signal_crossing_two_units_is_late_by_the_latency():
+    report = _report()
+    latency = wire_delays(report)[("planner", "impedance_force")].latency
+
+    def build(builder, output_port, input_port):
+        return connect_with_latency(
+            builder, report, "planner", "impedance_force", output_port, input_port
+        )
+
+    ticks = np.arange(1, 6) * 1e-3
+    before = _simulate(build, ticks + latency - 20e-6)
+    after = _simulate(build, ticks + latency + 20e-6)
+    # The value of tick k (= k) appears between t_k + L - 20 us and t_k + L + 20 us.
+    np.testing.assert_array_equal(before, np.arange(0, 5))
+    np.testing.assert_array_equal(after, np.arange(1, 6))
+
+
+def test_latency_longer_than_the_period():
+    delay = WireDelay("planner", "impedance_force", 2.5e-3, 1e-3)
+
+    def build(builder, output_port, input_port):
+        block = builder.AddSystem(delay.make_system(1))
+        builder.Connect(output_port, block.get_input_port())
+        builder.Connect(block.get_output_port(), input_port)
+        return block
+
+    ticks = np.arange(1, 5) * 1e-3
+    before = _simulate(build, ticks + 2.5e-3 - 20e-6)
+    after = _simulate(build, ticks + 2.5e-3 + 20e-6)
+    np.testing.assert_array_equal(before, np.arange(0, 4))
+    np.testing.assert_array_equal(after, np.arange(1, 5))
+
+
+def test_direct_connection_on_one_unit_and_unknown_task():
+    report = _report()
+
+    def build(builder, output_port, input_port):
+        assert (
+            connect_with_latency(builder, report, "planner", "macro_ik", output_port, input_port)
+            is None
+        )
+        return None
+
+    builder = DiagramBuilder()
+    ticker = builder.AddSystem(_Ticker(1e-3))
+    sink = builder.AddSystem(_Sink())
+    build(builder, ticker.get_output_port(), sink.get_input_port())
+    with pytest.raises(ValueError, match="receiver = 'nobody'"):
+        connect_with_latency(
+            DiagramBuilder(), report, "planner", "nobody", ticker.get_output_port(), None
+        )
