@@ -127,8 +127,12 @@ def impedance_position_cost(controller) -> TaskCost:
 
 def impedance_force_cost(controller) -> TaskCost:
     """The force group (``ImpedanceController.force_update``): the gain filter g + a (g_in - g)
-    and the gain checks (instrumented), the R_WM check and projection (formulas, done again at
-    this rate as the code does), and ``_impedance_torque`` instrumented."""
+    and the gain checks (instrumented), ``_impedance_torque`` instrumented, and R_WM's check
+    and projection (formulas) charged to every update: the code checks R_WM once per estimator
+    sample (``_rotation`` remembers the last input) and the tick that meets a new sample is the
+    worst case, which response-time analysis needs; on its own unit the force group cannot
+    reuse the position group's check. Amortised over the 4 force ticks of an estimator sample
+    the load would be lower by 3/4 of this check."""
     from mm_drake.systems.impedance import MACRO_STATE_SIZE
 
     signals, R_WM, f_tip = _representative_impedance_inputs()
