@@ -32,7 +32,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
@@ -42,6 +42,8 @@ from pydrake.systems.primitives import (
     VectorLogSink,
 )
 
+from mm_drake.compute.apply import connect_with_latency
+from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
 from mm_drake.hardware.dac_amplifier import DacAmplifier
 from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
@@ -182,13 +184,14 @@ class MacroMicroDiagram:
     diagram: Diagram
     station: Station
     planner: TrajectoryPlanner
-    impedance: ImpedanceController
+    impedance: LeafSystem
     estimator: MacroStateEstimator
-    macro_trajectory: MacroTrajectoryGenerator
+    macro_trajectory: LeafSystem
     macro_ik: MacroInverseKinematics
     servos: JointServos
     loggers: dict[str, VectorLogSink]
     q0: np.ndarray
+    partition: PartitionReport | None
 
     def initialize(self, root_context) -> None:
         """Puts the plant at the start pose: macro at q0, micro centred, spindle at speed."""
@@ -199,14 +202,43 @@ class MacroMicroDiagram:
         robot.spindle_joint.set_angular_rate(context, robot.params.tool.speed)
 
 
-def build_diagram(scenario: Scenario, *, base_motion_terms: bool = True) -> MacroMicroDiagram:
+def partition_report(scenario: Scenario) -> PartitionReport:
+    """The compute partition of ``scenario`` (``scenario.compute``) with the rates and costs
+    of the systems it configures.
+
+    Raises:
+      ValueError: if the partition cannot meet its rates (naming the unit and by how much).
+    """
+    return analyse(default_tasks(scenario), scenario.compute)
+
+
+def build_diagram(
+    scenario: Scenario,
+    *,
+    base_motion_terms: bool = True,
+    centring: bool = True,
+    apply_partition: bool = True,
+    micro_controller: LeafSystem | None = None,
+) -> MacroMicroDiagram:
     """The station and the Figure 9 controllers in one diagram, with loggers at LOG_PERIOD.
 
     Args:
       scenario: the validated scenario.
       base_motion_terms: keep the impedance law's §1.2 base-motion terms (default True).
+      centring: run the macro trajectory generator; False holds the macro's desired tip at its
+        start (the redundancy unused, for comparison).
+      apply_partition: put the compute partition's inter-unit latencies on the wires between
+        the tasks (``mm_drake.compute.apply``); False connects them directly.
+      micro_controller: a LeafSystem to use instead of the ImpedanceController. It must have
+        the output ports ``tau`` (3) and ``x_i`` (3) and may have any of the impedance law's
+        input ports (x_eq, xd_eq, xdd_eq, Ms, Cs, Ks, theta, theta_dot, f, f_valid,
+        macro_state, o_d, f_desired), which are connected by name.
+
+    Raises:
+      ValueError: for a bad scenario, an unreachable start pose or an infeasible partition.
     """
     validate(scenario)
+    report = partition_report(scenario) if apply_partition else None
     builder = DiagramBuilder()
     station = MakeMacroMicroStation(scenario)
     builder.AddNamedSystem("station", station.diagram)
@@ -215,53 +247,97 @@ def build_diagram(scenario: Scenario, *, base_motion_terms: bool = True) -> Macr
     q0 = initial_macro_configuration(scenario, kinematics)
 
     planner = builder.AddNamedSystem("planner", TrajectoryPlanner(scenario, scenario.planner))
-    impedance = builder.AddNamedSystem(
-        "impedance_law",
-        ImpedanceController(
+    if micro_controller is None:
+        micro_controller = ImpedanceController(
             scenario.robot, scenario.impedance, base_motion_terms=base_motion_terms
-        ),
-    )
+        )
+    impedance = builder.AddNamedSystem("micro_controller", micro_controller)
     estimator = builder.AddNamedSystem(
         "macro_state_estimator",
         MacroStateEstimator(kinematics, q0, scenario.impedance.position_period),
     )
     control = scenario.macro_control
     x_a0, _ = kinematics.fk(q0)
-    macro_trajectory = builder.AddNamedSystem(
-        "macro_trajectory_generator", MacroTrajectoryGenerator(x_a0, control.trajectory)
-    )
+    if centring:
+        macro_trajectory = builder.AddNamedSystem(
+            "macro_trajectory_generator", MacroTrajectoryGenerator(x_a0, control.trajectory)
+        )
+    else:
+        macro_trajectory = builder.AddNamedSystem("macro_hold", _MacroHold(x_a0))
     macro_ik = builder.AddNamedSystem(
         "macro_ik", MacroInverseKinematics(q0, control.ik, kinematics)
     )
     servos = builder.AddNamedSystem(
         "joint_servos", JointServos(control.servo, scenario.robot.macro)
     )
-
-    for name in ("x_eq", "xd_eq", "xdd_eq", "Ms", "Cs", "Ks"):
-        builder.Connect(planner.GetOutputPort(name), impedance.GetInputPort(name))
-    for name in ("theta", "theta_dot", "f"):
-        builder.Connect(st.GetOutputPort(name), impedance.GetInputPort(name))
-    builder.Connect(st.GetOutputPort("f_valid"), impedance.GetInputPort("f_valid"))
-    builder.Connect(estimator.GetOutputPort("macro_state"), impedance.GetInputPort("macro_state"))
-    builder.Connect(st.GetOutputPort("q"), estimator.GetInputPort("q"))
-    builder.Connect(st.GetOutputPort("q_dot"), estimator.GetInputPort("q_dot"))
-    builder.Connect(macro_trajectory.GetOutputPort("xdd_ad"), estimator.GetInputPort("xdd_ad"))
-    builder.Connect(impedance.GetOutputPort("x_i"), macro_trajectory.GetInputPort("x_i"))
-    builder.Connect(estimator.GetOutputPort("R_WM"), macro_trajectory.GetInputPort("R_WM"))
-    builder.Connect(estimator.GetOutputPort("x_a"), macro_trajectory.GetInputPort("x_a"))
-    for name in ("xd_eq", "xdd_eq"):
-        builder.Connect(planner.GetOutputPort(name), macro_trajectory.GetInputPort(name))
-    builder.Connect(macro_trajectory.GetOutputPort("x_ad"), macro_ik.GetInputPort("x_ad"))
-    builder.Connect(macro_trajectory.GetOutputPort("xd_ad"), macro_ik.GetInputPort("xd_ad"))
-    builder.Connect(planner.GetOutputPort("o_d"), macro_ik.GetInputPort("o_d"))
-    builder.Connect(macro_ik.GetOutputPort("q_d"), servos.GetInputPort("q_d"))
-    builder.Connect(macro_ik.GetOutputPort("qd_d"), servos.GetInputPort("qd_d"))
-    builder.Connect(st.GetOutputPort("q"), servos.GetInputPort("q"))
-    builder.Connect(st.GetOutputPort("q_dot"), servos.GetInputPort("q_dot"))
-
     commands = builder.AddNamedSystem("tau_command", Multiplexer([5, 3, 1]))
-    builder.Connect(servos.GetOutputPort("tau"), commands.get_input_port(0))
-    builder.Connect(impedance.GetOutputPort("tau"), commands.get_input_port(1))
+
+    def wire(sender: str, receiver: str, output, input_) -> None:
+        if report is None:
+            builder.Connect(output, input_)
+        else:
+            connect_with_latency(builder, report, sender, receiver, output, input_)
+
+    def to_micro(sender: str, output, name: str) -> None:
+        if impedance.HasInputPort(name):
+            wire(sender, "impedance_force", output, impedance.GetInputPort(name))
+
+    for name in ("x_eq", "xd_eq", "xdd_eq", "Ms", "Cs", "Ks", "o_d", "f_desired"):
+        to_micro("planner", planner.GetOutputPort(name), name)
+    for name in ("theta", "theta_dot"):
+        to_micro("micro_sensor_read", st.GetOutputPort(name), name)
+    for name in ("f", "f_valid"):
+        to_micro("adc_read", st.GetOutputPort(name), name)
+    to_micro("macro_state", estimator.GetOutputPort("macro_state"), "macro_state")
+    for name in ("q", "q_dot"):
+        wire(
+            "macro_sensor_read", "macro_state", st.GetOutputPort(name), estimator.GetInputPort(name)
+        )
+        wire("macro_sensor_read", "joint_servos", st.GetOutputPort(name), servos.GetInputPort(name))
+    wire(
+        "macro_trajectory",
+        "macro_state",
+        macro_trajectory.GetOutputPort("xdd_ad"),
+        estimator.GetInputPort("xdd_ad"),
+    )
+    if centring:
+        wire(
+            "impedance_force",
+            "macro_trajectory",
+            impedance.GetOutputPort("x_i"),
+            macro_trajectory.GetInputPort("x_i"),
+        )
+        for name in ("R_WM", "x_a"):
+            wire(
+                "macro_state",
+                "macro_trajectory",
+                estimator.GetOutputPort(name),
+                macro_trajectory.GetInputPort(name),
+            )
+        for name in ("xd_eq", "xdd_eq"):
+            wire(
+                "planner",
+                "macro_trajectory",
+                planner.GetOutputPort(name),
+                macro_trajectory.GetInputPort(name),
+            )
+    for name in ("x_ad", "xd_ad"):
+        wire(
+            "macro_trajectory",
+            "macro_ik",
+            macro_trajectory.GetOutputPort(name),
+            macro_ik.GetInputPort(name),
+        )
+    wire("planner", "macro_ik", planner.GetOutputPort("o_d"), macro_ik.GetInputPort("o_d"))
+    for name in ("q_d", "qd_d"):
+        wire("macro_ik", "joint_servos", macro_ik.GetOutputPort(name), servos.GetInputPort(name))
+    wire("joint_servos", "macro_dac_write", servos.GetOutputPort("tau"), commands.get_input_port(0))
+    wire(
+        "impedance_force",
+        "micro_dac_write",
+        impedance.GetOutputPort("tau"),
+        commands.get_input_port(1),
+    )
     builder.Connect(st.GetOutputPort("spindle_command"), commands.get_input_port(2))
     builder.Connect(commands.get_output_port(), st.GetInputPort("tau_command"))
 
@@ -283,9 +359,11 @@ def build_diagram(scenario: Scenario, *, base_motion_terms: bool = True) -> Macr
         "o_d": planner.GetOutputPort("o_d"),
         "f_disturbance_W": pulse.get_output_port(),
         "x_ad": macro_trajectory.GetOutputPort("x_ad"),
-        "limit_active": macro_trajectory.GetOutputPort("limit_active"),
-        "impedance_fault": impedance.GetOutputPort("fault"),
     }
+    if centring:
+        logged["limit_active"] = macro_trajectory.GetOutputPort("limit_active")
+    if impedance.HasOutputPort("fault"):
+        logged["impedance_fault"] = impedance.GetOutputPort("fault")
     loggers = {}
     for name, port in logged.items():
         sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), LOG_PERIOD))
@@ -304,7 +382,23 @@ def build_diagram(scenario: Scenario, *, base_motion_terms: bool = True) -> Macr
         servos=servos,
         loggers=loggers,
         q0=q0,
+        partition=report,
     )
+
+
+class _MacroHold(LeafSystem):
+    """Stands in for the macro trajectory generator when centring is off: x_ad held at its
+    start, xd_ad = xdd_ad = 0 (output ports as MacroTrajectoryGenerator's)."""
+
+    def __init__(self, x_ad0: np.ndarray):
+        super().__init__()
+        self.DeclareVectorOutputPort(
+            "x_ad", 3, lambda context, out: out.SetFromVector(x_ad0), {self.nothing_ticket()}
+        )
+        for name in ("xd_ad", "xdd_ad"):
+            self.DeclareVectorOutputPort(
+                name, 3, lambda context, out: out.SetZero(), {self.nothing_ticket()}
+            )
 
 
 def _pulse_source(force_W: list[float], start: float, duration: float):

@@ -102,8 +102,7 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         positions=positions,
         f_disturbance_W=data["f_disturbance_W"],
         x_ad=data["x_ad"],
-        limit_active=data["limit_active"],
-        impedance_fault=data["impedance_fault"],
+        **{name: data[name] for name in ("limit_active", "impedance_fault") if name in data},
     )
 
 

@@ -21,6 +21,7 @@ from mm_drake.params import (
     validate,
 )
 from mm_drake.params.base import FINITE, NONNEGATIVE, param
+from mm_drake.params.compute import ComputeConfig
 from mm_drake.params.planner import PlannerParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
@@ -135,6 +136,7 @@ class Scenario:
     disturbance: DisturbanceConfig = dataclasses.field(default_factory=DisturbanceConfig)
     macro_control: MacroControlParams = dataclasses.field(default_factory=MacroControlParams)
     planner: PlannerParams = dataclasses.field(default_factory=PlannerParams)
+    compute: ComputeConfig = dataclasses.field(default_factory=ComputeConfig)
 
     def _validate_extra(self, prefix: str) -> None:
         for i, phase in enumerate(self.impedance_schedule):
