@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: install demo test test-slow lint bench
+.PHONY: install demo test test-slow lint bench tutorials
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -29,3 +29,6 @@ lint: install
 
 bench: install
 	$(BIN)/python benchmarks/bench.py --out benchmarks/results.json
+
+tutorials: install
+	$(BIN)/python tutorials/run_tutorials.py --out out/tutorials
