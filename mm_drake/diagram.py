@@ -361,7 +361,8 @@ def build_diagram(
         "x_ad": macro_trajectory.GetOutputPort("x_ad"),
     }
     if centring:
-        logged["limit_active"] = macro_trajectory.GetOutputPort("limit_active")
+        for name in ("xd_ad", "xdd_ad", "limit_active"):
+            logged[name] = macro_trajectory.GetOutputPort(name)
     if impedance.HasOutputPort("fault"):
         logged["impedance_fault"] = impedance.GetOutputPort("fault")
     loggers = {}

@@ -15,7 +15,9 @@ known to the planner as a calibrated tool property (assumption: without it, the 
 short by the factor k_e / (k_e + K_s)).
 
 Phases (the ``phase`` index logged with every sample):
-  0 hold at the start point, 1 approach, 2 press (dwell in contact), 3 slide, 4 leave, 5 done.
+  0 hold at the start point, 1 approach, 2 press (dwell in contact), 3 slide, 4 leave, 5 done,
+  6 transfer (a "transfer" task: X_0 moves along the path in free space, start_height_m above
+  the touch points, then stops).
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ import numpy as np
 from mm_drake.scenario import Scenario
 from mm_drake.surfaces import Surface, contact_stiffness
 
-PHASE_NAMES = ("hold", "approach", "press", "slide", "leave", "done")
-HOLD, APPROACH, PRESS, SLIDE, LEAVE, DONE = range(6)
+PHASE_NAMES = ("hold", "approach", "press", "slide", "leave", "done", "transfer")
+HOLD, APPROACH, PRESS, SLIDE, LEAVE, DONE, TRANSFER = range(7)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +117,13 @@ class EquilibriumPlan:
             return
         self._add_hold(t, task.start_hold_s, HOLD, start, n0)
         t += task.start_hold_s
+        if task.kind == "transfer":
+            t = self._add_legs(t, path, TRANSFER)
+            c1, n1 = self._surface.point_and_normal(path[-1])
+            end = c1 + (self._reach + task.start_height_m) * n1
+            self._segments.append(_Segment(t, np.inf, DONE, "hold", dict(x=end, n=n1)))
+            self.task_end = t
+            return
         press0 = self._rest_point(path[0])
         touch0 = self._rest_point(path[0], edge=False)
         self._segments.append(
@@ -127,14 +136,7 @@ class EquilibriumPlan:
         else:
             self._add_hold(t, task.press_s, PRESS, press0, n0)
         t += task.press_s
-        for a, b in zip(path[:-1], path[1:], strict=True):
-            length = float(np.linalg.norm(b - a))
-            if length == 0.0:
-                continue
-            duration = leg_duration(length, task.speed_m_s, task.ramp_s)
-            leg = dict(uv0=a, direction=(b - a) / length, length=length)
-            self._segments.append(_Segment(t, t + duration, SLIDE, "leg", leg))
-            t += duration
+        t = self._add_legs(t, path, SLIDE)
         c1, n1 = self._surface.point_and_normal(path[-1])
         end = c1 + (self._reach + task.start_height_m) * n1
         self._segments.append(
@@ -149,6 +151,19 @@ class EquilibriumPlan:
         t += task.leave_s
         self._segments.append(_Segment(t, np.inf, DONE, "hold", dict(x=end, n=n1)))
         self.task_end = t
+
+    def _add_legs(self, t: float, path: list[np.ndarray], phase: int) -> float:
+        """Appends the straight legs through ``path`` from time t; returns the end time."""
+        task = self._task
+        for a, b in zip(path[:-1], path[1:], strict=True):
+            length = float(np.linalg.norm(b - a))
+            if length == 0.0:
+                continue
+            duration = leg_duration(length, task.speed_m_s, task.ramp_s)
+            leg = dict(uv0=a, direction=(b - a) / length, length=length)
+            self._segments.append(_Segment(t, t + duration, phase, "leg", leg))
+            t += duration
+        return t
 
     def _add_hold(self, t: float, duration: float, phase: int, x: np.ndarray, n: np.ndarray):
         if duration > 0.0:
@@ -213,10 +228,14 @@ class EquilibriumPlan:
             return PlanSample(x, xd, xdd, -d["n"], force, segment.phase)
         s, v, a = cruise(t - segment.t0, d["length"], self._task.speed_m_s, self._task.ramp_s)
         sample = self._surface.sample(d["uv0"], d["direction"], s)
-        compliance = 1.0 / self._k_contact + 1.0 / self._K_s
-        x = sample.c + self._offset(sample.n)
-        lever = self._reach - self._task.desired_force_N * compliance
+        if segment.phase == TRANSFER:
+            lever = self._reach + self._task.start_height_m
+            x, force = sample.c + lever * sample.n, zero
+        else:
+            compliance = 1.0 / self._k_contact + 1.0 / self._K_s
+            x, force = sample.c + self._offset(sample.n), self._force(sample.n)
+            lever = self._reach - self._task.desired_force_N * compliance
         dx_ds = sample.dc + lever * sample.dn
         ddx_ds = sample.ddc + lever * sample.ddn
-        force = self._force(sample.n)
-        return PlanSample(x, dx_ds * v, ddx_ds * v**2 + dx_ds * a, -sample.n, force, SLIDE)
+        xd, xdd = dx_ds * v, ddx_ds * v**2 + dx_ds * a
+        return PlanSample(x, xd, xdd, -sample.n, force, segment.phase)

@@ -13,7 +13,7 @@ import numpy as np  # noqa: E402
 from mm_drake.plan import PHASE_NAMES  # noqa: E402
 from mm_drake.scenario import Scenario  # noqa: E402
 
-_PHASE_COLOURS = ("#ffffff", "#e8f0fe", "#fdf2e0", "#e6f4ea", "#fce8e6", "#f1f3f4")
+_PHASE_COLOURS = ("#ffffff", "#e8f0fe", "#fdf2e0", "#e6f4ea", "#fce8e6", "#f1f3f4", "#f3e8fd")
 
 
 def _shade_phases(ax, t: np.ndarray, phase: np.ndarray) -> None:

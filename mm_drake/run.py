@@ -17,7 +17,8 @@ The log (``log.npz``, SI units, W frame unless the name says otherwise, one row 
   tau_micro (N,3), tau_macro (N,5), tau_spindle (N,)   torques applied after the D/A, N*m
   phase (N,)             the planner's phase index (``plan.PHASE_NAMES``)
   o_d (N,3)              desired tool axis; positions (N,nq) the plant's positions (replay)
-  f_disturbance_W (N,3), x_ad (N,3), limit_active (N,2), impedance_fault (N,4)
+  f_disturbance_W (N,3), x_ad, xd_ad, xdd_ad (N,3) the macro trajectory generator's output,
+  limit_active (N,2) its [acceleration, velocity] limit flags, impedance_fault (N,4)
 
 Outputs are written under temporary names and renamed into place, so a failed run leaves no
 half-written file in the output directory.
@@ -102,7 +103,11 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         positions=positions,
         f_disturbance_W=data["f_disturbance_W"],
         x_ad=data["x_ad"],
-        **{name: data[name] for name in ("limit_active", "impedance_fault") if name in data},
+        **{
+            name: data[name]
+            for name in ("xd_ad", "xdd_ad", "limit_active", "impedance_fault")
+            if name in data
+        },
     )
 
 
@@ -185,22 +190,34 @@ def task_figures(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
     return figures
 
 
-def _write_atomic(path: Path, write) -> None:
-    temporary = path.with_name(f".{path.name}.partial")
-    try:
+class _Outputs:
+    """Files written under temporary names and renamed into place together at ``commit``;
+    on failure ``discard`` removes them, so no half-written output is left behind."""
+
+    def __init__(self, directory: Path):
+        self._directory = directory
+        self._pending: list[tuple[Path, Path]] = []
+
+    def write(self, name: str, write) -> None:
+        path = self._directory / name
+        temporary = path.with_name(f".{name}.partial")
+        self._pending.append((temporary, path))
         write(temporary)
-        os.replace(temporary, path)
-    finally:
-        if temporary.exists():
-            temporary.unlink()
+
+    def commit(self) -> None:
+        for temporary, path in self._pending:
+            os.replace(temporary, path)
+        self._pending.clear()
+
+    def discard(self) -> None:
+        for temporary, _ in self._pending:
+            temporary.unlink(missing_ok=True)
+        self._pending.clear()
 
 
-def _save_npz(path: Path, log: dict[str, np.ndarray]) -> None:
-    def write(temporary: Path) -> None:
-        with open(temporary, "wb") as stream:
-            np.savez(stream, **log)
-
-    _write_atomic(path, write)
+def _write_npz(path: Path, log: dict[str, np.ndarray]) -> None:
+    with open(path, "wb") as stream:
+        np.savez(stream, **log)
 
 
 def scenario_dict(scenario: Scenario) -> dict:
@@ -226,24 +243,36 @@ def run_scenario(
         phases=list(PHASE_NAMES),
         figures=task_figures(scenario, log),
     )
-    _save_npz(out_dir / "log.npz", log)
-    _write_atomic(out_dir / "plots.png", lambda p: plot_run(scenario, log, p))
-    if html:
-        write_animation(scenario, log, out_dir / "animation.html")
-    _write_atomic(
-        out_dir / "summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n")
-    )
+    outputs = _Outputs(out_dir)
+    try:
+        outputs.write("log.npz", lambda p: _write_npz(p, log))
+        outputs.write("plots.png", lambda p: plot_run(scenario, log, p))
+        if html:
+            outputs.write("animation.html", lambda p: p.write_text(_animation(scenario, log)))
+        outputs.write("summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
+        outputs.commit()
+    finally:
+        outputs.discard()
     return summary
+
+
+def _animation(scenario: Scenario, log: dict[str, np.ndarray]) -> str:
+    from mm_drake.animation import animation_html
+
+    return animation_html(
+        scenario, log["t"], log["positions"], log["contact_force_W"], log["p_WTool"]
+    )
 
 
 def write_animation(scenario: Scenario, log: dict[str, np.ndarray], path: Path) -> None:
     """Writes the MeshCat animation of a log to ``path`` (atomically)."""
-    from mm_drake.animation import animation_html
-
-    text = animation_html(
-        scenario, log["t"], log["positions"], log["contact_force_W"], log["p_WTool"]
-    )
-    _write_atomic(path, lambda p: p.write_text(text))
+    path = Path(path)
+    outputs = _Outputs(path.parent)
+    try:
+        outputs.write(path.name, lambda p: p.write_text(_animation(scenario, log)))
+        outputs.commit()
+    finally:
+        outputs.discard()
 
 
 def replay(out_dir: Path) -> Path:

@@ -26,7 +26,7 @@ from mm_drake.params.planner import PlannerParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
-TASK_KINDS = ("approach_slide_leave", "polish", "deburr", "hold")
+TASK_KINDS = ("approach_slide_leave", "polish", "deburr", "hold", "transfer")
 
 
 @dataclasses.dataclass

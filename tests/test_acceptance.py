@@ -3,8 +3,10 @@
 import numpy as np
 import pytest
 
+from mm_drake.plan import TRANSFER
 from mm_drake.run import simulate, task_figures
 from mm_drake.scenario import load_scenario
+from mm_drake.systems.planner import TrajectoryPlanner
 
 pytestmark = pytest.mark.slow
 
@@ -58,3 +60,20 @@ def test_disturbance_deflection_is_f_over_k_and_returns(runs):
     np.testing.assert_allclose(deflection[pushed], expected[pushed], rtol=0.03)
     assert np.all(np.abs(deflection[~pushed]) < 0.03 * np.abs(expected).max())
     assert figures["return_error_m"] < 0.03 * np.abs(expected).max()
+
+
+def test_centring_keeps_the_micro_inside_half_its_workspace(runs):
+    """Issue 5: X_0 moves 0.3 m at 0.2 m/s; the micro's offset stays inside half its
+    workspace and is back within 1 mm of the centre in under 1 s after X_0 stops; the QP's
+    limits hold."""
+    scenario, log, figures = _figures(runs, "transfer")
+    t = log["t"]
+    assert figures["micro_offset_inside_half_workspace"]
+    _, end = TrajectoryPlanner(scenario).plan.phase_times(TRANSFER)
+    travel = np.linalg.norm(log["X0_W"][-1] - log["X0_W"][0])
+    assert travel == pytest.approx(0.3, abs=1e-6)
+    settled = t >= end + 1.0
+    assert np.abs(log["x_i"][settled]).max() <= 1e-3
+    limits = scenario.macro_control.trajectory
+    assert np.abs(log["xd_ad"]).max() <= limits.velocity_limit + 1e-9
+    assert np.abs(log["xdd_ad"]).max() <= limits.acceleration_limit + 1e-9

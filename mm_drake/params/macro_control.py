@@ -54,6 +54,14 @@ class JointServoParams:
         source=_ASSUMED + "integral gain ki = kp * 3 rad/s, a zero a decade below the PD "
         "bandwidth, to remove the static gravity error; 0 disables the integral action",
     )
+    velocity_filter_hz: float = param(
+        100.0,
+        unit="Hz",
+        check=NONNEGATIVE,
+        source=_ASSUMED + "first-order low-pass on the velocity estimate in the D term: a "
+        "decade above the 8 Hz servo bandwidth (4.6 deg of phase at 8 Hz); it removes the "
+        "count-per-sample quantisation chatter at speed (0 disables the filter)",
+    )
     integral_torque_limit: list[float] = param(
         [170.0, 200.0, 100.0, 20.0, 20.0],
         unit="N*m",

@@ -26,12 +26,20 @@ class JointServos(LeafSystem):
     (N = MacroParams.gear_ratio).
 
     At each tick t_k (period T = JointServoParams.period), reading the inputs at t_k:
-      e = q_d - q,  e_dot = qd_d - q_dot                                       [rad, rad/s]
+      e = q_ref - q,  e_dot = qd_d - q_dot                                     [rad, rad/s]
+      q_ref = q_d + qd_d (t_k - t_d),   t_d the tick at which q_d last changed
+    (the setpoints come from the macro IK at its slower rate; extrapolating them with their
+    rate turns the staircase into a ramp, so the servo does not kick at every IK sample)
       u = K_p e + K_d e_dot + K_i z_k                                          [N*m]
       tau = clip(u, -tau_max, tau_max),  tau_max = MacroParams.effort_limit
       z_k+1 = clip(z_k + T e, -z_max, z_max),  z_max = integral_torque_limit / K_i,
     and, per joint, z is not integrated while u saturates in the direction of e (clamping
     anti-windup: conditional integration plus a bound on the integral torque K_i z).
+    q_dot in e_dot is the velocity estimate through a first-order low-pass,
+      v_k = v_k-1 + a (q_dot_k - v_k-1),  a = 1 - exp(-2 pi f_c T),  v_0 = q_dot_0,
+    with f_c = ``velocity_filter_hz`` (0: no filter): at speed the velocity unit counts
+    pulses per sample, 1 count / T quantisation, which K_d = N^2 k_d would turn into torque
+    chatter.
 
     A non-finite input (any element of any port) sets fault = 1 and tau = 0 for that tick
     (the worm gears of joints 1-3 are not back-drivable, §1; the amplifiers are disabled), with
@@ -43,7 +51,9 @@ class JointServos(LeafSystem):
     Output ports (sampled, from discrete state, no direct feedthrough):
       tau (5) joint-side torque command for the DAC, N*m;  fault (1) 1.0 on a bad input.
     Discrete state groups (one periodic update at ``period``):
-      tau (5) N*m;  integral (5) z = integral of e, rad*s;  fault (1).
+      tau (5) N*m;  integral (5) z = integral of e, rad*s;  fault (1);
+      velocity (6) [v (5) rad/s, 1 once v holds a first estimate];
+      setpoint (6) [q_d (5) as last received, rad; t_d, s].
     """
 
     def __init__(
@@ -62,6 +72,8 @@ class JointServos(LeafSystem):
         limit = np.asarray(self._params.integral_torque_limit, dtype=float)
         self.z_max = np.divide(limit, self.ki, out=np.zeros(NUM_JOINTS), where=self.ki > 0.0)
         self.period = self._params.period
+        cutoff = self._params.velocity_filter_hz
+        self.velocity_gain = 1.0 - np.exp(-2.0 * np.pi * cutoff * self.period) if cutoff else 1.0
 
         self._q_d = self.DeclareVectorInputPort("q_d", NUM_JOINTS)
         self._qd_d = self.DeclareVectorInputPort("qd_d", NUM_JOINTS)
@@ -70,6 +82,8 @@ class JointServos(LeafSystem):
         self._tau_state = self.DeclareDiscreteState(NUM_JOINTS)
         self._integral_state = self.DeclareDiscreteState(NUM_JOINTS)
         self._fault_state = self.DeclareDiscreteState(1)
+        self._velocity_state = self.DeclareDiscreteState(NUM_JOINTS + 1)
+        self._setpoint_state = self.DeclareDiscreteState(np.full(NUM_JOINTS + 1, np.nan))
         self.DeclareStateOutputPort("tau", self._tau_state)
         self.DeclareStateOutputPort("fault", self._fault_state)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
@@ -112,13 +126,22 @@ class JointServos(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         z = context.get_discrete_state(self._integral_state).get_value()
-        tau, z_next, fault = self.control_law(
-            self._q_d.Eval(context),
-            self._qd_d.Eval(context),
-            self._q.Eval(context),
-            self._q_dot.Eval(context),
-            z,
-        )
+        memory = context.get_discrete_state(self._velocity_state).get_value()
+        q_dot = self._q_dot.Eval(context)
+        if memory[-1] and np.all(np.isfinite(q_dot)):
+            v = memory[:-1] + self.velocity_gain * (q_dot - memory[:-1])
+        else:
+            v = q_dot
+        q_d, qd_d = self._q_d.Eval(context), self._qd_d.Eval(context)
+        setpoint = context.get_discrete_state(self._setpoint_state).get_value()
+        now = context.get_time()
+        if not np.array_equal(q_d, setpoint[:-1]):
+            setpoint = np.array([*q_d, now])
+        q_ref = q_d + qd_d * (now - setpoint[-1])
+        tau, z_next, fault = self.control_law(q_ref, qd_d, self._q.Eval(context), v, z)
+        if not fault:
+            discrete_state.get_mutable_vector(self._velocity_state).SetFromVector([*v, 1.0])
+            discrete_state.get_mutable_vector(self._setpoint_state).SetFromVector(setpoint)
         discrete_state.get_mutable_vector(self._tau_state).SetFromVector(tau)
         discrete_state.get_mutable_vector(self._integral_state).SetFromVector(z_next)
         discrete_state.get_mutable_vector(self._fault_state).SetFromVector([float(fault)])

@@ -37,7 +37,7 @@ def test_structure():
     assert all(dut.get_input_port(i).size() == 5 for i in range(4))
     assert dut.GetOutputPort("tau").size() == 5
     assert dut.GetOutputPort("fault").size() == 1
-    assert dut.num_discrete_state_groups() == 3
+    assert dut.num_discrete_state_groups() == 5
     assert dut.num_continuous_states() == 0
     assert not dut.HasAnyDirectFeedthrough()
     assert dut.period == pytest.approx(JointServoParams().period)
