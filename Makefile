@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: install
-	$(BIN)/mm-drake show --out out/demo
+	$(BIN)/mm-drake run approach_slide_leave --out out/approach_slide_leave
 
 test: install
 	$(BIN)/pytest -q -m "not slow" -n 2
