@@ -1,0 +1,82 @@
+"""The Figure 9 diagram: the station's ports, physics honesty of the wiring, and the compute
+partition's latencies applied on the wires between units."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from mm_drake.compute.apply import wire_delays
+from mm_drake.diagram import MakeMacroMicroStation, build_diagram
+from mm_drake.params.planner import PlannerParams
+from mm_drake.scenario import load_scenario
+
+STATION_INPUTS = {"tau_command": 9, "f_disturbance_W": 3}
+STATION_OUTPUTS = {
+    "q": 5,
+    "q_dot": 5,
+    "theta": 3,
+    "theta_dot": 3,
+    "encoder_valid": 8,
+    "velocity_valid": 8,
+    "f": 5,
+    "f_valid": 5,
+    "tau": 9,
+    "spindle_command": 1,
+    "state": 24,
+    "contact_force_W": 3,
+}
+TRUTH = {"state", "contact_force_W", "contact_results", "body_poses", "query_object"}
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return build_diagram(load_scenario("approach_slide_leave"))
+
+
+def test_station_ports():
+    station = MakeMacroMicroStation(load_scenario("approach_slide_leave")).diagram
+    inputs = {
+        station.get_input_port(i).get_name(): station.get_input_port(i).size()
+        for i in range(station.num_input_ports())
+    }
+    assert inputs == STATION_INPUTS
+    outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
+    assert outputs == set(STATION_OUTPUTS) | TRUTH
+    for name, size in STATION_OUTPUTS.items():
+        assert station.GetOutputPort(name).size() == size, name
+
+
+def test_controllers_never_read_ground_truth(robot):
+    """Every controller input comes from a hardware output of the station or another
+    controller (possibly through a partition delay), never from the plant's truth ports."""
+    station = robot.station.diagram
+    truth_ports = {station.GetOutputPort(name) for name in TRUTH}
+    loggers = set(robot.loggers.values())
+    for (system, _), (source, port_index) in robot.diagram.connection_map().items():
+        if system in loggers:
+            continue
+        if source is station:
+            assert source.get_output_port(port_index) not in truth_ports, system.get_name()
+
+
+def test_inter_unit_latency_shows_in_the_simulated_signal(robot):
+    """planner (unit 1) -> impedance law (unit 2): the impedance law's x_eq input takes the
+    planner's new sample L = the partition's latency after the planner's tick, not before."""
+    delays = wire_delays(robot.partition)
+    latency = delays[("planner", "impedance_force")].latency
+    period = PlannerParams().period
+    assert 0.0 < latency < period
+    simulator = Simulator(robot.diagram)
+    context = simulator.get_mutable_context()
+    robot.initialize(context)
+    planner_context = robot.planner.GetMyContextFromRoot(context)
+    micro_context = robot.impedance.GetMyContextFromRoot(context)
+    tick = 0.5  # inside the approach: X_0 moves every planner sample
+    simulator.AdvanceTo(tick + 0.5 * latency)
+    new = robot.planner.GetOutputPort("x_eq").Eval(planner_context).copy()
+    seen_early = robot.impedance.GetInputPort("x_eq").Eval(micro_context).copy()
+    simulator.AdvanceTo(tick + latency + 1e-6)
+    seen_late = robot.impedance.GetInputPort("x_eq").Eval(micro_context).copy()
+    assert not np.array_equal(seen_early, new)
+    np.testing.assert_array_equal(seen_late, new)
+    np.testing.assert_array_equal(seen_early, robot.planner.plan.evaluate(tick - period).x)
