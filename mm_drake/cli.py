@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from mm_drake.compute.cli import add_partition_parser
+from mm_drake.studies.cli import add_study_parser
 
 
 def _show(args: argparse.Namespace) -> None:
@@ -91,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     fig10.add_argument("--out", default="out/fig10", help="output directory")
     fig10.set_defaults(func=_fig10)
     add_partition_parser(sub)
+    add_study_parser(sub)
 
     scenarios = sub.add_parser("scenarios", help="list the bundled scenarios")
     scenarios.set_defaults(func=_scenarios)

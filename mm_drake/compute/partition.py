@@ -24,7 +24,10 @@ Latency of a connection sender -> receiver (the age of the data when the receive
 measured from the sender's release, which is when it sampled its inputs):
 
     L = R_sender + R_read   (other unit; R_read the response time of the mailbox interrupt)
-    L = R_sender            (same unit).
+    L = R_sender            (same unit),
+
+plus ``ComputeConfig.extra_latency`` on every connection between units (a transport delay that
+loads no unit; 0 by default, the knob of the latency study ``mm_drake.studies.partition``).
 
 These are the delays the diagram builder applies (``PartitionReport.delays``).
 """
@@ -231,6 +234,7 @@ class Connection:
     receiver_unit: str
     sender_response: float
     read_response: float
+    extra: float = 0.0  # ComputeConfig.extra_latency on a connection between units, s
 
     @property
     def crosses_units(self) -> bool:
@@ -238,7 +242,7 @@ class Connection:
 
     @property
     def latency(self) -> float:
-        return self.sender_response + self.read_response
+        return self.sender_response + self.read_response + self.extra
 
 
 @dataclasses.dataclass(frozen=True)
@@ -391,6 +395,7 @@ def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
                 receiver_unit,
                 responses[message.sender],
                 read,
+                config.extra_latency if sender_unit != receiver_unit else 0.0,
             )
         )
     return PartitionReport(

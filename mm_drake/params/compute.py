@@ -190,6 +190,16 @@ class ComputeConfig:
         source=_ASSUMED + "reading an encoder/velocity register or writing a DAC channel is "
         "one 32-bit access on the same I/O bus as the mailbox, 180 ns (§2.0)",
     )
+    extra_latency: float = param(
+        0.0,
+        unit="s",
+        check=NONNEGATIVE,
+        upper=1.0,
+        source="study knob (issue 7, item 6; mm_drake.studies.partition): a transport delay "
+        "added to every message between two units on top of the mailbox's R_sender + R_read, "
+        "loading no unit (a DMA or networked link, or messages posted once per communication "
+        "frame); 0 is the paper's global-memory mailbox (§2.0), whose costs are the fields above",
+    )
     max_utilisation: float = param(
         0.7,
         unit="-",
