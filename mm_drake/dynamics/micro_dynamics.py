@@ -54,6 +54,7 @@ import numpy as np
 from mm_drake.kinematics.micro_exact import MicroKinematicState
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.params import RobotParams, validate
+from mm_drake.vec import cross3_floats, mat_t_vec3
 
 STANDARD_GRAVITY_W = np.array([0.0, 0.0, -9.81])
 _SELECTIONS = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]])
@@ -77,6 +78,9 @@ def _determinant3(R: np.ndarray) -> float:
         - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
         + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
     )
+
+
+_SELECTION_ROWS = tuple(tuple(row) for row in _SELECTIONS.tolist())
 
 
 def _skew_transpose(w: np.ndarray) -> np.ndarray:
@@ -212,6 +216,47 @@ class MicroDynamics:
         )
         force = self.stage_masses @ (_SELECTIONS * accelerations)
         return J.T @ force + self.arm_inertia * (self.arm_axes @ omega_dot)
+
+    def base_motion_torque_floats(
+        self, tip, tip_dot, J_rows, R_rows, w_WM_W, alpha_WM_W, a_WMo_W
+    ) -> list[float]:
+        """``base_motion_torque`` in Python floats for one instant: tip, tip_dot (3 floats, M),
+        J and R_WM as 3 rows of 3 floats, and the base motion's three 3-vectors in W (no
+        validation: for per-tick callers that check finiteness themselves), N*m.
+
+        Per stage i: A_i = a_o + 2 omega x (S_i X_dot) + omega_dot x (S_i X)
+        + omega x (omega x S_i X), force = sum_i m_i S_i A_i (the docstring's form)."""
+        constants = self._float_constants
+        masses, axes, inertia = constants
+        omega = mat_t_vec3(R_rows, w_WM_W)
+        omega_dot = mat_t_vec3(R_rows, alpha_WM_W)
+        a_o = mat_t_vec3(R_rows, a_WMo_W)
+        force = [0.0, 0.0, 0.0]
+        for mass, selection in zip(masses, _SELECTION_ROWS, strict=True):
+            p = [selection[k] * tip[k] for k in range(3)]
+            v = [selection[k] * tip_dot[k] for k in range(3)]
+            coriolis = cross3_floats(omega, v)
+            tangential = cross3_floats(omega_dot, p)
+            centripetal = cross3_floats(omega, cross3_floats(omega, p))
+            for k in range(3):
+                if selection[k]:
+                    force[k] += mass * (a_o[k] + 2.0 * coriolis[k] + tangential[k] + centripetal[k])
+        J_t_force = mat_t_vec3(J_rows, force)
+        return [
+            J_t_force[k]
+            + inertia[k]
+            * (axes[k][0] * omega_dot[0] + axes[k][1] * omega_dot[1] + axes[k][2] * omega_dot[2])
+            for k in range(3)
+        ]
+
+    @functools.cached_property
+    def _float_constants(self) -> tuple:
+        """(stage masses, arm axes as rows, arm inertia) as Python floats."""
+        return (
+            self.stage_masses.tolist(),
+            self.arm_axes.tolist(),
+            self.arm_inertia.tolist(),
+        )
 
     def bias_torque(
         self,

@@ -32,6 +32,8 @@ Every function broadcasts over leading dimensions: theta of shape (..., 3) gives
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 
 import numpy as np
 
@@ -137,6 +139,83 @@ def evaluate(
     return MicroKinematicState(tip=X, tip_dot=X_dot, J=J, J_dot=J_dot)
 
 
+def _solve3(D: list, b: list) -> list[float]:
+    """x with D x = b for D as 3 rows of floats, by Cramer's rule (cofactors)."""
+    (a, b_, c), (d, e, f), (g, h, i) = D
+    co_a, co_b, co_c = e * i - f * h, f * g - d * i, d * h - e * g
+    inverse_det = 1.0 / (a * co_a + b_ * co_b + c * co_c)
+    y0, y1, y2 = b
+    return [
+        (co_a * y0 + (c * h - b_ * i) * y1 + (b_ * f - c * e) * y2) * inverse_det,
+        (co_b * y0 + (a * i - c * g) * y1 + (c * d - a * f) * y2) * inverse_det,
+        (co_c * y0 + (b_ * g - a * h) * y1 + (a * e - b_ * d) * y2) * inverse_det,
+    ]
+
+
+def _dot(u, v) -> float:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+def tip_rates(
+    geometry: MicroGeometry, theta: list[float], theta_dot: list[float]
+) -> tuple[list[float], list[float], list[float]]:
+    """(X, X_dot = J theta_dot, J_dot theta_dot) of one configuration in Python floats, from the
+    module docstring's equations applied to theta_dot without forming J:
+
+        D X_dot = b * theta_dot,   D (J_dot theta_dot) = b_dot * theta_dot - D_dot X_dot.
+
+    No validation (the caller checks finiteness); raises ValueError if the spheres do not
+    meet. Agrees with ``evaluate`` to rounding."""
+    pivot, e, r, A, L = _float_geometry(geometry)
+    P, dP, ddP = [], [], []
+    for k in range(3):
+        s, c = math.sin(theta[k]), math.cos(theta[k])
+        arm = [A[k] * (s * e[k][m] + c * r[k][m]) for m in range(3)]
+        P.append([pivot[k][m] + arm[m] for m in range(3)])
+        dP.append([A[k] * (c * e[k][m] - s * r[k][m]) for m in range(3)])
+        ddP.append([-value for value in arm])
+    u = [P[1][m] - P[0][m] for m in range(3)]
+    v = [P[2][m] - P[0][m] for m in range(3)]
+    uu, vv, uv = _dot(u, u), _dot(v, v), _dot(u, v)
+    d1 = 0.5 * (uu + L[0] ** 2 - L[1] ** 2)
+    d2 = 0.5 * (vv + L[0] ** 2 - L[2] ** 2)
+    gram = uu * vv - uv**2
+    a = (vv * d1 - uv * d2) / gram
+    b = (uu * d2 - uv * d1) / gram
+    w_p = [a * u[m] + b * v[m] for m in range(3)]
+    n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+    t_squared = (L[0] ** 2 - _dot(w_p, w_p)) / gram
+    if t_squared < 0.0:
+        raise ValueError("theta: the three link spheres do not meet (joint angles unreachable)")
+    t = math.sqrt(t_squared)
+    X = [P[0][m] + w_p[m] + t * n[m] for m in range(3)]
+    D = [[X[m] - P[k][m] for m in range(3)] for k in range(3)]
+    X_dot = _solve3(D, [_dot(D[k], dP[k]) * theta_dot[k] for k in range(3)])
+    D_dot = [[X_dot[m] - dP[k][m] * theta_dot[k] for m in range(3)] for k in range(3)]
+    rhs = [
+        (_dot(D_dot[k], dP[k]) + _dot(D[k], ddP[k]) * theta_dot[k]) * theta_dot[k]
+        - _dot(D_dot[k], X_dot)
+        for k in range(3)
+    ]
+    return X, X_dot, _solve3(D, rhs)
+
+
+@functools.cache
+def _float_geometry_of(pivot: tuple, e: tuple, r: tuple, A: tuple, L: tuple) -> tuple:
+    return pivot, e, r, A, L
+
+
+def _float_geometry(geometry: MicroGeometry) -> tuple:
+    """(pivot, e, r as rows, A, L) of ``geometry`` as tuples of floats, cached per geometry."""
+    return _float_geometry_of(
+        tuple(map(tuple, geometry.pivot.tolist())),
+        tuple(map(tuple, geometry.e.tolist())),
+        tuple(map(tuple, geometry.r.tolist())),
+        tuple(geometry.A.tolist()),
+        tuple(geometry.L.tolist()),
+    )
+
+
 @dataclasses.dataclass(frozen=True)
 class ExactMicroKinematics:
     """The exact kinematics as an object, interchangeable with ApproxMicroKinematics."""
@@ -156,3 +235,10 @@ class ExactMicroKinematics:
     ) -> MicroKinematicState:
         """Tip, tip velocity, J and J_dot."""
         return evaluate(self.geometry, theta, theta_dot)
+
+    def tip_rates(
+        self, theta: list[float], theta_dot: list[float]
+    ) -> tuple[list[float], list[float], list[float]]:
+        """(X, J theta_dot, J_dot theta_dot) of one finite configuration given as 3 floats each
+        (module function ``tip_rates``)."""
+        return tip_rates(self.geometry, theta, theta_dot)

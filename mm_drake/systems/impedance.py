@@ -14,7 +14,7 @@ from mm_drake.kinematics.micro_approx import ApproxMicroKinematics
 from mm_drake.kinematics.micro_exact import ExactMicroKinematics
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.params import ImpedanceParams, RobotParams, validate
-from mm_drake.vec import cross3
+from mm_drake.vec import cross3, cross3_floats, mat_t_vec3, mat_vec3
 
 MACRO_STATE_LAYOUT = {
     "x_a": slice(0, 3),
@@ -174,6 +174,11 @@ class ImpedanceController(LeafSystem):
         geometry = MicroGeometry.from_params(robot.micro)
         kinematics_class = {"approx": ApproxMicroKinematics, "exact": ExactMicroKinematics}
         self._kinematics = kinematics_class[params.kinematics](geometry)
+        self._tip_mass_floats = self._dynamics.tip_mass_diagonal.tolist()
+        self._damping_floats = self._dynamics.damping.tolist()
+        self._stiffness_floats = self._dynamics.stiffness.tolist()
+        self._inertia_floats = self._dynamics.arm_inertia.tolist()
+        self._gravity_floats = self._dynamics.gravity_W.tolist()
         self._gain_alpha = 1.0 - np.exp(-params.force_period / params.gain_time_constant)
         nominal_gains = np.concatenate([params.mass, params.damping, params.stiffness])
 
@@ -334,6 +339,11 @@ class ImpedanceController(LeafSystem):
     # The law.
 
     def _position_terms(self, theta: np.ndarray, R_WM: np.ndarray) -> np.ndarray:
+        """The position group (POSITION_GROUP_LAYOUT) at theta and R_WM; float inputs take
+        ``_position_terms_floats`` (same equations, Python floats), others (the operation
+        counter) the numpy form below."""
+        if theta.dtype != object and R_WM.dtype != object:
+            return self._position_terms_floats(theta, R_WM)
         terms = np.zeros(POSITION_GROUP_SIZE)
         J = self._kinematics.jacobian(theta)
         terms[POSITION_GROUP_LAYOUT["theta"]] = theta
@@ -348,6 +358,46 @@ class ImpedanceController(LeafSystem):
             theta, np.zeros(3)
         ) + dynamics.gravity_torque(J, R_WM)
         return terms
+
+    def _position_terms_floats(self, theta: np.ndarray, R_WM: np.ndarray) -> np.ndarray:
+        """``_position_terms`` in Python floats: J^-1 by cofactors, M(theta) = J^T M_T J + I
+        and the static torque written out."""
+        terms = [0.0] * POSITION_GROUP_SIZE
+        theta_list = theta.tolist()
+        terms[0:3] = theta_list
+        J = self._kinematics.jacobian(theta).tolist()
+        (a, b, c), (d, e, f), (g, h, i) = J
+        co_a, co_b, co_c = e * i - f * h, f * g - d * i, d * h - e * g
+        determinant = a * co_a + b * co_b + c * co_c
+        if abs(determinant) < _SINGULAR_DETERMINANT:
+            terms[_POSITION_FAULT] = 1.0
+            return np.array(terms)
+        s = 1.0 / determinant
+        J_inv = [
+            co_a * s, (c * h - b * i) * s, (b * f - c * e) * s,
+            co_b * s, (a * i - c * g) * s, (c * d - a * f) * s,
+            co_c * s, (b * g - a * h) * s, (a * e - b * d) * s,
+        ]  # fmt: skip
+        m_T, inertia = self._tip_mass_floats, self._inertia_floats
+        weighted = [[m_T[k] * J[k][m] for m in range(3)] for k in range(3)]  # M_T J
+        mass_matrix = [
+            J[0][n] * weighted[0][m] + J[1][n] * weighted[1][m] + J[2][n] * weighted[2][m]
+            for n in range(3)
+            for m in range(3)
+        ]
+        for k in range(3):
+            mass_matrix[4 * k] += inertia[k]
+        load = [
+            m_T[k] * gravity_k
+            for k, gravity_k in enumerate(mat_t_vec3(R_WM.tolist(), self._gravity_floats))
+        ]
+        lift = mat_t_vec3(J, load)
+        stiffness = self._stiffness_floats
+        terms[3:12] = J[0] + J[1] + J[2]
+        terms[12:21] = J_inv
+        terms[21:30] = mass_matrix
+        terms[30:33] = [stiffness[k] * theta_list[k] - lift[k] for k in range(3)]
+        return np.array(terms)
 
     def _requested_gains(self, context: Context) -> np.ndarray | None:
         requested = np.concatenate(
@@ -377,6 +427,15 @@ class ImpedanceController(LeafSystem):
         gains: np.ndarray,
         position: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
+        """tau and the estimate [x_i, X_R] of the law (class docstring) from the force group's
+        signals, the held position group and the filtered gains.
+
+        Float inputs take ``_impedance_torque_floats`` (the same equations in Python floats,
+        about ten times faster per tick); other element types (the operation counter's
+        ``Counted``, see mm_drake.compute.costs) take the numpy form below, the reference the
+        float path is tested against."""
+        if signals["theta"].dtype != object:
+            return self._impedance_torque_floats(signals, R_WM, f_tip, gains, position)
         macro = signals["macro_state"]
         x_a = macro[MACRO_STATE_LAYOUT["x_a"]]
         xd_a = macro[MACRO_STATE_LAYOUT["xd_a"]]
@@ -424,6 +483,72 @@ class ImpedanceController(LeafSystem):
             base = BaseMotion(R_WM=R_WM, w_WM_W=w_WM_W, alpha_WM_W=alpha_WM_W, a_WMo_W=xdd_a)
             tau = tau + dynamics.base_motion_torque(x_i, xd_i, J, base)
         return tau, np.concatenate([x_i, X_R])
+
+    def _impedance_torque_floats(
+        self,
+        signals: dict[str, np.ndarray],
+        R_WM: np.ndarray,
+        f_tip: np.ndarray,
+        gains: np.ndarray,
+        position: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``_impedance_torque`` for float inputs, in Python floats: J_dot appears only as
+        J_dot theta_dot (``tip_rates`` of the kinematics), the 3x3 products are written out."""
+        macro = signals["macro_state"].tolist()
+        x_a, xd_a, xdd_a = macro[0:3], macro[3:6], macro[6:9]
+        w_WM_W, alpha_WM_W = macro[18:21], macro[21:24]
+        theta_dot = signals["theta_dot"].tolist()
+        x_eq, xd_eq, xdd_eq = (signals[n].tolist() for n in ("x_eq", "xd_eq", "xdd_eq"))
+        R = R_WM.tolist()
+        f = f_tip.tolist()
+        g = gains.tolist()
+        held = position.tolist()
+        J = (held[3:6], held[6:9], held[9:12])
+        J_inv = (held[12:15], held[15:18], held[18:21])
+        mass_matrix = (held[21:24], held[24:27], held[27:30])
+        tau_static = held[30:33]
+
+        x_i, _, J_dot_theta_dot = self._kinematics.tip_rates(signals["theta"].tolist(), theta_dot)
+        xd_i = mat_vec3(J, theta_dot)
+        p_WR = mat_vec3(R, x_i)
+        X_R = [x_a[k] + p_WR[k] for k in range(3)]
+        w_x_p = cross3_floats(w_WM_W, p_WR)
+        R_xd_i = mat_vec3(R, xd_i)
+        F_ext = mat_vec3(R, f)
+        relative_ddot = [  # X_R''* - x_a''
+            xdd_eq[k]
+            + (
+                F_ext[k]
+                - g[3 + k] * (xd_a[k] + w_x_p[k] + R_xd_i[k] - xd_eq[k])
+                - g[6 + k] * (X_R[k] - x_eq[k])
+            )
+            / g[k]
+            - xdd_a[k]
+            for k in range(3)
+        ]
+        omega = mat_t_vec3(R, w_WM_W)
+        omega_dot = mat_t_vec3(R, alpha_WM_W)
+        a_rel = mat_t_vec3(R, relative_ddot)
+        a_rot = cross3_floats(omega_dot, x_i)
+        a_cen = cross3_floats(omega, cross3_floats(omega, x_i))
+        a_cor = cross3_floats(omega, xd_i)
+        theta_ddot = mat_vec3(
+            J_inv,
+            [
+                a_rel[k] - a_rot[k] - a_cen[k] - 2.0 * a_cor[k] - J_dot_theta_dot[k]
+                for k in range(3)
+            ],
+        )
+        m_T, d_F = self._tip_mass_floats, self._damping_floats
+        inertial = mat_vec3(mass_matrix, theta_ddot)
+        J_t_force = mat_t_vec3(J, [m_T[k] * J_dot_theta_dot[k] - f[k] for k in range(3)])
+        tau = [inertial[k] + J_t_force[k] + d_F[k] * theta_dot[k] + tau_static[k] for k in range(3)]
+        if self._base_motion_terms and any(v != 0.0 for v in (*xdd_a, *w_WM_W, *alpha_WM_W)):
+            base = self._dynamics.base_motion_torque_floats(
+                x_i, xd_i, J, R, w_WM_W, alpha_WM_W, xdd_a
+            )
+            tau = [tau[k] + base[k] for k in range(3)]
+        return np.array(tau), np.array(x_i + X_R)
 
     # ----------------------------------------------------------------------------------------
     # Events and outputs.
