@@ -49,10 +49,20 @@ OUT.mkdir(parents=True, exist_ok=True)
 scenario = load_scenario("disturbance", ["duration_s=0.3" if SHORT else "duration_s=2.5"])
 station = MakeMacroMicroStation(scenario)
 robot = station.robot
-print("station inputs: ", [station.diagram.get_input_port(i).get_name()
-                           for i in range(station.diagram.num_input_ports())])
-print("station outputs:", [station.diagram.get_output_port(i).get_name()
-                           for i in range(station.diagram.num_output_ports())])
+print(
+    "station inputs: ",
+    [
+        station.diagram.get_input_port(i).get_name()
+        for i in range(station.diagram.num_input_ports())
+    ],
+)
+print(
+    "station outputs:",
+    [
+        station.diagram.get_output_port(i).get_name()
+        for i in range(station.diagram.num_output_ports())
+    ],
+)
 
 # %% [markdown]
 # With every torque command at zero (the spindle's drive wired in, as `build_diagram` does),

@@ -57,8 +57,10 @@ K_s = scenario.impedance.stiffness[2]
 k_e = contact_stiffness(scenario.robot)
 reach = scenario.robot.tool.tool_length + scenario.robot.tool.pad_radius
 print(f"F_d = {F_d} N, K_s = {K_s} N/m, k_e = {k_e:.0f} N/m")
-print(f"X_0 below the resting tool: F_d/K_s = {F_d / K_s * 1e3:.1f} mm; "
-      f"tool inside the surface: F_d/k_e = {F_d / k_e * 1e3:.3f} mm")
+print(
+    f"X_0 below the resting tool: F_d/K_s = {F_d / K_s * 1e3:.1f} mm; "
+    f"tool inside the surface: F_d/k_e = {F_d / k_e * 1e3:.3f} mm"
+)
 for phase in range(len(PHASE_NAMES)):
     t0, t1 = plan.phase_times(phase)
     if np.isfinite(t0):

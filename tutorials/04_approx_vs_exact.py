@@ -47,7 +47,9 @@ OUT.mkdir(parents=True, exist_ok=True)
 
 # %%
 samples = dict(offsets=11, grid=5) if SHORT else dict(offsets=51, grid=9)
-studies = {p: compute_fig10(Figure10Params(approximation_passes=p, **samples)) for p in (1, 2, 3, 4)}
+studies = {
+    p: compute_fig10(Figure10Params(approximation_passes=p, **samples)) for p in (1, 2, 3, 4)
+}
 offsets_mm = np.array(studies[4]["offsets_m"]) * 1e3
 fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
 for passes, data in studies.items():
@@ -96,8 +98,10 @@ theta = np.array([0.05, -0.03, 0.02])
 theta_dot = np.array([0.1, 0.2, -0.1])
 weights = ComputeConfig().flop_weights
 unit = ComputeConfig().units[0]
-methods = {f"approx, {p} pass(es)": (lambda th, td, p=p: micro_approx.evaluate(geometry, th, td, p))
-           for p in (1, 2, 3, 4)}
+methods = {
+    f"approx, {p} pass(es)": (lambda th, td, p=p: micro_approx.evaluate(geometry, th, td, p))
+    for p in (1, 2, 3, 4)
+}
 methods["exact (trilateration)"] = lambda th, td: micro_exact.evaluate(geometry, th, td)
 rows = []
 for name, function in methods.items():

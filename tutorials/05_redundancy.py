@@ -93,8 +93,10 @@ for label, log in logs.items():
     figures = task_figures(scenario, log)
     offset = np.array(figures["max_micro_offset_m"]) * 1e3
     rms = figures.get("normal_force_rms_error_N")
-    print(f"{label}: largest |x_i| per axis {np.round(offset, 1)} mm, "
-          f"normal-force RMS error in the slide {rms if rms is None else round(rms, 3)} N")
+    print(
+        f"{label}: largest |x_i| per axis {np.round(offset, 1)} mm, "
+        f"normal-force RMS error in the slide {rms if rms is None else round(rms, 3)} N"
+    )
 
 # %% [markdown]
 # Without centring, x_i runs along with X_0 (x_M points against x_W in this pose, hence the

@@ -101,7 +101,9 @@ accel = 4.0  # rad/s^2, so theta_dot = 4 t
 times = np.linspace(0.0, t_end, 401)
 truth = np.zeros((8, times.size))
 truth[MICRO] = 0.5 * accel * times**2
-speed_source = PiecewisePolynomial.CubicShapePreserving(times, truth, zero_end_point_derivatives=False)
+speed_source = PiecewisePolynomial.CubicShapePreserving(
+    times, truth, zero_end_point_derivatives=False
+)
 velocity_params = VelocityParams()
 period = velocity_params.sample_period
 estimator = VelocityEstimator(velocity_params, EncoderParams())
@@ -124,9 +126,11 @@ axes[1].set_title(f"timer below {switch_speed:.2f} rad/s, count difference above
 fig.tight_layout()
 fig.savefig(OUT / "dual_mode_velocity.png", dpi=110)
 slow = (t > 0.05) & (accel * t < switch_speed)
-print(f"RMS error where the timer is used: dual-mode "
-      f"{np.sqrt(np.mean((out['theta_dot'][slow, MICRO] - accel * t[slow]) ** 2)):.3f} rad/s, "
-      f"count difference {np.sqrt(np.mean((count_difference[slow] - accel * t[slow]) ** 2)):.3f}")
+print(
+    f"RMS error where the timer is used: dual-mode "
+    f"{np.sqrt(np.mean((out['theta_dot'][slow, MICRO] - accel * t[slow]) ** 2)):.3f} rad/s, "
+    f"count difference {np.sqrt(np.mean((count_difference[slow] - accel * t[slow]) ** 2)):.3f}"
+)
 
 # %% [markdown]
 # At low speed the timer is much finer, but it lags: it averages the speed between the last
@@ -145,8 +149,14 @@ times = np.array([0.0, t_end])
 wrench = np.zeros((6, 2))
 wrench[5] = [0.0, 1.0]
 gauges = StrainGaugeADC(StrainGaugeParams(input_period=0.0))
-t, out = drive(gauges, "wrench", PiecewisePolynomial.FirstOrderHold(times, wrench), ["f"], t_end,
-               StrainGaugeParams().sample_period)
+t, out = drive(
+    gauges,
+    "wrench",
+    PiecewisePolynomial.FirstOrderHold(times, wrench),
+    ["f"],
+    t_end,
+    StrainGaugeParams().sample_period,
+)
 fig, ax = plt.subplots(figsize=(7, 3.2))
 ax.plot(t, t / t_end, "k--", label="true f_z")
 ax.step(t, out["f"][:, 2], where="post", label="A/D reading f_z")
@@ -155,8 +165,10 @@ ax.set_ylabel("N")
 ax.legend(fontsize=8)
 fig.tight_layout()
 fig.savefig(OUT / "adc_quantisation.png", dpi=110)
-print("multiplexer: age of each channel's sample at the read [us]:",
-      [round(gauges.sample_age(k) * 1e6, 1) for k in range(5)])
+print(
+    "multiplexer: age of each channel's sample at the read [us]:",
+    [round(gauges.sample_age(k) * 1e6, 1) for k in range(5)],
+)
 
 # %% [markdown]
 # ## Delays
