@@ -32,13 +32,13 @@ OUT.mkdir(parents=True, exist_ok=True)
 # %%
 if SHORT:
     overrides = [
-        "task.start_hold_s=0.05",
-        "task.approach_s=0.25",
+        "task.start_hold_s=0.02",
+        "task.approach_s=0.15",
         "task.press_s=0.05",
-        "task.path_uv=[[0.0, 0.0], [0.01, 0.0]]",
-        "task.ramp_s=0.1",
+        "task.path_uv=[[0.0, 0.0], [0.005, 0.0]]",
+        "task.ramp_s=0.05",
         "task.leave_s=0.1",
-        "duration_s=0.75",
+        "duration_s=0.5",
     ]
 else:
     overrides = ["task.path_uv=[[-0.04, 0.0], [0.04, 0.0]]", "duration_s=4.2"]

@@ -142,13 +142,13 @@ class HybridForcePosition(LeafSystem):
 # %%
 if SHORT:
     overrides = [
-        "task.start_hold_s=0.05",
-        "task.approach_s=0.25",
-        "task.press_s=0.1",
-        "task.path_uv=[[0.0, 0.0], [0.01, 0.0]]",
-        "task.ramp_s=0.1",
-        "task.leave_s=0.15",
-        "duration_s=0.9",
+        "task.start_hold_s=0.02",
+        "task.approach_s=0.15",
+        "task.press_s=0.05",
+        "task.path_uv=[[0.0, 0.0], [0.005, 0.0]]",
+        "task.ramp_s=0.05",
+        "task.leave_s=0.1",
+        "duration_s=0.5",
     ]
 else:
     overrides = ["task.path_uv=[[-0.04, 0.0], [0.04, 0.0]]", "duration_s=4.2"]
@@ -199,10 +199,13 @@ fig.tight_layout()
 fig.savefig(OUT / "impedance_vs_hybrid.png", dpi=110)
 
 # %% [markdown]
-# Both reach the requested force. The differences are the ones §3.0 names: the hybrid law
-# needs the contact switch (and a release rule) and an explicit force target, while the
-# impedance law has one control variable, X_0, for free motion, the touch, the slide and the
-# lift-off. Its integral action gives the hybrid law a mean force that does not depend on
-# knowing the surface's position; the impedance law relies on that knowledge to place X_0
-# (tutorial 3). Try other gains in `gains`, or drop the release rule, and watch the touch
-# and the lift-off.
+# Both reach the requested force, and both drag the same way along the slide: friction pulls
+# the pad back until the tangential spring (K_s or K_p = 1000 N/m) carries it, about 3 mm
+# behind X_0, i.e. about 3 N of drag. In the slide the hybrid law's integral action removes
+# the small steady force offset the impedance law leaves (its force comes from where X_0 is
+# placed, tutorial 3, so any error in the surface or contact-stiffness model shows up
+# directly); the printed RMS errors compare the two. The price is the one §3.0 names: the
+# hybrid law needs the contact switch, a release rule and an explicit force target, while
+# the impedance law has one control variable, X_0, for free motion, the touch, the slide and
+# the lift-off. Try other gains in `gains`, or drop the release rule, and watch the touch and
+# the lift-off.
