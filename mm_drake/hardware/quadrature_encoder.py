@@ -158,24 +158,25 @@ class QuadratureEncoder(LeafSystem):
         """``_update`` when no fault is configured, every channel is seen now and was seen at
         the last sample (so theta_prev is known), and no error is latched: the same result
         with the terms that are then constant dropped (no dropout to resume from, no first
-        sight, no glitch; only an index passage can change offset, error counts and homing)."""
+        sight, no glitch; only an index passage can change offset, error counts and homing).
+        ``state`` starts as a copy of the current state, so only the entries that change are
+        written: valid equals homed here (no error, every channel seen)."""
+        n = ENCODER_CHANNELS
         offset, error_counts, theta_prev = internal[0], internal[1], internal[2]
         passed = (theta < self.index_angle) != (theta_prev < self.index_angle)
-        homed = state.get_vector(self._homed).CopyToVector() > 0.5
+        homed_now = state.get_mutable_vector(self._homed).get_mutable_value()
+        stored = state.get_mutable_vector(self._internal).get_mutable_value()
         if passed.any():
-            homed = homed | passed
-            offset = np.where(passed, 0.0, offset)
-            error_counts = np.where(passed, 0.0, error_counts)
+            offset[passed] = 0.0
+            error_counts[passed] = 0.0
+            homed_now[passed] = 1.0
+            state.get_mutable_vector(self._valid).get_mutable_value()[passed] = 1.0
+            stored[0 : 2 * n] = internal[0:2].reshape(-1)
         counts = wrap_register(count_of_angle(theta, self.kappa) - offset - error_counts, self.bits)
-        held = state.get_vector(self._theta_measured).CopyToVector()
         state.get_mutable_vector(self._counts).SetFromVector(counts)
-        state.get_mutable_vector(self._theta_measured).SetFromVector(
-            np.where(homed, counts / self.kappa, held)
-        )
-        state.get_mutable_vector(self._homed).SetFromVector(homed.astype(float))
-        state.get_mutable_vector(self._valid).SetFromVector(homed.astype(float))
-        internal[0], internal[1], internal[2] = offset, error_counts, theta
-        state.get_mutable_vector(self._internal).SetFromVector(internal.reshape(-1))
+        measured = state.get_mutable_vector(self._theta_measured).get_mutable_value()
+        np.divide(counts, self.kappa, out=measured, where=homed_now > 0.5)
+        stored[2 * n : 3 * n] = theta
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
         theta, seen = self._seen(context)

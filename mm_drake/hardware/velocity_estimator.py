@@ -91,6 +91,7 @@ class VelocityEstimator(LeafSystem):
         self.threshold = self._params.threshold
         self.period_max = float(2**self._params.velocity_bits - 1)
         self._fault_free = not (self._encoder.glitches or self._encoder.dropouts)
+        self._all_valid = np.ones(ENCODER_CHANNELS)
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._theta_dot = self.DeclareDiscreteState(n)
         self._mode = self.DeclareDiscreteState(n)
@@ -140,10 +141,56 @@ class VelocityEstimator(LeafSystem):
             np.concatenate(internal + [zeros, zeros]).astype(float)
         )
 
+    def _update_clean(
+        self, t: float, state: DiscreteValues, theta: np.ndarray, internal: np.ndarray
+    ) -> None:
+        """``_update`` when no fault is configured and every channel is seen now and was at
+        the last read (every channel usable): the same operations without the selections by
+        ``ok`` (all true), the edge timing only for the channels that moved, and the results
+        written in place into ``state`` (a copy of the current state; ``internal`` is a view
+        of its internal group, rows as in the class docstring)."""
+        theta_prev, _, last_tick, period, direction, have_edge = internal
+        kappa = self.kappa
+        count_now = count_of_angle(theta, kappa)
+        counts = count_now - count_of_angle(theta_prev, kappa)
+        moved = counts != 0.0
+        if moved.any():
+            sign = np.sign(counts)
+            step = np.where(moved, theta - theta_prev, 1.0)
+            edge_last = (count_now - 0.5 * sign) / kappa
+            tick_last = self._ticks(t - self.period * (1.0 - (edge_last - theta_prev) / step))
+            edge_second = edge_last - sign / kappa
+            tick_second = self._ticks(t - self.period * (1.0 - (edge_second - theta_prev) / step))
+            latched = np.where(
+                np.abs(counts) >= 2.0,
+                tick_last - tick_second,
+                np.where(have_edge > 0.5, tick_last - last_tick, self.period_max),
+            )
+            np.copyto(period, np.minimum(latched, self.period_max), where=moved)
+            np.copyto(last_tick, tick_last, where=moved)
+            np.copyto(direction, sign, where=moved)
+            have_edge[moved] = 1.0
+        elapsed = self._ticks(t) - last_tick
+        stopped = (period >= self.period_max) | (have_edge < 0.5) | (elapsed >= self.period_max)
+        slow = stopped | (period >= self.threshold)
+        timer = np.where(stopped, 0.0, direction * self.clock / (kappa * np.maximum(period, 1.0)))
+        state.get_mutable_vector(self._theta_dot).SetFromVector(
+            np.where(slow, timer, counts / (kappa * self.period))
+        )
+        state.get_mutable_vector(self._mode).SetFromVector(
+            np.where(slow, MODE_TIMER, MODE_COUNT_DIFFERENCE)
+        )
+        state.get_mutable_vector(self._valid).SetFromVector(self._all_valid)
+        theta_prev[:] = theta
+
     def _update(self, context: Context, state: DiscreteValues) -> None:
         n_ch = ENCODER_CHANNELS
         t = context.get_time()
         theta, seen = self._seen(context)
+        stored = state.get_mutable_vector(self._internal).get_mutable_value()
+        if self._fault_free and seen.all() and stored[n_ch : 2 * n_ch].min() > 0.5:
+            self._update_clean(t, state, theta, stored.reshape(6, n_ch))
+            return
         internal = state.get_vector(self._internal).CopyToVector().reshape(6, n_ch)
         theta_prev, prev_seen, last_tick, period, direction, have_edge = internal
         prev_seen, have_edge = prev_seen > 0.5, have_edge > 0.5

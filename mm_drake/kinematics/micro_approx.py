@@ -183,16 +183,23 @@ def _is_one_float_configuration(array: np.ndarray) -> bool:
     return array.shape == (3,) and array.dtype == np.float64
 
 
-@functools.cache
-def _constants_of(A: tuple, L: tuple, r: tuple) -> tuple:
-    return A, L, tuple(1.0 / length for length in L), r
+_CONSTANTS: dict[int, tuple] = {}
 
 
 def _constants(geometry: MicroGeometry) -> tuple:
-    """(A, L, 1/L, r) of ``geometry`` as tuples of floats (r as rows), cached per geometry."""
-    return _constants_of(
-        tuple(geometry.A.tolist()), tuple(geometry.L.tolist()), tuple(map(tuple, geometry.r))
+    """(A, L, 1/L, r) of ``geometry`` as tuples of floats (r as rows), remembered per geometry
+    object (MicroGeometry is frozen)."""
+    held = _CONSTANTS.get(id(geometry))
+    if held is not None and held[0] is geometry:
+        return held[1]
+    constants = (
+        tuple(geometry.A.tolist()),
+        tuple(geometry.L.tolist()),
+        tuple(1.0 / length for length in geometry.L.tolist()),
+        tuple(map(tuple, geometry.r.tolist())),
     )
+    _CONSTANTS[id(geometry)] = (geometry, constants)
+    return constants
 
 
 def _evaluate_one(
@@ -333,8 +340,8 @@ def tip_rates(
             inverse_a, inverse_b = 1.0 / root_a, 1.0 / root_b
             q_a, q_b = sigma_a * inverse_a, sigma_b * inverse_b
             v_a, v_b = tip_dot[a], tip_dot[b]
-            q_dot_a = (v_a + As_rate * r_a) * inverse_L_k * inverse_a**3
-            q_dot_b = (v_b + As_rate * r_b) * inverse_L_k * inverse_b**3
+            q_dot_a = (v_a + As_rate * r_a) * inverse_L_k * (inverse_a * inverse_a * inverse_a)
+            q_dot_b = (v_b + As_rate * r_b) * inverse_L_k * (inverse_b * inverse_b * inverse_b)
             qr = q_a * r_a + q_b * r_b
             D = Ac - As * qr
             D_dot = -As_rate - Ac_rate * qr - As * (q_dot_a * r_a + q_dot_b * r_b)
@@ -389,4 +396,8 @@ class ApproxMicroKinematics:
     ) -> tuple[list[float], list[float], list[float]]:
         """(tip, J theta_dot, J_dot theta_dot) of one finite configuration given as 3 floats
         each (module function ``tip_rates``; no validation: the caller checks finiteness)."""
-        return tip_rates(_constants(self.geometry), theta, theta_dot, self.passes)
+        return tip_rates(self._float_constants, theta, theta_dot, self.passes)
+
+    @functools.cached_property
+    def _float_constants(self) -> tuple:
+        return _constants(self.geometry)

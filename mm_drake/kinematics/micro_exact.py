@@ -32,7 +32,6 @@ Every function broadcasts over leading dimensions: theta of shape (..., 3) gives
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import numpy as np
@@ -200,20 +199,23 @@ def tip_rates(
     return X, X_dot, _solve3(D, rhs)
 
 
-@functools.cache
-def _float_geometry_of(pivot: tuple, e: tuple, r: tuple, A: tuple, L: tuple) -> tuple:
-    return pivot, e, r, A, L
+_FLOAT_GEOMETRY: dict[int, tuple] = {}
 
 
 def _float_geometry(geometry: MicroGeometry) -> tuple:
-    """(pivot, e, r as rows, A, L) of ``geometry`` as tuples of floats, cached per geometry."""
-    return _float_geometry_of(
-        tuple(map(tuple, geometry.pivot.tolist())),
-        tuple(map(tuple, geometry.e.tolist())),
-        tuple(map(tuple, geometry.r.tolist())),
+    """(pivot, e, r as rows, A, L) of ``geometry`` as tuples of floats, remembered per geometry
+    object (MicroGeometry is frozen)."""
+    held = _FLOAT_GEOMETRY.get(id(geometry))
+    if held is not None and held[0] is geometry:
+        return held[1]
+    rows = (geometry.pivot, geometry.e, geometry.r)
+    constants = (
+        *(tuple(map(tuple, value.tolist())) for value in rows),
         tuple(geometry.A.tolist()),
         tuple(geometry.L.tolist()),
     )
+    _FLOAT_GEOMETRY[id(geometry)] = (geometry, constants)
+    return constants
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,9 +6,9 @@ import numpy as np
 from pydrake.common.value import Value
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.multibody.tree import RigidBody
-from pydrake.systems.framework import BasicVector, Context, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
-from mm_drake.vec import cross3
+from mm_drake.vec import cross3_floats, mat_t_vec3
 
 
 class ToolWrench(LeafSystem):
@@ -26,8 +26,8 @@ class ToolWrench(LeafSystem):
       contact_results (abstract ContactResults) from the plant;
       body_poses (abstract list of RigidTransform) from the plant;
       f_disturbance_W (3) the force pushed onto the pad centre, N.
-    Output ports (evaluated on demand and cached on the inputs alone; the plant is discrete, so
-    they change only at its steps):
+    Output ports (evaluated on demand and cached on the inputs alone, the contact sums in a
+    cache entry both share; the plant is discrete, so they change only at its steps):
       wrench (6) on the tool about the tip, in M [N*m, N] (the strain gauges' input);
       contact_force_W (3) the force of the work piece on the tool, N (logged).
     """
@@ -51,6 +51,7 @@ class ToolWrench(LeafSystem):
         self._tool = tool_body.index()
         self._tip = tip_body.index()
         self._micro = micro_body.index()
+        self._tip_position, self._micro_position = int(self._tip), int(self._micro)
         self._p_TipPad = np.asarray(p_TipPad, dtype=float)
         self._contact_results = self.DeclareAbstractInputPort(
             "contact_results", Value(ContactResults())
@@ -60,46 +61,68 @@ class ToolWrench(LeafSystem):
         )
         self._f_disturbance = self.DeclareVectorInputPort("f_disturbance_W", 3)
         # Functions of the inputs only (not of time): evaluated once per change of the plant's
-        # outputs, however many samplers read them between two plant steps.
+        # outputs, however many samplers read them between two plant steps. The contact sums
+        # are a cache entry of their own, so the logger's contact_force_W and the gauges'
+        # wrench share one pass over the contacts per plant step.
+        contact_ticket = self.input_port_ticket(self._contact_results.get_index())
+        self._contact_sums = self.DeclareCacheEntry(
+            "contact force and moment about W's origin on the tool, W",
+            ValueProducer(allocate=lambda: Value[object](None), calc=self._calc_contact_sums),
+            {contact_ticket},
+        )
         inputs = {
-            self.input_port_ticket(port.get_index())
-            for port in (self._contact_results, self._body_poses, self._f_disturbance)
+            self._contact_sums.ticket(),
+            self.input_port_ticket(self._body_poses.get_index()),
+            self.input_port_ticket(self._f_disturbance.get_index()),
         }
         self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench, prerequisites_of_calc=inputs)
         self.DeclareVectorOutputPort(
             "contact_force_W",
             3,
             self._calc_contact_force,
-            prerequisites_of_calc={self.input_port_ticket(self._contact_results.get_index())},
+            prerequisites_of_calc={self._contact_sums.ticket()},
         )
 
-    def _contacts(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        """(sum of contact forces on the tool, their moment about the origin of W)."""
+    def _calc_contact_sums(self, context: Context, value) -> None:
+        """(sum of contact forces on the tool, their moment about the origin of W), as two
+        lists of 3 floats."""
         results = self._contact_results.Eval(context)
-        force, moment = np.zeros(3), np.zeros(3)
+        tool = self._tool
+        fx = fy = fz = mx = my = mz = 0.0
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
-            if info.bodyB_index() == self._tool:
-                f = info.contact_force()
-            elif info.bodyA_index() == self._tool:
-                f = -info.contact_force()
+            if info.bodyB_index() == tool:
+                f0, f1, f2 = info.contact_force().tolist()
+            elif info.bodyA_index() == tool:
+                f0, f1, f2 = (-info.contact_force()).tolist()
             else:
                 continue
-            force += f
-            moment += cross3(info.contact_point(), f)
-        return force, moment
+            p0, p1, p2 = info.contact_point().tolist()
+            fx, fy, fz = fx + f0, fy + f1, fz + f2
+            mx, my, mz = (
+                mx + (p1 * f2 - p2 * f1),
+                my + (p2 * f0 - p0 * f2),
+                mz + (p0 * f1 - p1 * f0),
+            )
+        value.set_value(([fx, fy, fz], [mx, my, mz]))
+
+    def _contacts(self, context: Context) -> tuple[list[float], list[float]]:
+        """The cached contact sums (``_calc_contact_sums``)."""
+        return self._contact_sums.Eval(context)
 
     def _calc_contact_force(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._contacts(context)[0])
 
     def _calc_wrench(self, context: Context, output: BasicVector) -> None:
         poses = self._body_poses.Eval(context)
-        X_WT = poses[int(self._tip)]
-        R_WM = poses[int(self._micro)].rotation().matrix()
-        p_WT = X_WT.translation()
-        p_WP = X_WT.multiply(self._p_TipPad)
-        f_d = self._f_disturbance.Eval(context)
+        X_WT = poses[self._tip_position]
+        R = poses[self._micro_position].rotation().matrix().tolist()
+        p_WT = X_WT.translation().tolist()
+        p_WP = X_WT.multiply(self._p_TipPad).tolist()
+        f_d = self._f_disturbance.Eval(context).tolist()
         contact_force, contact_moment_Wo = self._contacts(context)
-        force = contact_force + f_d
-        moment = contact_moment_Wo - cross3(p_WT, contact_force) + cross3(p_WP - p_WT, f_d)
-        output.SetFromVector(np.concatenate([R_WM.T @ moment, R_WM.T @ force]))
+        force = [contact_force[k] + f_d[k] for k in range(3)]
+        lever = cross3_floats(p_WT, contact_force)
+        pad = cross3_floats([p_WP[k] - p_WT[k] for k in range(3)], f_d)
+        moment = [contact_moment_Wo[k] - lever[k] + pad[k] for k in range(3)]
+        output.SetFromVector(np.array(mat_t_vec3(R, moment) + mat_t_vec3(R, force)))
