@@ -64,7 +64,7 @@ the force readings reach the force group on unit 2 through the mailbox."""
 REMOTE_GAUGE_UNIT = "unit3"
 
 DEFAULT_RATES = (4000.0, 2000.0, 1000.0, 500.0, 250.0, 125.0)
-DEFAULT_LATENCIES = (0.0, 1e-3, 2e-3, 5e-3, 10e-3, 20e-3, 50e-3)
+DEFAULT_LATENCIES = (0.0, 1e-3, 2e-3, 5e-3, 10e-3, 20e-3, 50e-3, 100e-3, 200e-3)
 QUICK_RATES = (2000.0, 500.0)
 QUICK_LATENCIES = (0.0, 5e-3)
 QUICK_DURATION = 2.0
@@ -566,27 +566,39 @@ def run_study(config: StudyConfig, out_dir: Path, *, progress: bool = True) -> d
 
 
 def _error_axes(ax, xs, records, label, colour, scale):
-    rms = [r["figures"].get("normal_force_rms_error_N") for r in records]
-    peak = [r["figures"].get("normal_force_max_error_N") for r in records]
-    x = np.asarray(xs) * scale
-    for values, style, name in ((rms, "-o", "RMS"), (peak, "--s", "max")):
+    """RMS and max error of ``records`` against ``xs`` (times ``scale``); unstable runs crossed
+    in red at the top of the axes (their figures, where any, are drawn too)."""
+    x = np.asarray(xs, dtype=float) * scale
+    for key, style, name in (
+        ("normal_force_rms_error_N", "-o", "RMS"),
+        ("normal_force_max_error_N", "--s", "max"),
+    ):
+        values = [r["figures"].get(key) for r in records]
         y = np.array([np.nan if v is None else v for v in values], dtype=float)
         ax.plot(x, y, style, color=colour, label=f"{name} error, {label}", markersize=5)
     bad = [k for k, r in enumerate(records) if not r["stable"]]
     if bad:
-        top = [max(v for v in (rms[k], peak[k], 0.0) if v is not None) or 1.0 for k in bad]
-        ax.plot(x[bad], top, "x", color="red", markersize=11, mew=2)
+        ax.plot(
+            x[bad],
+            np.full(len(bad), 0.95),
+            "x",
+            color="red",
+            markersize=11,
+            mew=2,
+            transform=ax.get_xaxis_transform(),
+        )
 
 
-def _mark_boundary(ax, bound: dict, scale: float, unstable_above: bool, colour: str) -> None:
+def _mark_boundary(ax, bound: dict, scale: float, unstable_above: bool, colour: str) -> str:
+    """Dotted line between the last stable and the first unstable value, the unstable side
+    shaded; returns the boundary's description."""
     stable, unstable = bound["last_stable"], bound["first_unstable"]
     if unstable is None:
-        return
-    edge = (
-        unstable
-        if stable is None
-        else (math.sqrt(stable * unstable) if stable > 0 else 0.5 * unstable)
-    )
+        return f"stable up to {stable * scale:g}" if stable is not None else "no runs"
+    if stable is None:
+        edge = unstable
+    else:
+        edge = math.sqrt(stable * unstable) if stable > 0 else 0.5 * unstable
     ax.axvline(edge * scale, color=colour, linestyle=":", linewidth=2)
     lo, hi = ax.get_xlim()
     if unstable_above:
@@ -594,6 +606,9 @@ def _mark_boundary(ax, bound: dict, scale: float, unstable_above: bool, colour: 
     else:
         ax.axvspan(lo, edge * scale, color=colour, alpha=0.08)
     ax.set_xlim(lo, hi)
+    if stable is None:
+        return f"unstable from {unstable * scale:g}"
+    return f"boundary between {stable * scale:.4g} (stable) and {unstable * scale:.4g} (unstable)"
 
 
 def plot_study(result: dict, path: Path) -> Path:
@@ -604,9 +619,12 @@ def plot_study(result: dict, path: Path) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     cases, bounds = result["cases"], result["boundaries"]
-    fig, (left, right) = plt.subplots(1, 2, figsize=(13, 5))
+    fig, (left, right) = plt.subplots(1, 2, figsize=(14, 5.5))
+    rates = sorted({r["case"]["force_rate"] for r in cases if r["case"]["sweep"] == "rate"})
+    notes = []
     for compute, colour in (("ideal", "tab:blue"), ("partition", "tab:orange")):
         series = _series(cases, sweep="rate", compute=compute)
         if series:
@@ -615,12 +633,20 @@ def plot_study(result: dict, path: Path) -> Path:
             )
     left.set_xscale("log")
     left.set_yscale("log")
+    left.xaxis.set_major_locator(matplotlib.ticker.FixedLocator(rates))
+    left.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%.0f"))
+    left.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+    left.tick_params(axis="x", labelrotation=45)
     for compute, colour in (("ideal", "tab:blue"), ("partition", "tab:orange")):
-        _mark_boundary(left, bounds[f"rate_{compute}"], 1.0, False, colour)
-    left.set_xlabel("force-group rate F, Hz (sensors, D/A at F; position group at F/4)")
+        notes.append(
+            f"{compute}: " + _mark_boundary(left, bounds[f"rate_{compute}"], 1.0, False, colour)
+        )
+    left.set_xlabel("force-group rate F, Hz (sensors and D/A at F, position group at F/4)")
     left.set_ylabel("normal-force error in the slide, N")
-    left.set_title("Force tracking vs force-group rate")
-    left.legend(fontsize=7)
+    left.set_title("Force tracking vs force-group rate (Hz)")
+    left.legend(fontsize=7, loc="center right")
+    left.text(0.02, 0.02, "\n".join(notes), transform=left.transAxes, fontsize=7)
+    notes = []
     for partition, colour in (("paper", "tab:green"), ("gauges_remote", "tab:purple")):
         series = _series(cases, sweep="latency", partition=partition)
         if series:
@@ -630,12 +656,14 @@ def plot_study(result: dict, path: Path) -> Path:
     right.set_xscale("symlog", linthresh=1.0)
     right.set_yscale("log")
     for partition, colour in (("paper", "tab:green"), ("gauges_remote", "tab:purple")):
-        _mark_boundary(right, bounds[f"latency_{partition}"], 1e3, True, colour)
+        text = _mark_boundary(right, bounds[f"latency_{partition}"], 1e3, True, colour)
+        notes.append(f"{partition}: {text} ms")
     right.set_xlabel(
         f"extra latency on every inter-unit message, ms (at {result['nominal_rate_hz']:g} Hz)"
     )
     right.set_title("Force tracking vs inter-unit latency")
-    right.legend(fontsize=7)
+    right.legend(fontsize=7, loc="center right")
+    right.text(0.02, 0.02, "\n".join(notes), transform=right.transAxes, fontsize=7)
     for ax in (left, right):
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"{result['scenario']}: red x = unstable run; dotted = stability boundary")

@@ -1,0 +1,58 @@
+"""A short run of the partition study writes its JSON and PNG, with the figures of each case."""
+
+import dataclasses
+import json
+
+import matplotlib.image
+import pytest
+
+from mm_drake.cli import main
+from mm_drake.studies.partition import QUICK_DURATION, StudyConfig, run_study
+
+
+def _check_outputs(out, result):
+    data = json.loads((out / "partition_study.json").read_text())
+    assert data == json.loads(json.dumps(result))
+    image = matplotlib.image.imread(out / "partition_study.png")
+    assert image.shape[0] > 300 and image.shape[1] > 600
+    return data
+
+
+def test_short_study_writes_json_and_png(tmp_path):
+    config = dataclasses.replace(
+        StudyConfig.quick(), rates=(500.0,), latencies=(2e-3,), duration=QUICK_DURATION
+    )
+    result = run_study(config, tmp_path, progress=False)
+    data = _check_outputs(tmp_path, result)
+    cases = data["cases"]
+    # 500 Hz ideal + partitioned; 2 ms on both partitions at 2 kHz.
+    assert [(c["case"]["sweep"], c["case"]["compute"], c["case"]["partition"]) for c in cases] == [
+        ("rate", "ideal", "paper"),
+        ("rate", "partition", "paper"),
+        ("latency", "partition", "paper"),
+        ("latency", "partition", "gauges_remote"),
+    ]
+    for record in cases:
+        figures = record["figures"]
+        # 10 N pressed on the plate: the slide's mean normal force is near it, within the RMS.
+        assert figures["mean_normal_force_N"] == pytest.approx(10.0, abs=1.0)
+        assert 0.0 < figures["normal_force_rms_error_N"] <= figures["normal_force_max_error_N"]
+        assert record["stable"] == (not record["reasons"])
+        assert record["partition"]["feasible"]
+    remote = cases[3]["partition"]["latency_into_force_group_s"]["adc_read"]
+    assert remote > 2e-3
+    assert set(data["boundaries"]) == {
+        "rate_ideal",
+        "rate_partition",
+        "latency_paper",
+        "latency_gauges_remote",
+    }
+
+
+@pytest.mark.slow
+def test_quick_cli(tmp_path, capsys):
+    assert main(["study", "partition", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
+    assert "boundary latency_paper" in capsys.readouterr().out
+    data = json.loads((tmp_path / "partition_study.json").read_text())
+    assert len(data["cases"]) == 8
+    assert (tmp_path / "partition_study.png").stat().st_size > 10_000
