@@ -62,6 +62,23 @@ from mm_drake.systems.macro_state_estimator import MacroStateEstimator
 from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
 from mm_drake.systems.planner import TrajectoryPlanner
 
+MICRO_CONTROLLER_INPUTS = (
+    "x_eq",
+    "xd_eq",
+    "xdd_eq",
+    "Ms",
+    "Cs",
+    "Ks",
+    "o_d",
+    "f_desired",
+    "theta",
+    "theta_dot",
+    "f",
+    "f_valid",
+    "macro_state",
+)
+"""The signals ``build_diagram`` offers a micro controller, by input port name."""
+
 LOG_PERIOD = 1.0e-3
 """Sample period of the loggers, s (1 kHz: the force metrics resolve the contact transients)."""
 
@@ -277,6 +294,18 @@ def build_diagram(
             builder.Connect(output, input_)
         else:
             connect_with_latency(builder, report, sender, receiver, output, input_)
+
+    known = set(MICRO_CONTROLLER_INPUTS)
+    for index in range(impedance.num_input_ports()):
+        name = impedance.get_input_port(index).get_name()
+        if name not in known:
+            raise ValueError(
+                f"micro_controller input port {name!r} is not one the diagram provides: "
+                f"use one of {MICRO_CONTROLLER_INPUTS}"
+            )
+    for name in ("tau", "x_i"):
+        if not impedance.HasOutputPort(name) or impedance.GetOutputPort(name).size() != 3:
+            raise ValueError(f"micro_controller needs an output port {name!r} of size 3")
 
     def to_micro(sender: str, output, name: str) -> None:
         if impedance.HasInputPort(name):

@@ -47,9 +47,11 @@ PROGRESS_STEP_S = 0.05
 """Simulated time between progress-bar updates, s."""
 
 
-def simulate(scenario: Scenario, *, progress: bool = True) -> tuple[dict, float]:
-    """Simulates ``scenario`` for its duration; returns (log arrays, wall time in s)."""
-    robot = build_diagram(scenario)
+def simulate(scenario: Scenario, *, progress: bool = True, **build_options) -> tuple[dict, float]:
+    """Simulates ``scenario`` for its duration; returns (log arrays, wall time in s).
+
+    ``build_options`` go to ``diagram.build_diagram`` (centring, micro_controller, ...)."""
+    robot = build_diagram(scenario, **build_options)
     simulator = Simulator(robot.diagram)
     context = simulator.get_mutable_context()
     robot.initialize(context)

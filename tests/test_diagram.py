@@ -80,3 +80,17 @@ def test_inter_unit_latency_shows_in_the_simulated_signal(robot):
     assert not np.array_equal(seen_early, new)
     np.testing.assert_array_equal(seen_late, new)
     np.testing.assert_array_equal(seen_early, robot.planner.plan.evaluate(tick - period).x)
+
+
+def test_a_micro_controller_with_an_unknown_port_is_refused():
+    from pydrake.systems.framework import LeafSystem
+
+    class Misspelled(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorInputPort("thetta", 3)
+            self.DeclareVectorOutputPort("tau", 3, lambda c, o: o.SetZero())
+            self.DeclareVectorOutputPort("x_i", 3, lambda c, o: o.SetZero())
+
+    with pytest.raises(ValueError, match="thetta"):
+        build_diagram(load_scenario("approach_slide_leave"), micro_controller=Misspelled())
