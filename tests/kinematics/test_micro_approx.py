@@ -125,3 +125,29 @@ def test_batched_evaluation_matches_single_calls():
         np.testing.assert_allclose(batch.J[i], single.J, rtol=1e-14, atol=1e-17)
         np.testing.assert_allclose(batch.J_dot[i], single.J_dot, rtol=1e-14, atol=1e-16)
         np.testing.assert_allclose(batch.tip[i], single.tip, rtol=1e-14, atol=1e-18)
+
+
+_ANGLE = st.floats(-0.3, 0.3)
+_RATE = st.floats(-5.0, 5.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(_ANGLE, min_size=3, max_size=3), st.lists(_RATE, min_size=3, max_size=3))
+def test_one_configuration_paths_match_the_batched_path(theta, theta_dot):
+    """The float paths for one configuration (evaluate, forward_kinematics, tip_rates) against
+    the batched numpy path run on a batch of one."""
+    theta, theta_dot = np.array(theta), np.array(theta_dot)
+    batched = micro_approx.evaluate(GEOMETRY, theta[None, :], theta_dot[None, :])
+    one = micro_approx.evaluate(GEOMETRY, theta, theta_dot)
+    for field in ("tip", "tip_dot", "J", "J_dot"):
+        np.testing.assert_allclose(getattr(one, field), getattr(batched, field)[0], atol=1e-12)
+    np.testing.assert_allclose(
+        micro_approx.forward_kinematics(GEOMETRY, theta), batched.tip[0], atol=1e-12
+    )
+    at_rest = micro_approx.evaluate(GEOMETRY, theta[None, :])
+    np.testing.assert_allclose(micro_approx.jacobian(GEOMETRY, theta), at_rest.J[0], atol=1e-12)
+    kinematics = micro_approx.ApproxMicroKinematics(GEOMETRY)
+    tip, tip_dot, bias = kinematics.tip_rates(theta.tolist(), theta_dot.tolist())
+    np.testing.assert_allclose(tip, batched.tip[0], atol=1e-12)
+    np.testing.assert_allclose(tip_dot, batched.tip_dot[0], atol=1e-12)
+    np.testing.assert_allclose(bias, batched.J_dot[0] @ theta_dot, atol=1e-12)

@@ -100,3 +100,19 @@ def test_exact_fk_agrees_with_the_drake_plants_closed_chain(theta):
     tip = np.array([joint.get_translation(context) for joint in handles.stage_joints])
     expected = micro_exact.forward_kinematics(GEOMETRY, np.array(theta))
     np.testing.assert_allclose(tip, expected, atol=1e-5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3),
+    st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3),
+)
+def test_tip_rates_match_evaluate(theta, theta_dot):
+    """The float path (X, J theta_dot, J_dot theta_dot) against the numpy evaluate."""
+    theta, theta_dot = np.array(theta), np.array(theta_dot)
+    state = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
+    kinematics = micro_exact.ExactMicroKinematics(GEOMETRY)
+    tip, tip_dot, bias = kinematics.tip_rates(theta.tolist(), theta_dot.tolist())
+    np.testing.assert_allclose(tip, state.tip, atol=1e-12)
+    np.testing.assert_allclose(tip_dot, state.tip_dot, atol=1e-12)
+    np.testing.assert_allclose(bias, state.J_dot @ theta_dot, atol=1e-12)

@@ -452,3 +452,51 @@ def test_macro_state_layout_round_trip():
     np.testing.assert_array_equal(vector[MACRO_STATE_LAYOUT["R_WM"]].reshape(3, 3), R)
     np.testing.assert_array_equal(vector[MACRO_STATE_LAYOUT["omegadot_WM"]], [13, 14, 15])
     assert vector.shape == (24,)
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    st.sampled_from(["approx", "exact"]),
+    st.integers(0, 2**32 - 1),
+)
+def test_float_paths_match_the_counted_reference(kinematics, seed):
+    """_impedance_torque and _position_terms on floats (the per-tick path) against the numpy
+    reference form they take on the operation counter's object arrays."""
+    from mm_drake.compute.flops import Counted, count, counted
+
+    def values(array):
+        return np.vectorize(lambda x: x.value if isinstance(x, Counted) else x, otypes=[float])(
+            array
+        )
+
+    rng = np.random.default_rng(seed)
+    dut = ImpedanceController(ROBOT, ImpedanceParams(kinematics=kinematics))
+    R_WM = RollPitchYaw(*rng.uniform(-3.0, 3.0, 3)).ToRotationMatrix().matrix()
+    theta = rng.uniform(-0.1, 0.1, 3)
+    signals = dict(
+        x_eq=rng.normal(size=3),
+        xd_eq=rng.normal(size=3),
+        xdd_eq=rng.normal(size=3),
+        theta=theta,
+        theta_dot=rng.normal(size=3),
+        macro_state=macro_state_vector(*(rng.normal(size=3) for _ in range(3)), R_WM,
+                                       rng.normal(size=3), rng.normal(size=3)),
+    )  # fmt: skip
+    f_tip = 5.0 * rng.normal(size=3)
+    gains = np.concatenate(
+        [rng.uniform(0.1, 1.0, 3), rng.uniform(5.0, 50.0, 3), rng.uniform(300.0, 3000.0, 3)]
+    )
+    position = dut._position_terms(theta, R_WM)
+    _, reference = count(dut._position_terms, counted(theta), counted(R_WM))
+    np.testing.assert_allclose(position, values(reference), rtol=1e-12, atol=1e-12)
+    tau, estimate = dut._impedance_torque(signals, R_WM, f_tip, gains, position)
+    _, (tau_ref, estimate_ref) = count(
+        dut._impedance_torque,
+        {name: counted(value) for name, value in signals.items()},
+        counted(R_WM),
+        counted(f_tip),
+        counted(gains),
+        counted(position),
+    )
+    np.testing.assert_allclose(tau, values(tau_ref), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(estimate, values(estimate_ref), rtol=1e-12, atol=1e-12)

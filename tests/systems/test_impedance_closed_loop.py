@@ -345,7 +345,11 @@ GAIN_SETS = {
     "nominal_mass_light_damping": ImpedanceParams(
         mass=[0.5] * 3, damping=[20.0] * 3, stiffness=[2000.0] * 3
     ),
-    "light_and_stiff": ImpedanceParams(mass=[0.12] * 3, damping=[7.0] * 3, stiffness=[1200.0] * 3),
+    # M_s below the tip mass at wn = 100 rad/s. The loop's sense-to-torque delay T (about two
+    # 0.5 ms periods) turns K_s x(t - T) into a damping loss of about K_s T (~1 N*s/m here), so
+    # the set uses zeta = 0.5 (C_s = 12 N*s/m), where that loss stays inside the 10 % bound;
+    # with C_s = 7 (zeta = 0.29) the same loss is 12 %.
+    "light_and_stiff": ImpedanceParams(mass=[0.12] * 3, damping=[12.0] * 3, stiffness=[1200.0] * 3),
     "per_axis": ImpedanceParams(
         mass=[0.2, 0.5, 0.8], damping=[8.0, 20.0, 30.0], stiffness=[800.0, 2000.0, 2500.0]
     ),
@@ -363,12 +367,22 @@ def test_force_step_heavy_damping_limited_by_velocity_latency():
     """With C_s / M_s large, the dual-mode velocity unit's latency T_v (timer mode averages over
     the last edge interval) lowers the apparent mass by about C_s T_v: with M_s = 1 kg,
     C_s = 40 N*s/m the measured wn is 6-11 % high. Fed the true theta_dot, the same loop is a
-    mass-spring-damper within 2 % (so the law itself is exact)."""
+    mass-spring-damper (so the law itself is exact) once the loop's own delay is counted:
+    theta and theta_dot are sampled one force period before the update and the torque reaches
+    the plant one period after it, T = 2 force periods, and the delayed feedback
+    C_s x'(t - T) + K_s x(t - T) ~ C_s x' + K_s x - C_s T x'' - K_s T x' is the
+    mass-spring-damper with M_s - C_s T and C_s - K_s T (0.96 kg and 35 N*s/m here): wn within
+    2 % and zeta within 6 % of that model (against the nominal M_s, C_s: wn +2 %, zeta -10 %)."""
     gains = ImpedanceParams(mass=[1.0] * 3, damping=[40.0] * 3, stiffness=[5000.0] * 3)
     result = measure_step(gains, true_velocity=True)
+    m, c, k = (np.asarray(v, dtype=float) for v in (gains.mass, gains.damping, gains.stiffness))
+    loop_delay = 2.0 * gains.force_period
+    m_delayed, c_delayed = m - c * loop_delay, c - k * loop_delay
     np.testing.assert_allclose(result["deflection"], result["deflection_target"], rtol=0.01)
-    np.testing.assert_allclose(result["wn"], result["wn_target"], rtol=0.02)
-    np.testing.assert_allclose(result["zeta"], result["zeta_target"], rtol=0.06)
+    np.testing.assert_allclose(result["wn"], np.sqrt(k / m_delayed), rtol=0.02)
+    np.testing.assert_allclose(
+        result["zeta"], c_delayed / (2.0 * np.sqrt(k * m_delayed)), rtol=0.06
+    )
 
 
 # ---------------------------------------------------------------------------------------------
