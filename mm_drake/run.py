@@ -12,6 +12,7 @@ The log (``log.npz``, SI units, W frame unless the name says otherwise, one row 
   X_R_W (N,3)            true micro tip X_R, m
   x_i (N,3)              true micro tip offset from its workspace centre, micro frame M, m
   x_a_W (N,3)            true macro tip (origin of M), m
+  link_length_error (N,3)  |X_R - P_k| - L_k of the micro's closed chain in the plant, m
   theta (N,3), q (N,5)   true micro arm and macro joint angles, rad
   f_measured (N,5)       the strain-gauge readings the controller saw, N and N*m
   tau_micro (N,3), tau_macro (N,5), tau_spindle (N,)   torques applied after the D/A, N*m
@@ -94,6 +95,7 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         X_R_W=truth["X_R_W"],
         x_i=positions[:, handles.stage_q],
         x_a_W=truth["x_a_W"],
+        link_length_error=truth["link_length_error"],
         theta=positions[:, handles.theta_q],
         q=positions[:, handles.macro_q],
         f_measured=data["f_measured"],
@@ -120,13 +122,20 @@ def _truth(robot: MacroMicroDiagram, positions: np.ndarray) -> dict[str, np.ndar
     context = plant.CreateDefaultContext()
     tool = handles.params.tool
     p_TipToolTip = np.array([0.0, 0.0, tool.tool_length + tool.pad_radius])
-    out = {name: np.zeros((len(positions), 3)) for name in ("p_WTool", "X_R_W", "x_a_W")}
+    micro = handles.micro_handles
+    lengths = np.asarray(handles.params.micro.link_length)
+    names = ("p_WTool", "X_R_W", "x_a_W", "link_length_error")
+    out = {name: np.zeros((len(positions), 3)) for name in names}
     for row, q in enumerate(positions):
         plant.SetPositions(context, q)
         X_WT = handles.tip_carriage.EvalPoseInWorld(context)
-        out["X_R_W"][row] = X_WT.translation()
+        p_WTip = X_WT.translation()
+        out["X_R_W"][row] = p_WTip
         out["p_WTool"][row] = X_WT.multiply(p_TipToolTip)
-        out["x_a_W"][row] = handles.micro_handles.housing.EvalPoseInWorld(context).translation()
+        out["x_a_W"][row] = micro.housing.EvalPoseInWorld(context).translation()
+        for k, arm in enumerate(micro.arm_bodies):
+            p_WP = arm.EvalPoseInWorld(context).multiply(micro.p_ArmEnd[k])
+            out["link_length_error"][row, k] = np.linalg.norm(p_WTip - p_WP) - lengths[k]
     return out
 
 
@@ -142,6 +151,7 @@ def task_figures(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
         half_workspace_m=0.5 * micro.workspace_half_width,
         micro_offset_inside_half_workspace=bool(np.all(offset <= 0.5 * micro.workspace_half_width)),
         max_force_N=float(np.linalg.norm(force, axis=1).max()) if len(t) else 0.0,
+        max_link_length_error_m=float(np.abs(log["link_length_error"]).max()) if len(t) else 0.0,
         force_capacity_N=micro.force_capacity,
     )
     figures["force_within_capacity"] = figures["max_force_N"] <= micro.force_capacity

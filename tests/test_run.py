@@ -45,6 +45,7 @@ def test_every_scenario_runs_a_short_horizon(name):
     assert np.abs(log["x_i"]).max() < 0.5 * scenario.robot.micro.workspace_half_width
     figures = task_figures(scenario, log)
     assert figures["force_within_capacity"]
+    assert figures["max_link_length_error_m"] < 1e-5
 
 
 def test_two_runs_give_bitwise_identical_logs():
