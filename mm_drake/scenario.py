@@ -26,6 +26,19 @@ from mm_drake.params.planner import PlannerParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
+QUICK_TASK_OVERRIDES = (
+    "task.start_hold_s=0.02",
+    "task.approach_s=0.15",
+    "task.press_s=0.05",
+    "task.path_uv=[[0.0, 0.0], [0.005, 0.0]]",
+    "task.ramp_s=0.05",
+    "task.leave_s=0.1",
+    "duration_s=0.5",
+)
+"""``--set`` overrides that squeeze a contact task into half a second (a 0.15 s approach, a
+5 mm slide), for smoke tests and the tutorials' short runs; the hurried approach touches hard,
+so its force figures are not the task's."""
+
 TASK_KINDS = ("approach_slide_leave", "polish", "deburr", "hold", "transfer")
 
 

@@ -23,7 +23,7 @@ from pydrake.systems.analysis import Simulator
 from mm_drake.diagram import build_diagram
 from mm_drake.plan import SLIDE, EquilibriumPlan
 from mm_drake.run import collect_log, task_figures
-from mm_drake.scenario import load_scenario
+from mm_drake.scenario import QUICK_TASK_OVERRIDES, load_scenario
 
 OUT = Path(os.environ.get("MM_DRAKE_TUTORIAL_OUT", "out/tutorials/05_redundancy"))
 SHORT = os.environ.get("MM_DRAKE_TUTORIAL_SHORT", "0") == "1"
@@ -31,15 +31,7 @@ OUT.mkdir(parents=True, exist_ok=True)
 
 # %%
 if SHORT:
-    overrides = [
-        "task.start_hold_s=0.02",
-        "task.approach_s=0.15",
-        "task.press_s=0.05",
-        "task.path_uv=[[0.0, 0.0], [0.005, 0.0]]",
-        "task.ramp_s=0.05",
-        "task.leave_s=0.1",
-        "duration_s=0.5",
-    ]
+    overrides = list(QUICK_TASK_OVERRIDES)
 else:
     overrides = ["task.path_uv=[[-0.04, 0.0], [0.04, 0.0]]", "duration_s=4.2"]
 scenario = load_scenario("approach_slide_leave", overrides)

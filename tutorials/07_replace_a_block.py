@@ -31,7 +31,7 @@ from mm_drake.kinematics import micro_approx
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.plan import SLIDE, EquilibriumPlan
 from mm_drake.run import collect_log
-from mm_drake.scenario import load_scenario
+from mm_drake.scenario import QUICK_TASK_OVERRIDES, load_scenario
 from mm_drake.systems.impedance import MACRO_STATE_LAYOUT, MACRO_STATE_SIZE
 
 OUT = Path(os.environ.get("MM_DRAKE_TUTORIAL_OUT", "out/tutorials/07_replace_a_block"))
@@ -141,15 +141,7 @@ class HybridForcePosition(LeafSystem):
 
 # %%
 if SHORT:
-    overrides = [
-        "task.start_hold_s=0.02",
-        "task.approach_s=0.15",
-        "task.press_s=0.05",
-        "task.path_uv=[[0.0, 0.0], [0.005, 0.0]]",
-        "task.ramp_s=0.05",
-        "task.leave_s=0.1",
-        "duration_s=0.5",
-    ]
+    overrides = list(QUICK_TASK_OVERRIDES)
 else:
     overrides = ["task.path_uv=[[-0.04, 0.0], [0.04, 0.0]]", "duration_s=4.2"]
 scenario = load_scenario("approach_slide_leave", overrides)
