@@ -108,6 +108,25 @@ class Station:
     diagram: Diagram
     robot: RobotHandles
 
+    def initialize(self, root_context, q0: np.ndarray = HOME_Q) -> None:
+        """Puts the plant in ``root_context`` (the context of any diagram holding the
+        station) at the macro joints ``q0`` (rad; default HOME_Q), the micro centred and the
+        spindle at its working speed."""
+        plant = self.robot.plant
+        context = plant.GetMyMutableContextFromRoot(root_context)
+        self.robot.set_macro_positions(context, q0)
+        self.robot.spindle_joint.set_angular_rate(context, self.robot.params.tool.speed)
+
+    def port_names(self) -> dict[str, list[str]]:
+        """The station's exported ports: {"inputs": [...], "outputs": [...]}."""
+        diagram = self.diagram
+        return dict(
+            inputs=[diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())],
+            outputs=[
+                diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())
+            ],
+        )
+
 
 def MakeMacroMicroStation(scenario: Scenario) -> Station:
     """The robot, its sensors and its actuators as one Diagram (see the module docstring)."""
@@ -212,11 +231,7 @@ class MacroMicroDiagram:
 
     def initialize(self, root_context) -> None:
         """Puts the plant at the start pose: macro at q0, micro centred, spindle at speed."""
-        robot = self.station.robot
-        plant = robot.plant
-        context = plant.GetMyMutableContextFromRoot(root_context)
-        robot.set_macro_positions(context, self.q0)
-        robot.spindle_joint.set_angular_rate(context, robot.params.tool.speed)
+        self.station.initialize(root_context, self.q0)
 
 
 def partition_report(scenario: Scenario) -> PartitionReport:

@@ -34,7 +34,9 @@ def robot():
 
 
 def test_station_ports():
-    station = MakeMacroMicroStation(load_scenario("approach_slide_leave")).diagram
+    handle = MakeMacroMicroStation(load_scenario("approach_slide_leave"))
+    assert set(handle.port_names()["inputs"]) == set(STATION_INPUTS)
+    station = handle.diagram
     inputs = {
         station.get_input_port(i).get_name(): station.get_input_port(i).size()
         for i in range(station.num_input_ports())
@@ -94,3 +96,15 @@ def test_a_micro_controller_with_an_unknown_port_is_refused():
 
     with pytest.raises(ValueError, match="thetta"):
         build_diagram(load_scenario("approach_slide_leave"), micro_controller=Misspelled())
+
+
+def test_station_initialize_sets_the_start_pose():
+    handle = MakeMacroMicroStation(load_scenario("approach_slide_leave"))
+    context = handle.diagram.CreateDefaultContext()
+    q0 = np.array([0.1, 0.8, 0.1, 0.0, 0.9])
+    handle.initialize(context, q0)
+    robot = handle.robot
+    plant_context = robot.plant.GetMyContextFromRoot(context)
+    np.testing.assert_array_equal(robot.plant.GetPositions(plant_context)[robot.macro_q], q0)
+    speed = robot.spindle_joint.get_angular_rate(plant_context)
+    assert speed == robot.params.tool.speed
