@@ -209,3 +209,25 @@ def test_closed_loop_step_on_the_drake_plant():
     assert np.all(overshoot < 0.25), overshoot
     assert np.all(settling < 1.0), settling
     np.testing.assert_allclose(response[-1], 1.0, atol=0.01)
+
+
+def test_setpoint_extrapolation_and_velocity_filter_over_two_ticks():
+    """Tick 0 takes q_d and q_dot as they are; at tick 1, with q_d unchanged, the reference is
+    q_d + qd_d T and the D term sees v_1 = v_0 + a (q_dot_1 - v_0), a = 1 - exp(-2 pi f_c T);
+    with ki = 0 so that the integral plays no part."""
+    params = JointServoParams(ki_motor=[0.0] * 5)
+    dut = JointServos(params)
+    T = params.period
+    a = 1.0 - np.exp(-2.0 * np.pi * params.velocity_filter_hz * T)
+    context = dut.CreateDefaultContext()
+    q_d, qd_d, q = np.full(5, 0.002), np.full(5, 0.1), np.zeros(5)
+    q_dot_0, q_dot_1 = np.full(5, 0.04), np.full(5, -0.02)
+    _fix(dut, context, q_d, qd_d, q, q_dot_0)
+    simulator = Simulator(dut, context)
+    simulator.AdvanceTo(0.5 * T)
+    _fix(dut, context, q_d, qd_d, q, q_dot_1)
+    simulator.AdvanceTo(1.5 * T)
+    tau = context.get_discrete_state(dut.tau_state_index).get_value()
+    v_1 = q_dot_0 + a * (q_dot_1 - q_dot_0)
+    expected = np.clip(dut.kp * (q_d + qd_d * T - q) + dut.kd * (qd_d - v_1), -TAU_MAX, TAU_MAX)
+    np.testing.assert_allclose(tau, expected, rtol=1e-12)
