@@ -63,6 +63,7 @@ class DacAmplifier(LeafSystem):
         self.torque_per_volt = ratio * np.asarray(p.amplifier_gain) * np.asarray(p.torque_constant)
         self.lsb = self.torque_per_volt * self.volts_per_code
         self._all_valid = np.ones(DAC_CHANNELS)
+        self._fault_free = not p.faults
         self._tau_command = self.DeclareVectorInputPort("tau_command", DAC_CHANNELS)
         self._tau = self.DeclareDiscreteState(DAC_CHANNELS)
         self._valid = self.DeclareDiscreteState(np.ones(DAC_CHANNELS))
@@ -77,15 +78,15 @@ class DacAmplifier(LeafSystem):
         return self.lsb * self.code_min, self.lsb * self.code_max
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        command = np.asarray(self._tau_command.Eval(context), dtype=float)
+        command = self._tau_command.Eval(context)
         finite = np.isfinite(command)
-        if not self._params.faults and finite.all():
+        if self._fault_free and finite.all():
             # No fault configured and every command finite: every channel follows.
             raw = np.floor(command / self.lsb + 0.5)
             code = np.clip(raw, self.code_min, self.code_max)
-            state.get_mutable_vector(self._tau).SetFromVector(self.lsb * code)
-            state.get_mutable_vector(self._valid).SetFromVector(self._all_valid)
-            state.get_mutable_vector(self._saturated).SetFromVector((raw != code).astype(float))
+            state.set_value(self._tau, self.lsb * code)
+            state.set_value(self._valid, self._all_valid)
+            state.set_value(self._saturated, (raw != code).astype(float))
             return
         t = context.get_time()
         held = state.get_vector(self._tau).CopyToVector()

@@ -91,6 +91,7 @@ class QuadratureEncoder(LeafSystem):
         self.period = self._params.sample_period
         self.index_angle = np.asarray(self._params.index_angle, dtype=float)
         self._fault_free = not (self._params.glitches or self._params.dropouts)
+        self._clean_flags = [1.0] * n + [0.0] * n  # [seen_prev, error]: all seen, no error
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._counts = self.DeclareDiscreteState(n)
         self._theta_measured = self.DeclareDiscreteState(n)
@@ -154,27 +155,29 @@ class QuadratureEncoder(LeafSystem):
             return theta, np.isfinite(theta)
         return theta, np.isfinite(theta) & ~self._dropped(context.get_time())
 
-    def _update_clean(self, state: DiscreteValues, theta: np.ndarray, internal: np.ndarray) -> None:
+    def _update_clean(self, state: DiscreteValues, theta: np.ndarray, stored: np.ndarray) -> None:
         """``_update`` when no fault is configured, every channel is seen now and was seen at
         the last sample (so theta_prev is known), and no error is latched: the same result
         with the terms that are then constant dropped (no dropout to resume from, no first
         sight, no glitch; only an index passage can change offset, error counts and homing).
         ``state`` starts as a copy of the current state, so only the entries that change are
-        written: valid equals homed here (no error, every channel seen)."""
+        written, in place (``stored`` is a view of its internal group): valid equals homed
+        here (no error, every channel seen). The counts are integers below 2^53, so
+        a - (offset + e) is exactly a - offset - e."""
         n = ENCODER_CHANNELS
-        offset, error_counts, theta_prev = internal[0], internal[1], internal[2]
-        passed = (theta < self.index_angle) != (theta_prev < self.index_angle)
-        homed_now = state.get_mutable_vector(self._homed).get_mutable_value()
-        stored = state.get_mutable_vector(self._internal).get_mutable_value()
+        offset, error_counts = stored[0:n], stored[n : 2 * n]
+        passed = (theta < self.index_angle) != (stored[2 * n : 3 * n] < self.index_angle)
+        homed_now = state.get_mutable_value(self._homed)
         if passed.any():
             offset[passed] = 0.0
             error_counts[passed] = 0.0
             homed_now[passed] = 1.0
-            state.get_mutable_vector(self._valid).get_mutable_value()[passed] = 1.0
-            stored[0 : 2 * n] = internal[0:2].reshape(-1)
-        counts = wrap_register(count_of_angle(theta, self.kappa) - offset - error_counts, self.bits)
+            state.get_mutable_value(self._valid)[passed] = 1.0
+        counts = wrap_register(
+            np.floor(self.kappa * theta + 0.5) - (offset + error_counts), self.bits
+        )
         state.get_mutable_vector(self._counts).SetFromVector(counts)
-        measured = state.get_mutable_vector(self._theta_measured).get_mutable_value()
+        measured = state.get_mutable_value(self._theta_measured)
         np.divide(counts, self.kappa, out=measured, where=homed_now > 0.5)
         stored[2 * n : 3 * n] = theta
 
@@ -189,11 +192,14 @@ class QuadratureEncoder(LeafSystem):
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         n = ENCODER_CHANNELS
+        stored = state.get_mutable_value(self._internal)
+        if self._fault_free and stored[3 * n :].tolist() == self._clean_flags:
+            theta = self._theta.Eval(context)
+            if np.isfinite(theta).all():
+                self._update_clean(state, theta, stored)
+                return
         theta, seen = self._seen(context)
         internal = state.get_vector(self._internal).CopyToVector().reshape(5, n)
-        if self._fault_free and seen.all() and internal[3].min() > 0.5 and internal[4].max() < 0.5:
-            self._update_clean(state, theta, internal)
-            return
         offset, error_counts, theta_prev = internal[0], internal[1], internal[2]
         prev_seen, error = internal[3] > 0.5, internal[4] > 0.5
         homed = state.get_vector(self._homed).CopyToVector() > 0.5

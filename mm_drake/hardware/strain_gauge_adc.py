@@ -86,6 +86,7 @@ class StrainGaugeADC(LeafSystem):
         self.calibration = np.linalg.inv(self.gauge[:, SENSED_ROWS])
         self.scan_order = list(p.scan_order)
         self._weights = np.abs(self.calibration) > 0.0
+        self._all_ok = np.ones(n)
         self._noise_block: tuple[int | None, np.ndarray | None] = (None, None)
         self._wrench = self.DeclareVectorInputPort("wrench", WRENCH_SIZE)
         self._samples = self.DeclareDiscreteState(n)
@@ -153,9 +154,19 @@ class StrainGaugeADC(LeafSystem):
     def _convert(self, t: float, state: DiscreteValues, first: bool) -> None:
         p = self._params
         k = int(round(t / self.period))
-        volts = state.get_vector(self._samples).CopyToVector()
+        volts = np.array(state.get_value(self._samples))
         if p.noise_std > 0.0:
             volts = volts + p.noise_std * self.noise(k)
+        if not p.faults and np.isfinite(volts).all():
+            # No fault configured and every voltage finite: the first branch below.
+            code = np.clip(np.floor(volts / self.lsb + 0.5), self.code_min, self.code_max)
+            if self.code_min < code.min() and code.max() < self.code_max:
+                state.set_value(self._counts, code)
+                state.set_value(self._held, code)
+                state.set_value(self._f, self.calibration @ (self.lsb * code))
+                state.set_value(self._valid, self._all_ok)
+                state.set_value(self._channel_valid, self._all_ok)
+                return
         previous = state.get_vector(self._counts).CopyToVector()
         stuck = np.zeros(GAUGE_CHANNELS, dtype=bool)
         for fault in p.faults:

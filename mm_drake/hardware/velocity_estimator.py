@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -92,6 +93,8 @@ class VelocityEstimator(LeafSystem):
         self.period_max = float(2**self._params.velocity_bits - 1)
         self._fault_free = not (self._encoder.glitches or self._encoder.dropouts)
         self._all_valid = np.ones(ENCODER_CHANNELS)
+        self._all_seen = [1.0] * ENCODER_CHANNELS
+        self._count_scale = self.kappa * self.period  # counts / (kappa T) is counts / this
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._theta_dot = self.DeclareDiscreteState(n)
         self._mode = self.DeclareDiscreteState(n)
@@ -146,9 +149,10 @@ class VelocityEstimator(LeafSystem):
     ) -> None:
         """``_update`` when no fault is configured and every channel is seen now and was at
         the last read (every channel usable): the same operations without the selections by
-        ``ok`` (all true), the edge timing only for the channels that moved, and the results
-        written in place into ``state`` (a copy of the current state; ``internal`` is a view
-        of its internal group, rows as in the class docstring)."""
+        ``ok`` (all true), the edge timing only for the channels that moved (both edges of a
+        channel as the two rows of one array), and the results written in place into
+        ``state`` (a copy of the current state; ``internal`` is a view of its internal group,
+        rows as in the class docstring)."""
         theta_prev, _, last_tick, period, direction, have_edge = internal
         kappa = self.kappa
         count_now = count_of_angle(theta, kappa)
@@ -158,9 +162,10 @@ class VelocityEstimator(LeafSystem):
             sign = np.sign(counts)
             step = np.where(moved, theta - theta_prev, 1.0)
             edge_last = (count_now - 0.5 * sign) / kappa
-            tick_last = self._ticks(t - self.period * (1.0 - (edge_last - theta_prev) / step))
-            edge_second = edge_last - sign / kappa
-            tick_second = self._ticks(t - self.period * (1.0 - (edge_second - theta_prev) / step))
+            edges = np.array((edge_last, edge_last - sign / kappa))
+            tick_last, tick_second = self._ticks(
+                t - self.period * (1.0 - (edges - theta_prev) / step)
+            )
             latched = np.where(
                 np.abs(counts) >= 2.0,
                 tick_last - tick_second,
@@ -170,27 +175,25 @@ class VelocityEstimator(LeafSystem):
             np.copyto(last_tick, tick_last, where=moved)
             np.copyto(direction, sign, where=moved)
             have_edge[moved] = 1.0
-        elapsed = self._ticks(t) - last_tick
+        elapsed = float(math.floor(t * self.clock + TICK_EPSILON)) - last_tick
         stopped = (period >= self.period_max) | (have_edge < 0.5) | (elapsed >= self.period_max)
         slow = stopped | (period >= self.threshold)
         timer = np.where(stopped, 0.0, direction * self.clock / (kappa * np.maximum(period, 1.0)))
-        state.get_mutable_vector(self._theta_dot).SetFromVector(
-            np.where(slow, timer, counts / (kappa * self.period))
-        )
-        state.get_mutable_vector(self._mode).SetFromVector(
-            np.where(slow, MODE_TIMER, MODE_COUNT_DIFFERENCE)
-        )
-        state.get_mutable_vector(self._valid).SetFromVector(self._all_valid)
+        state.set_value(self._theta_dot, np.where(slow, timer, counts / self._count_scale))
+        state.set_value(self._mode, np.where(slow, MODE_TIMER, MODE_COUNT_DIFFERENCE))
+        state.set_value(self._valid, self._all_valid)
         theta_prev[:] = theta
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         n_ch = ENCODER_CHANNELS
         t = context.get_time()
+        stored = state.get_mutable_value(self._internal)
+        if self._fault_free and stored[n_ch : 2 * n_ch].tolist() == self._all_seen:
+            theta = self._theta.Eval(context)
+            if np.isfinite(theta).all():
+                self._update_clean(t, state, theta, stored.reshape(6, n_ch))
+                return
         theta, seen = self._seen(context)
-        stored = state.get_mutable_vector(self._internal).get_mutable_value()
-        if self._fault_free and seen.all() and stored[n_ch : 2 * n_ch].min() > 0.5:
-            self._update_clean(t, state, theta, stored.reshape(6, n_ch))
-            return
         internal = state.get_vector(self._internal).CopyToVector().reshape(6, n_ch)
         theta_prev, prev_seen, last_tick, period, direction, have_edge = internal
         prev_seen, have_edge = prev_seen > 0.5, have_edge > 0.5

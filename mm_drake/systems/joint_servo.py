@@ -140,8 +140,10 @@ class JointServos(LeafSystem):
         q_ref = q_d + qd_d * (now - setpoint[-1])
         tau, z_next, fault = self.control_law(q_ref, qd_d, self._q.Eval(context), v, z)
         if not fault:
-            discrete_state.get_mutable_vector(self._velocity_state).SetFromVector([*v, 1.0])
-            discrete_state.get_mutable_vector(self._setpoint_state).SetFromVector(setpoint)
-        discrete_state.get_mutable_vector(self._tau_state).SetFromVector(tau)
-        discrete_state.get_mutable_vector(self._integral_state).SetFromVector(z_next)
-        discrete_state.get_mutable_vector(self._fault_state).SetFromVector([float(fault)])
+            velocity = discrete_state.get_mutable_value(self._velocity_state)
+            velocity[:-1] = v
+            velocity[-1] = 1.0
+            discrete_state.set_value(self._setpoint_state, setpoint)
+        discrete_state.set_value(self._tau_state, tau)
+        discrete_state.set_value(self._integral_state, z_next)
+        discrete_state.get_mutable_value(self._fault_state)[0] = float(fault)
