@@ -149,14 +149,14 @@ class VelocityEstimator(LeafSystem):
     ) -> None:
         """``_update`` when no fault is configured and every channel is seen now and was at
         the last read (every channel usable): the same operations without the selections by
-        ``ok`` (all true), the edge timing only for the channels that moved (both edges of a
-        channel as the two rows of one array), and the results written in place into
-        ``state`` (a copy of the current state; ``internal`` is a view of its internal group,
-        rows as in the class docstring)."""
+        ``ok`` (all true), the edge timing only for the channels that moved (the two samples'
+        counts, and both edges of a channel, as the two rows of one array), and the results
+        written in place into ``state`` (a copy of the current state; ``internal`` is a view
+        of its internal group, rows as in the class docstring)."""
         theta_prev, _, last_tick, period, direction, have_edge = internal
         kappa = self.kappa
-        count_now = count_of_angle(theta, kappa)
-        counts = count_now - count_of_angle(theta_prev, kappa)
+        count_now, count_prev = count_of_angle(np.array((theta, theta_prev)), kappa)
+        counts = count_now - count_prev
         moved = counts != 0.0
         if moved.any():
             sign = np.sign(counts)

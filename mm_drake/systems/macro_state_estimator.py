@@ -6,10 +6,17 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pinocchio as pin
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from mm_drake.kinematics.macro import MacroKinematics
-from mm_drake.systems.impedance import macro_state_vector
+from mm_drake.systems.impedance import MACRO_STATE_LAYOUT, MACRO_STATE_SIZE
+
+_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_NO_QDD = np.zeros(5)  # q'' unknown: the classical acceleration is the velocity-product part
+_X_A, _XD_A, _XDD_A, _R_WM, _OMEGA, _OMEGA_DOT = (
+    MACRO_STATE_LAYOUT[name] for name in ("x_a", "xd_a", "xdd_a", "R_WM", "omega_WM", "omegadot_WM")
+)
 
 
 class MacroStateEstimator(LeafSystem):
@@ -56,24 +63,47 @@ class MacroStateEstimator(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def estimate(self, q: np.ndarray, q_dot: np.ndarray, xdd_ad: np.ndarray) -> np.ndarray:
-        """The macro_state vector (24) for the given measurements."""
-        motion = self._kinematics.motion(q, q_dot, np.zeros(5))
-        return macro_state_vector(
-            x_a=motion.x_a,
-            xd_a=motion.xd_a,
-            xdd_a=xdd_ad,
-            R_WM=motion.R_WM,
-            omega_WM=motion.omega,
-            omegadot_WM=motion.omega_dot,
-        )
+        """The macro_state vector (24) for the given measurements (q, q_dot: 5 finite values,
+        xdd_ad: 3; ValueError otherwise)."""
+        checked = []
+        for name, value, size in (("q", q, 5), ("q_dot", q_dot, 5), ("xdd_ad", xdd_ad, 3)):
+            value = np.asarray(value, dtype=float)
+            if value.shape != (size,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"{name} = {value!r}: must be {size} finite values")
+            checked.append(value)
+        return self._estimate(*checked)
+
+    def _estimate(self, q: np.ndarray, q_dot: np.ndarray, xdd_ad: np.ndarray) -> np.ndarray:
+        """``estimate`` for checked float arrays: the pose, velocity and velocity-product
+        acceleration of M from the same Pinocchio pass as ``MacroKinematics.motion(q, q_dot,
+        0)``, without the terms the macro state does not hold."""
+        kinematics = self._kinematics
+        model, data, frame = kinematics.model, kinematics.data, kinematics.frame_id
+        pin.forwardKinematics(model, data, q, q_dot, _NO_QDD)
+        pin.updateFramePlacements(model, data)
+        placement = data.oMf[frame]
+        velocity = pin.getFrameVelocity(model, data, frame, _WORLD_ALIGNED)
+        accel = pin.getFrameClassicalAcceleration(model, data, frame, _WORLD_ALIGNED)
+        vector = np.empty(MACRO_STATE_SIZE)
+        vector[_X_A] = placement.translation
+        vector[_XD_A] = velocity.linear
+        vector[_XDD_A] = xdd_ad
+        vector[_R_WM] = placement.rotation.reshape(-1)
+        vector[_OMEGA] = velocity.angular
+        vector[_OMEGA_DOT] = accel.angular
+        return vector
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        q, q_dot, xdd_ad = (port.Eval(context) for port in (self._q, self._q_dot, self._xdd_ad))
-        if not all(np.all(np.isfinite(v)) for v in (q, q_dot, xdd_ad)):
+        q, q_dot, xdd_ad = (
+            self._q.Eval(context),
+            self._q_dot.Eval(context),
+            self._xdd_ad.Eval(context),
+        )
+        if not (np.isfinite(q).all() and np.isfinite(q_dot).all() and np.isfinite(xdd_ad).all()):
             discrete_state.set_value(self._valid, [0.0])
             return
-        state = self.estimate(q, q_dot, xdd_ad)
+        state = self._estimate(q, q_dot, xdd_ad)
         discrete_state.set_value(self._state, state)
-        discrete_state.set_value(self._x_a, state[0:3])
-        discrete_state.set_value(self._R, state[9:18])
+        discrete_state.set_value(self._x_a, state[_X_A])
+        discrete_state.set_value(self._R, state[_R_WM])
         discrete_state.set_value(self._valid, [1.0])
