@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -92,6 +93,8 @@ class QuadratureEncoder(LeafSystem):
         self.index_angle = np.asarray(self._params.index_angle, dtype=float)
         self._fault_free = not (self._params.glitches or self._params.dropouts)
         self._clean_flags = [1.0] * n + [0.0] * n  # [seen_prev, error]: all seen, no error
+        self._kappa_floats = self.kappa.tolist()
+        self._index_floats = self.index_angle.tolist()
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._counts = self.DeclareDiscreteState(n)
         self._theta_measured = self.DeclareDiscreteState(n)
@@ -162,24 +165,36 @@ class QuadratureEncoder(LeafSystem):
         sight, no glitch; only an index passage can change offset, error counts and homing).
         ``state`` starts as a copy of the current state, so only the entries that change are
         written, in place (``stored`` is a view of its internal group): valid equals homed
-        here (no error, every channel seen). The counts are integers below 2^53, so
-        a - (offset + e) is exactly a - offset - e."""
+        here (no error, every channel seen). Channel by channel on Python floats: the counts
+        are integers below 2^53, so a - (offset + e) is exactly a - offset - e, and Python's
+        float % is numpy's np.mod."""
         n = ENCODER_CHANNELS
-        offset, error_counts = stored[0:n], stored[n : 2 * n]
-        passed = (theta < self.index_angle) != (stored[2 * n : 3 * n] < self.index_angle)
-        homed_now = state.get_mutable_value(self._homed)
-        if passed.any():
-            offset[passed] = 0.0
-            error_counts[passed] = 0.0
-            homed_now[passed] = 1.0
-            state.get_mutable_value(self._valid)[passed] = 1.0
-        counts = wrap_register(
-            np.floor(self.kappa * theta + 0.5) - (offset + error_counts), self.bits
-        )
-        state.get_mutable_vector(self._counts).SetFromVector(counts)
+        half = 2.0 ** (self.bits - 1)
+        offset, error_counts, prev = stored[0 : 3 * n].reshape(3, n).tolist()
+        homed = state.get_mutable_value(self._homed)
+        homed_now = homed.tolist()
         measured = state.get_mutable_value(self._theta_measured)
-        np.divide(counts, self.kappa, out=measured, where=homed_now > 0.5)
-        stored[2 * n : 3 * n] = theta
+        held = measured.tolist()
+        angles = theta.tolist()
+        counts = [0.0] * n
+        for i, (kappa, index) in enumerate(
+            zip(self._kappa_floats, self._index_floats, strict=True)
+        ):
+            now = angles[i]
+            if (now < index) != (prev[i] < index):
+                offset[i] = error_counts[i] = 0.0
+                homed_now[i] = 1.0
+                state.get_mutable_value(self._valid)[i] = 1.0
+            count = (
+                float(math.floor(kappa * now + 0.5)) - (offset[i] + error_counts[i]) + half
+            ) % (2.0 * half) - half
+            counts[i] = count
+            if homed_now[i] > 0.5:
+                held[i] = count / kappa
+        stored[0 : 3 * n] = offset + error_counts + angles
+        homed[:] = homed_now
+        measured[:] = held
+        state.set_value(self._counts, counts)
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
         theta, seen = self._seen(context)

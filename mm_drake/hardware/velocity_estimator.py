@@ -94,7 +94,9 @@ class VelocityEstimator(LeafSystem):
         self._fault_free = not (self._encoder.glitches or self._encoder.dropouts)
         self._all_valid = np.ones(ENCODER_CHANNELS)
         self._all_seen = [1.0] * ENCODER_CHANNELS
-        self._count_scale = self.kappa * self.period  # counts / (kappa T) is counts / this
+        self._kappa_floats = self.kappa.tolist()
+        # counts / (kappa T) is counts / this, channel by channel
+        self._count_scale_floats = (self.kappa * self.period).tolist()
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._theta_dot = self.DeclareDiscreteState(n)
         self._mode = self.DeclareDiscreteState(n)
@@ -149,40 +151,67 @@ class VelocityEstimator(LeafSystem):
     ) -> None:
         """``_update`` when no fault is configured and every channel is seen now and was at
         the last read (every channel usable): the same operations without the selections by
-        ``ok`` (all true), the edge timing only for the channels that moved (the two samples'
-        counts, and both edges of a channel, as the two rows of one array), and the results
-        written in place into ``state`` (a copy of the current state; ``internal`` is a view
-        of its internal group, rows as in the class docstring)."""
-        theta_prev, _, last_tick, period, direction, have_edge = internal
-        kappa = self.kappa
-        count_now, count_prev = count_of_angle(np.array((theta, theta_prev)), kappa)
-        counts = count_now - count_prev
-        moved = counts != 0.0
-        if moved.any():
-            sign = np.sign(counts)
-            step = np.where(moved, theta - theta_prev, 1.0)
-            edge_last = (count_now - 0.5 * sign) / kappa
-            edges = np.array((edge_last, edge_last - sign / kappa))
-            tick_last, tick_second = self._ticks(
-                t - self.period * (1.0 - (edges - theta_prev) / step)
+        ``ok`` (all true), channel by channel on Python floats (the same IEEE operations in
+        the same order as the array form, cheaper for 8 channels), the edge timing only for
+        the channels that moved, and the results written in place into ``state`` (a copy of
+        the current state; ``internal`` is a view of its internal group, rows as in the class
+        docstring)."""
+        clock, period_max, threshold, sample = (
+            self.clock,
+            self.period_max,
+            self.threshold,
+            self.period,
+        )
+        prev = internal[0].tolist()
+        last_tick, period, direction, have_edge = internal[2:6].tolist()
+        now_tick = float(math.floor(t * clock + TICK_EPSILON))
+        estimate, mode = [0.0] * ENCODER_CHANNELS, [0.0] * ENCODER_CHANNELS
+        for i, (kappa, scale, now, before) in enumerate(
+            zip(self._kappa_floats, self._count_scale_floats, theta.tolist(), prev, strict=True)
+        ):
+            count_now = float(math.floor(kappa * now + 0.5))
+            counts = count_now - float(math.floor(kappa * before + 0.5))
+            if counts != 0.0:
+                sign = 1.0 if counts > 0.0 else -1.0
+                step = now - before
+                edge_last = (count_now - 0.5 * sign) / kappa
+                edge_second = edge_last - sign / kappa
+                tick_last = float(
+                    math.floor(
+                        (t - sample * (1.0 - (edge_last - before) / step)) * clock + TICK_EPSILON
+                    )
+                )
+                if abs(counts) >= 2.0:
+                    tick_second = float(
+                        math.floor(
+                            (t - sample * (1.0 - (edge_second - before) / step)) * clock
+                            + TICK_EPSILON
+                        )
+                    )
+                    latched = tick_last - tick_second
+                elif have_edge[i] > 0.5:
+                    latched = tick_last - last_tick[i]
+                else:
+                    latched = period_max
+                period[i] = min(latched, period_max)
+                last_tick[i], direction[i], have_edge[i] = tick_last, sign, 1.0
+            stopped = (
+                period[i] >= period_max
+                or have_edge[i] < 0.5
+                or now_tick - last_tick[i] >= period_max
             )
-            latched = np.where(
-                np.abs(counts) >= 2.0,
-                tick_last - tick_second,
-                np.where(have_edge > 0.5, tick_last - last_tick, self.period_max),
-            )
-            np.copyto(period, np.minimum(latched, self.period_max), where=moved)
-            np.copyto(last_tick, tick_last, where=moved)
-            np.copyto(direction, sign, where=moved)
-            have_edge[moved] = 1.0
-        elapsed = float(math.floor(t * self.clock + TICK_EPSILON)) - last_tick
-        stopped = (period >= self.period_max) | (have_edge < 0.5) | (elapsed >= self.period_max)
-        slow = stopped | (period >= self.threshold)
-        timer = np.where(stopped, 0.0, direction * self.clock / (kappa * np.maximum(period, 1.0)))
-        state.set_value(self._theta_dot, np.where(slow, timer, counts / self._count_scale))
-        state.set_value(self._mode, np.where(slow, MODE_TIMER, MODE_COUNT_DIFFERENCE))
+            if stopped or period[i] >= threshold:
+                mode[i] = MODE_TIMER
+                if not stopped:
+                    estimate[i] = direction[i] * clock / (kappa * max(period[i], 1.0))
+            else:
+                mode[i] = MODE_COUNT_DIFFERENCE
+                estimate[i] = counts / scale
+        internal[2:6] = (last_tick, period, direction, have_edge)
+        internal[0] = theta
+        state.set_value(self._theta_dot, estimate)
+        state.set_value(self._mode, mode)
         state.set_value(self._valid, self._all_valid)
-        theta_prev[:] = theta
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         n_ch = ENCODER_CHANNELS
