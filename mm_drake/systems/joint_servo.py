@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
@@ -12,6 +13,17 @@ from mm_drake.params.macro_control import JointServoParams
 from mm_drake.params.robot import MacroParams
 
 NUM_JOINTS = 5
+
+
+def _clip(x: float, low: float, high: float) -> float:
+    """np.clip of one float between low <= high (max first, then min, by > and <)."""
+    x = x if x > low else low
+    return x if x < high else high
+
+
+def _sign(x: float) -> float:
+    """np.sign of one finite float."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 class JointServos(LeafSystem):
@@ -72,6 +84,8 @@ class JointServos(LeafSystem):
         limit = np.asarray(self._params.integral_torque_limit, dtype=float)
         self.z_max = np.divide(limit, self.ki, out=np.zeros(NUM_JOINTS), where=self.ki > 0.0)
         self.period = self._params.period
+        self._kp, self._kd, self._ki = self.kp.tolist(), self.kd.tolist(), self.ki.tolist()
+        self._tau_max, self._z_max = self.tau_max.tolist(), self.z_max.tolist()
         cutoff = self._params.velocity_filter_hz
         self.velocity_gain = 1.0 - np.exp(-2.0 * np.pi * cutoff * self.period) if cutoff else 1.0
 
@@ -125,6 +139,48 @@ class JointServos(LeafSystem):
         return tau, z_next, False
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        state = context.get_discrete_state()
+        memory = state.get_value(self._velocity_state).tolist()
+        setpoint = state.get_value(self._setpoint_state).tolist()
+        q_dot, q_d, qd_d, q = (
+            port.Eval(context).tolist() for port in (self._q_dot, self._q_d, self._qd_d, self._q)
+        )
+        if not all(map(math.isfinite, q_dot + q_d + qd_d + q)):
+            self._update_arrays(context, discrete_state)
+            return
+        gain, now = self.velocity_gain, context.get_time()
+        if memory[-1]:
+            v = [m + gain * (x - m) for m, x in zip(memory[:-1], q_dot, strict=True)]
+        else:
+            v = q_dot
+        if q_d != setpoint[:-1]:
+            setpoint = [*q_d, now]
+        since = now - setpoint[-1]
+        q_ref = [a + b * since for a, b in zip(q_d, qd_d, strict=True)]
+        if not all(map(math.isfinite, q_ref + v)):
+            self._update_arrays(context, discrete_state)
+            return
+        z = state.get_value(self._integral_state).tolist()
+        tau, z_next = [0.0] * NUM_JOINTS, [0.0] * NUM_JOINTS
+        for i in range(NUM_JOINTS):
+            # control_law on floats: the same IEEE operations in the same order, np.clip's
+            # and np.sign's comparisons.
+            e = q_ref[i] - q[i]
+            u = self._kp[i] * e + self._kd[i] * (qd_d[i] - v[i]) + self._ki[i] * z[i]
+            limit = self._tau_max[i]
+            tau[i] = _clip(u, -limit, limit)
+            winding_up = abs(u) > limit and _sign(u) == _sign(e)
+            z_i = z[i] if winding_up else z[i] + self.period * e
+            z_next[i] = _clip(z_i, -self._z_max[i], self._z_max[i])
+        discrete_state.set_value(self._velocity_state, [*v, 1.0])
+        discrete_state.set_value(self._setpoint_state, setpoint)
+        discrete_state.set_value(self._tau_state, tau)
+        discrete_state.set_value(self._integral_state, z_next)
+        discrete_state.get_mutable_value(self._fault_state)[0] = 0.0
+
+    def _update_arrays(self, context: Context, discrete_state: DiscreteValues) -> None:
+        """``_update`` with arrays and ``control_law``, for inputs that are not all finite
+        (the fault path)."""
         z = context.get_discrete_state(self._integral_state).get_value()
         memory = context.get_discrete_state(self._velocity_state).get_value()
         q_dot = self._q_dot.Eval(context)
