@@ -4,7 +4,8 @@ The macro starts at HOME_Q (flange straight down over the work piece, pad 5 cm a
 held there by constant gravity-compensation torques u = -tau_g(HOME_Q) on its five joints
 (joint-side torques, see ``mm_drake.plant``); the micro's arms are unactuated, so its tip sags
 under gravity onto its flex-bearing springs and rings lightly; the spindle spins at the tool's
-working speed. One second is recorded and written as one HTML file that plays offline.
+working speed. One second is simulated, its positions logged and drawn by the same recorder as
+a run's animation (``mm_drake.animation``).
 """
 
 from __future__ import annotations
@@ -12,12 +13,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import VectorLogSink
 
+from mm_drake.animation import FRAMES_PER_SECOND, animation_html
 from mm_drake.params import RobotParams, WorkpieceParams
 from mm_drake.plant import HOME_Q, add_robot
+from mm_drake.scenario import Scenario
 
 DURATION = 1.0
 """Recorded time, s."""
@@ -34,33 +37,30 @@ def write_scene_html(
     """
     if workpiece not in WorkpieceParams.KINDS:
         raise ValueError(f"workpiece = {workpiece!r}: must be one of {WorkpieceParams.KINDS}")
-    params = RobotParams() if params is None else params
+    scenario = Scenario(robot=RobotParams() if params is None else params)
+    scenario.robot.workpiece.kind = workpiece
     builder = DiagramBuilder()
-    handles = add_robot(builder, params, workpiece=workpiece)
+    handles = add_robot(builder, scenario.robot, time_step=scenario.time_step)
     plant = handles.plant
-    meshcat = Meshcat()
-    visualizer = MeshcatVisualizer.AddToBuilder(
-        builder,
-        handles.scene_graph,
-        meshcat,
-        MeshcatVisualizerParams(role=Role.kIllustration, prefix="robot"),
-    )
+    log = builder.AddSystem(VectorLogSink(plant.num_multibody_states(), 1.0 / FRAMES_PER_SECOND))
+    builder.Connect(plant.get_state_output_port(), log.get_input_port())
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant_context = plant.GetMyMutableContextFromRoot(context)
     handles.set_macro_positions(plant_context, HOME_Q)
-    handles.spindle_joint.set_angular_rate(plant_context, params.tool.speed)
+    handles.spindle_joint.set_angular_rate(plant_context, scenario.robot.tool.speed)
     tau_g = plant.CalcGravityGeneralizedForces(plant_context)
     u = np.zeros(plant.num_actuators())
     u[:5] = -tau_g[[joint.velocity_start() for joint in handles.macro_joints]]
     plant.get_actuation_input_port().FixValue(plant_context, u)
-
-    visualizer.StartRecording()
     Simulator(diagram, context).AdvanceTo(DURATION)
-    visualizer.StopRecording()
-    visualizer.PublishRecording()
+    samples = log.FindLog(context)
+    t = samples.sample_times()
+    positions = samples.data().T[:, : plant.num_positions()]
+    still = np.zeros((len(t), 3))
+    html = animation_html(scenario, t, positions, still, still)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "robot.html"
-    path.write_text(meshcat.StaticHtml())
+    path.write_text(html)
     return path
