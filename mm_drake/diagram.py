@@ -39,8 +39,10 @@ from pydrake.systems.primitives import (
     MatrixGain,
     Multiplexer,
     Saturation,
+    TrajectorySource,
     VectorLogSink,
 )
+from pydrake.trajectories import PiecewisePolynomial
 
 from mm_drake.compute.apply import connect_with_latency
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
@@ -53,6 +55,7 @@ from mm_drake.params import validate
 from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
 from mm_drake.physics.tool_wrench import ToolWrench
+from mm_drake.plan import EquilibriumPlan
 from mm_drake.plant import HOME_Q, RobotHandles, add_robot
 from mm_drake.scenario import Scenario
 from mm_drake.systems.impedance import ImpedanceController
@@ -90,14 +93,13 @@ def _selector(rows: np.ndarray, size: int) -> np.ndarray:
     return matrix
 
 
-def initial_macro_configuration(scenario: Scenario, kinematics: MacroKinematics) -> np.ndarray:
+def initial_macro_configuration(plan: EquilibriumPlan, kinematics: MacroKinematics) -> np.ndarray:
     """Macro joints that put the micro's workspace centre at the plan's start with the tool
     along the plan's start axis (the micro centred), from the home pose.
 
     Raises:
       ValueError: if the start point is out of the macro's reach (with the distance).
     """
-    plan = TrajectoryPlanner(scenario).plan
     return kinematics.ik(plan.start, plan.start_axis, HOME_Q)
 
 
@@ -276,9 +278,8 @@ def build_diagram(
     builder.AddNamedSystem("station", station.diagram)
     st = station.diagram
     kinematics = MacroKinematics.from_params(scenario.robot)
-    q0 = initial_macro_configuration(scenario, kinematics)
-
     planner = builder.AddNamedSystem("planner", TrajectoryPlanner(scenario, scenario.planner))
+    q0 = initial_macro_configuration(planner.plan, kinematics)
     if micro_controller is None:
         micro_controller = ImpedanceController(
             scenario.robot, scenario.impedance, base_motion_terms=base_motion_terms
@@ -449,9 +450,6 @@ class _MacroHold(LeafSystem):
 def _pulse_source(force_W: list[float], start: float, duration: float):
     """A force f_W for start <= t < start + duration, zero otherwise (a TrajectorySource of a
     zero-order-hold PiecewisePolynomial, so it runs in C++)."""
-    from pydrake.systems.primitives import TrajectorySource
-    from pydrake.trajectories import PiecewisePolynomial
-
     force = np.asarray(force_W, dtype=float).reshape(3, 1)
     if duration <= 0.0 or not np.any(force):
         return ConstantVectorSource(np.zeros(3))

@@ -3,9 +3,6 @@ and in Pinocchio, simulate passively, and Drake and Pinocchio agree on the macro
 
 from __future__ import annotations
 
-import logging
-import warnings
-
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -27,17 +24,6 @@ from mm_drake.plant import plant_config
 PARAMS = RobotParams()
 MODEL_PATHS = sorted(model_files(PARAMS))
 ROOT_LINKS = {"macro/macro.urdf": "base", "micro/micro.urdf": "housing"}
-
-
-@pytest.fixture
-def no_drake_warnings(caplog):
-    """Fails the test on any Drake log record at WARNING or above, or any Python warning."""
-    caplog.set_level(logging.WARNING, logger="drake")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        yield
-    bad = [r for r in caplog.records if r.name.startswith("drake") and r.levelno >= logging.WARNING]
-    assert not bad, [r.getMessage() for r in bad]
 
 
 @pytest.mark.parametrize("relative_path", MODEL_PATHS)

@@ -3,9 +3,6 @@ home pose, and passive simulation over every work piece."""
 
 from __future__ import annotations
 
-import logging
-import warnings
-
 import numpy as np
 import pytest
 import scipy.linalg
@@ -24,16 +21,6 @@ from mm_drake.plant import HOME_Q, add_micro, add_robot, plant_config
 
 PARAMS = RobotParams()
 GEOMETRY = MicroGeometry.from_params(PARAMS.micro)
-
-
-@pytest.fixture
-def no_drake_warnings(caplog):
-    caplog.set_level(logging.WARNING, logger="drake")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        yield
-    bad = [r for r in caplog.records if r.name.startswith("drake") and r.levelno >= logging.WARNING]
-    assert not bad, [r.getMessage() for r in bad]
 
 
 def _robot(workpiece: str | None = None, time_step: float = 5e-4):

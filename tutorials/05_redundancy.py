@@ -18,11 +18,9 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
-from pydrake.systems.analysis import Simulator
 
-from mm_drake.diagram import build_diagram
 from mm_drake.plan import SLIDE, EquilibriumPlan
-from mm_drake.run import collect_log, task_figures
+from mm_drake.run import simulate, task_figures
 from mm_drake.scenario import QUICK_TASK_OVERRIDES, load_scenario
 
 OUT = Path(os.environ.get("MM_DRAKE_TUTORIAL_OUT", "out/tutorials/05_redundancy"))
@@ -37,17 +35,10 @@ else:
 scenario = load_scenario("approach_slide_leave", overrides)
 
 
-def run(centring: bool) -> dict:
-    """Simulates the scenario with the macro trajectory generator on or off; returns the log."""
-    mm = build_diagram(scenario, centring=centring)
-    simulator = Simulator(mm.diagram)
-    context = simulator.get_mutable_context()
-    mm.initialize(context)
-    simulator.AdvanceTo(scenario.duration_s)
-    return collect_log(mm, context)
-
-
-logs = {"centring on": run(True), "centring off": run(False)}
+logs = {
+    "centring on": simulate(scenario, progress=False, centring=True)[0],
+    "centring off": simulate(scenario, progress=False, centring=False)[0],
+}
 
 # %% [markdown]
 # ## Where the micro is in its workspace

@@ -22,15 +22,13 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from mm_drake.diagram import build_diagram
 from mm_drake.dynamics.micro_dynamics import MicroDynamics
 from mm_drake.kinematics import micro_approx
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.plan import SLIDE, EquilibriumPlan
-from mm_drake.run import collect_log
+from mm_drake.run import simulate
 from mm_drake.scenario import QUICK_TASK_OVERRIDES, load_scenario
 from mm_drake.systems.impedance import MACRO_STATE_LAYOUT, MACRO_STATE_SIZE
 
@@ -148,18 +146,11 @@ scenario = load_scenario("approach_slide_leave", overrides)
 gains = dict(K_p=1000.0, K_d=22.0, k_f=0.5, k_i=30.0, C_n=15.0, touch_N=1.0, release_N=0.5)
 
 
-def run(controller=None):
-    """Simulates the task with ``controller`` as the micro controller (None: impedance law)."""
-    mm = build_diagram(scenario, micro_controller=controller)
-    simulator = Simulator(mm.diagram)
-    context = simulator.get_mutable_context()
-    mm.initialize(context)
-    simulator.AdvanceTo(scenario.duration_s)
-    return collect_log(mm, context)
-
-
 hybrid = HybridForcePosition(scenario, scenario.impedance.force_period, gains)
-logs = {"impedance law (§3.0)": run(), "hybrid position/force": run(hybrid)}
+logs = {
+    "impedance law (§3.0)": simulate(scenario, progress=False)[0],
+    "hybrid position/force": simulate(scenario, progress=False, micro_controller=hybrid)[0],
+}
 
 # %%
 plan = EquilibriumPlan(scenario)

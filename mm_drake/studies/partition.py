@@ -457,7 +457,7 @@ def _rate_cases(config: StudyConfig, rates, summaries: _Summaries) -> list[Study
     return cases
 
 
-def _latency_cases(config: StudyConfig, latencies) -> list[StudyCase]:
+def _latency_cases(config: StudyConfig, latencies, partitions=PARTITIONS) -> list[StudyCase]:
     return [
         make_case(
             "latency",
@@ -466,7 +466,7 @@ def _latency_cases(config: StudyConfig, latencies) -> list[StudyCase]:
             partition=partition,
             duration=config.duration,
         )
-        for partition in PARTITIONS
+        for partition in partitions
         for latency in latencies
     ]
 
@@ -532,16 +532,8 @@ def run_study(config: StudyConfig, out_dir: Path, *, progress: bool = True) -> d
         for partition in PARTITIONS:
             b = bounds[f"latency_{partition}"]
             if b["last_stable"] is not None and b["first_unstable"] is not None:
-                extra += [
-                    make_case(
-                        "latency",
-                        config.nominal_rate,
-                        extra_latency=latency,
-                        partition=partition,
-                        duration=config.duration,
-                    )
-                    for latency in _refine_latencies(b["last_stable"], b["first_unstable"])
-                ]
+                refined = _refine_latencies(b["last_stable"], b["first_unstable"])
+                extra += _latency_cases(config, refined, partitions=(partition,))
         if not extra:
             break
         cases += extra
