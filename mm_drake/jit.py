@@ -1,0 +1,73 @@
+"""Kernels: every law of the model written once, compiled for the simulation.
+
+A kernel is a plain Python function on flat float64 arrays and scalars, decorated with
+:func:`kernel` (numba's ``njit(cache=True)``). The simulation's LeafSystems call the compiled
+dispatcher; everything else that needs the same law calls the same dispatcher (Figure 10, the
+tutorials, the tests). The operation counter (``mm_drake.compute.costs``) needs the law in
+interpreted Python, to run it on counting scalars: :func:`interpreted` gives the kernel's own
+Python function (``dispatcher.py_func``, the same code object) with every kernel it calls
+replaced by that kernel's interpreted form, so nested kernels are counted too.
+
+Rules a kernel follows so that both forms run it:
+
+* arguments are float64 arrays (1-D, flat, the layouts of ``mm_drake.layouts``), ints, floats
+  and bools; results are written into output arrays passed in (no allocation per call), or
+  returned as a scalar or a tuple of scalars;
+* elementary functions are numpy's (``np.sqrt``, ``np.sin``, ``np.arctan2``, ...): numba
+  compiles them, and on a counting scalar numpy calls the scalar's method of the same name;
+* a temporary array is made with ``np.empty_like``/``np.zeros_like`` of an argument, so that it
+  holds counting scalars when the kernel is counted.
+
+Set ``NUMBA_DISABLE_JIT=1`` to run every kernel interpreted (for a debugger).
+"""
+
+from __future__ import annotations
+
+import types
+from collections.abc import Callable
+
+import numba
+from numba.core.registry import CPUDispatcher
+
+
+def kernel(function: Callable) -> Callable:
+    """Compiles ``function`` as a kernel (numba ``njit``, cached on disk, IEEE semantics: no
+    fast-math, so the compiled and the interpreted forms agree to rounding)."""
+    return numba.njit(cache=True)(function)
+
+
+def is_kernel(function: object) -> bool:
+    """Whether ``function`` is a compiled kernel (a numba CPU dispatcher)."""
+    return isinstance(function, CPUDispatcher)
+
+
+_INTERPRETED: dict[int, types.FunctionType] = {}
+
+
+def interpreted(function: Callable) -> types.FunctionType:
+    """The kernel ``function`` as interpreted Python: its own ``py_func`` code object, run with
+    globals in which every kernel it refers to is itself interpreted (recursively).
+
+    Used by the operation counter, whose counting scalars numba cannot compile. The code object
+    is the compiled kernel's (``interpreted(k).__code__ is k.py_func.__code__``): what is counted
+    is what runs.
+    """
+    if not is_kernel(function):
+        raise TypeError(f"{function!r} is not a kernel (decorate it with mm_drake.jit.kernel)")
+    key = id(function)
+    if key in _INTERPRETED:
+        return _INTERPRETED[key]
+    py_func = function.py_func
+    namespace = dict(py_func.__globals__)
+    result = types.FunctionType(
+        py_func.__code__, namespace, py_func.__name__, py_func.__defaults__, py_func.__closure__
+    )
+    result.__kwdefaults__ = py_func.__kwdefaults__
+    result.__doc__ = py_func.__doc__
+    result.__wrapped_kernel__ = function
+    _INTERPRETED[key] = result
+    for name in py_func.__code__.co_names:
+        value = namespace.get(name)
+        if is_kernel(value):
+            namespace[name] = interpreted(value)
+    return result
