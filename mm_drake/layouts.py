@@ -140,3 +140,15 @@ JOINT_TARGET = Layout("joint_target", q_d=5, qd_d=5)
 JOINT_TARGET_Q_D = JOINT_TARGET.offset("q_d")
 JOINT_TARGET_QD_D = JOINT_TARGET.offset("qd_d")
 JOINT_TARGET_SIZE = JOINT_TARGET.size
+
+MICRO_GEOMETRY = Layout("micro_geometry", A=3, L=3, e=9, r=9, axis=9, pivot=9)
+"""The micro's branch geometry (``mm_drake.kinematics.micro_geometry``) as the kernels take it:
+arm lengths A_k and link lengths L_k [m], then e_k, r_k, a_k, C_k as rows of 3x3 row-major
+blocks [-, -, -, m]."""
+MICRO_GEOMETRY_A = MICRO_GEOMETRY.offset("A")
+MICRO_GEOMETRY_L = MICRO_GEOMETRY.offset("L")
+MICRO_GEOMETRY_E = MICRO_GEOMETRY.offset("e")
+MICRO_GEOMETRY_R = MICRO_GEOMETRY.offset("r")
+MICRO_GEOMETRY_AXIS = MICRO_GEOMETRY.offset("axis")
+MICRO_GEOMETRY_PIVOT = MICRO_GEOMETRY.offset("pivot")
+MICRO_GEOMETRY_SIZE = MICRO_GEOMETRY.size
