@@ -152,3 +152,17 @@ MICRO_GEOMETRY_R = MICRO_GEOMETRY.offset("r")
 MICRO_GEOMETRY_AXIS = MICRO_GEOMETRY.offset("axis")
 MICRO_GEOMETRY_PIVOT = MICRO_GEOMETRY.offset("pivot")
 MICRO_GEOMETRY_SIZE = MICRO_GEOMETRY.size
+
+# --- the task graph's single-signal messages (mm_drake.compute.task_graph) ---------------------
+
+MICRO_OFFSET = Layout("x_i", x_i=3)
+"""The impedance force group's message to the macro trajectory generator: the micro's tool
+offset x_i from its workspace centre, in W [m]."""
+MACRO_FEEDFORWARD = Layout("xdd_ad", xdd_ad=3)
+"""The macro trajectory generator's message to the macro state estimator: x_ad'' [m/s^2]."""
+TOOL_AXIS = Layout("o_d", o_d=3)
+"""The planner's message to the macro IK: the desired tool axis o_d, a unit vector in W [-]."""
+MICRO_TORQUE = Layout("micro_tau", tau=3)
+"""The impedance force group's torque command to the micro's D/A channels [N*m]."""
+MACRO_TORQUE = Layout("macro_tau", tau=5)
+"""The joint servos' torque command to the macro's D/A channels [N*m]."""

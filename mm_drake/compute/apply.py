@@ -1,55 +1,102 @@
-"""Applying a partition to a Drake diagram: the inter-unit latencies as delays on the wires.
+"""Applying a partition to a Drake diagram: the inter-unit latencies as holds on the wires.
 
 On the real machine a message from a task on one unit reaches a task on another unit
 ``L = R_sender + R_read`` after the sender's release (``mm_drake.compute.partition``). In the
-simulation every task is a block sampled at its period T whose output changes at its ticks
-t_j = j T, so the delay to insert on the wire is the one that makes the value computed at t_j
-visible from t_j + L until t_j+1 + L:
+simulation every task is a block sampled at its period whose output changes at its ticks
+t_k = k T_s (offset 0), so the hold to insert on the wire is the one that makes the value
+computed at t_k visible from t_k + L until t_k+1 + L:
 
-    L < T:   ZeroOrderHold(T, offset = L)            (samples at t_j + L, after the update)
-    L >= T:  TransportDelay(L - T, T)                 (samples at t_j, i.e. the value from
-                                                       t_j-1, and delays it by L - T more)
+    L < T_s:   ZeroOrderHold(T_s, offset = L)         (samples at t_k + L, after the update)
+    L >= T_s:  TransportDelay(L - T_s, T_s)           (samples at t_k, i.e. the value from
+                                                       t_k-1, and delays it by L - T_s more)
 
-(``mm_drake.hardware.delay.TransportDelay``; DESIGN §8: a block sampled at the producer's own
-instant reads the value from before its update, one period late.) A receiver sampled at the
-sender's instants then sees the data of the sender's previous tick, as on the real machine when
-L < T. Messages between tasks on one unit (shared memory) get no delay. The update offsets of
-the receiving tasks are not changed (every system updates at offset 0).
+(``mm_drake.hardware.delay.TransportDelay``; a block sampled at the producer's own instant reads
+the value from before its update, one period late.) Messages between tasks on one unit (shared
+memory) get no hold, and no receiver's update offset is changed (every task samples at 0).
 
-The diagram's wires and the partition's messages (``params.compute._MESSAGES``), as
-``build_diagram`` connects them (sender task -> receiver task: ports):
+When a hold cannot be observed. The receiver samples at t = m T_r. Events at one instant are
+simultaneous in Drake: a block sampled at t reads its inputs as they were before any update at
+t. Direct, the receiver at t reads the sender's output of the last tick before t, the largest
+k with k T_s < t; through the hold, the last sample the hold took before t, the largest k with
+k T_s + L < t. The two differ only if some tick k T_s lies in [t - L, t), i.e. if
+0 < m T_r - k T_s <= L for some whole m, k >= 0. The differences m T_r - k T_s are exactly
+the multiples of g = gcd(T_s, T_r) (Bezout on the 1 ns grid; every positive multiple occurs
+for some m, k >= 0), the smallest positive one g itself. So the hold changes nothing the
+receiver sees iff
 
-    planner -> impedance_force:        x_eq, xd_eq, xdd_eq, Ms, Cs, Ks
-    planner -> macro_trajectory:       xd_eq, xdd_eq
-    planner -> macro_ik:               o_d
-    macro_state -> impedance_force:    macro_state
-    macro_state -> macro_trajectory:   x_a, R_WM
-    impedance_force -> macro_trajectory: x_i
-    macro_trajectory -> macro_ik:      x_ad, xd_ad
-    macro_trajectory -> macro_state:   xdd_ad
-    macro_ik -> joint_servos:          q_d, qd_d
-    micro_sensor_read -> impedance_force: theta, theta_dot;  adc_read -> impedance_force: f,
-    f_valid;  macro_sensor_read -> macro_state / joint_servos: q, q_dot;
-    impedance_force -> micro_dac_write / joint_servos -> macro_dac_write: tau
+    L < g = gcd(T_s, T_r),
+
+and such a hold is not built (``WireDelay.observable`` False): it would only add simulator
+instants. A receiver sampled at its sender's rate already sees data one sender period old,
+more than any L < T_s. The hold is built with the exact L (not rounded down to a multiple of g,
+which would behave alike but put its samples on the receiver's instants, where the strict
+order above then rests on floating-point equality of the two event times).
+
+Every hold that is built starts from its input's initial value: :func:`initialize_holds` (run
+by ``MacroMicroDiagram.initialize``) sets its state to what its input reads after the
+diagram's initialization events, so until the sender's first sample arrives the receiver sees
+what it would see without the hold.
 """
 
-import dataclasses
+from __future__ import annotations
 
-from pydrake.systems.framework import DiagramBuilder, InputPort, LeafSystem, OutputPort
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.framework import (
+    Context,
+    Diagram,
+    DiagramBuilder,
+    InputPort,
+    LeafSystem,
+    OutputPort,
+)
 from pydrake.systems.primitives import ZeroOrderHold
 
 from mm_drake.compute.partition import PartitionReport
 from mm_drake.hardware.delay import TransportDelay
 
+_NS = 1e-9
+
+
+def common_period(a: float, b: float) -> float:
+    """gcd(a, b) on the 1 ns grid, s: the spacing of the instants where a grid of period a
+    meets one of period b (and of their differences m b - k a).
+
+    Raises:
+      ValueError: if a period is not a positive whole number of nanoseconds.
+    """
+    ticks = []
+    for period in (a, b):
+        n = round(period / _NS)
+        if n < 1 or abs(n * _NS - period) > 1e-6 * period:
+            raise ValueError(f"period {period!r} s: must be a positive whole number of ns")
+        ticks.append(n)
+    return math.gcd(*ticks) * _NS
+
 
 @dataclasses.dataclass(frozen=True)
 class WireDelay:
-    """The delay of one message between units: latency L (s) of a sender sampled at T (s)."""
+    """The hold of one message between units: latency L (s) of a sender sampled at
+    ``period`` T_s (s), read by a receiver sampled at ``receiver_period`` T_r (s)."""
 
     sender: str
     receiver: str
+    port: str
     latency: float
     period: float
+    receiver_period: float
+
+    @property
+    def grid(self) -> float:
+        """g = gcd(T_s, T_r), s."""
+        return common_period(self.period, self.receiver_period)
+
+    @property
+    def observable(self) -> bool:
+        """Whether the receiver can see the hold at all: L >= g (module docstring)."""
+        return self.latency >= self.grid * (1.0 - 1e-9)
 
     def make_system(self, size: int) -> LeafSystem | TransportDelay:
         """The Drake block that delays a ``size``-vector by this latency (module docstring)."""
@@ -62,7 +109,9 @@ def wire_delays(report: PartitionReport) -> dict[tuple[str, str], WireDelay]:
     """(sender task, receiver task) -> WireDelay for every message that crosses units."""
     periods = report.periods
     return {
-        (c.sender, c.receiver): WireDelay(c.sender, c.receiver, c.latency, periods[c.sender])
+        (c.sender, c.receiver): WireDelay(
+            c.sender, c.receiver, c.port, c.latency, periods[c.sender], periods[c.receiver]
+        )
         for c in report.connections
         if c.crosses_units
     }
@@ -75,11 +124,14 @@ def connect_with_latency(
     receiver: str,
     output_port: OutputPort,
     input_port: InputPort,
+    *,
+    elide: bool = True,
 ) -> LeafSystem | TransportDelay | None:
     """Connects ``output_port`` (of the system running task ``sender``) to ``input_port`` (of
-    the system running ``receiver``), through the partition's delay when the two tasks are on
-    different units (a named system ``delay_<sender>_<receiver>_<port>``); returns the delay
-    block, or None for a direct connection.
+    the system running ``receiver``), through the partition's hold when the two tasks are on
+    different units (a named system ``delay_<sender>_<receiver>_<port>``) and, with ``elide``
+    (the default), the receiver can observe it (``WireDelay.observable``); returns the hold,
+    or None for a direct connection.
 
     Raises:
       ValueError: if ``sender`` or ``receiver`` is not a task of the report.
@@ -88,11 +140,40 @@ def connect_with_latency(
         if task not in report.assignment:
             raise ValueError(f"{role} = {task!r}: not a task of the partition")
     delay = wire_delays(report).get((sender, receiver))
-    if delay is None:
+    if delay is None or (elide and not delay.observable):
         builder.Connect(output_port, input_port)
         return None
-    name = f"delay_{sender}_{receiver}_{input_port.get_name()}"
+    name = f"delay_{sender}_{receiver}_{output_port.get_name()}"
     block = builder.AddNamedSystem(name, delay.make_system(output_port.size()))
     builder.Connect(output_port, block.get_input_port())
     builder.Connect(block.get_output_port(), input_port)
     return block
+
+
+def initialize_holds(diagram: Diagram, holds, root_context: Context) -> None:
+    """Sets every hold in ``holds`` (blocks returned by :func:`connect_with_latency`, inside
+    ``diagram``) to its input's value after the diagram's initialization events, evaluated on
+    a copy of ``root_context`` (whose plant and parameters must already be set). Repeated until
+    no hold changes, for holds whose sender reads another hold at initialization."""
+    holds = list(holds)
+    for _ in range(len(holds) + 1):
+        scratch = root_context.Clone()
+        diagram.ExecuteInitializationEvents(scratch)
+        changed = False
+        for hold in holds:
+            value = np.array(hold.get_input_port().Eval(hold.GetMyContextFromRoot(scratch)))
+            for leaf in _leaves(hold):
+                context = leaf.GetMyMutableContextFromRoot(root_context)
+                state = context.get_discrete_state_vector()
+                target = np.tile(value, state.size() // value.size)
+                if not np.array_equal(state.CopyToVector(), target):
+                    context.SetDiscreteState(target)
+                    changed = True
+        if not changed:
+            return
+
+
+def _leaves(system) -> list:
+    if isinstance(system, Diagram):
+        return [leaf for child in system.GetSystems() for leaf in _leaves(child)]
+    return [system]

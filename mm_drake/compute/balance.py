@@ -12,7 +12,7 @@ by the fewest words crossing units.
 
 import dataclasses
 
-from mm_drake.compute.partition import Task, evaluate, flop_time
+from mm_drake.compute.partition import Task, evaluate, flop_time, messages_of
 from mm_drake.params.compute import ComputeConfig, TaskAssignment
 
 PLANNER = "planner"
@@ -33,7 +33,7 @@ def _score(tasks: list[Task], config: ComputeConfig, assignment: dict[str, str])
     )
     report = evaluate(tasks, trial)
     crossing = sum(
-        m.words for m in config.messages if assignment[m.sender] != assignment[m.receiver]
+        m.words for m in messages_of(tasks) if assignment[m.sender] != assignment[m.receiver]
     )
     return report.max_utilisation, crossing, trial.assignment
 

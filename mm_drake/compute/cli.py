@@ -1,8 +1,13 @@
-"""``mm-drake partition [SCENARIO] [--json] [--out DIR]``: the compute-partition report."""
+"""``mm-drake partition [SCENARIO] [--set KEY=VALUE ...] [--json] [--out DIR] [--balance]``: the
+compute-partition report. Exits with status 2 (one line naming the unit or task) when the
+partition cannot meet its rates or ``compute.max_utilisation``."""
 
 import argparse
 import json
+import sys
 from pathlib import Path
+
+INFEASIBLE_STATUS = 2
 
 
 def add_partition_parser(subparsers) -> None:
@@ -10,8 +15,22 @@ def add_partition_parser(subparsers) -> None:
     parser = subparsers.add_parser(
         "partition", help="loads, response times and latencies of the compute partition"
     )
-    parser.add_argument("scenario", nargs="?", default=None, help="scenario name or .yaml path")
-    parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument(
+        "scenario",
+        nargs="?",
+        default="approach_slide_leave",
+        help="scenario name or .yaml path (default approach_slide_leave)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUE",
+        help="override a scenario field, e.g. compute.io_word_time=2e-7",
+    )
+    parser.add_argument(
+        "--json", action="store_true", help="print the report as JSON (no timeline plot)"
+    )
     parser.add_argument("--out", default="out/partition", help="directory of the timeline plot")
     parser.add_argument(
         "--balance", action="store_true", help="also run the balancing helper (a few seconds)"
@@ -20,30 +39,31 @@ def add_partition_parser(subparsers) -> None:
 
 
 def run_partition(args: argparse.Namespace) -> None:
-    """Prints the table (or JSON) and writes DIR/partition_timeline.png."""
+    """Prints the table (or JSON); without ``--json`` writes DIR/partition_timeline.png.
+    Exits with INFEASIBLE_STATUS when the partition is refused."""
     from mm_drake.compute.balance import balance
     from mm_drake.compute.partition import default_tasks, evaluate
     from mm_drake.compute.report import plot_timeline, summary, table
-    from mm_drake.params.compute import ComputeConfig
     from mm_drake.scenario import load_scenario
 
-    scenario = load_scenario(args.scenario) if args.scenario else None
-    config = getattr(scenario, "compute", None) or ComputeConfig()
+    scenario = load_scenario(args.scenario, list(args.set))
+    config = scenario.compute
     tasks = default_tasks(scenario)
     report = evaluate(tasks, config)
     balanced = balance(tasks, config) if args.balance else None
-    plot = plot_timeline(report, Path(args.out) / "partition_timeline.png")
     if args.json:
-        data = summary(report, config, balanced)
-        data["timeline"] = str(plot)
-        print(json.dumps(data, indent=2))
-        return
-    print(table(report, config))
-    if balanced is not None:
-        print(
-            f"\nbalanced: max utilisation {100 * balanced.max_utilisation:.1f} %, "
-            f"{balanced.words_crossing} words cross units"
-        )
-        for entry in balanced.assignment:
-            print(f"  {entry.task:20} {entry.unit}")
-    print(f"\nwrote {plot}")
+        print(json.dumps(summary(report, config, balanced), indent=2))
+    else:
+        print(table(report, config))
+        if balanced is not None:
+            print(
+                f"\nbalanced: max utilisation {100 * balanced.max_utilisation:.1f} %, "
+                f"{balanced.words_crossing} words cross units"
+            )
+            for entry in balanced.assignment:
+                print(f"  {entry.task:20} {entry.unit}")
+        plot = plot_timeline(report, Path(args.out) / "partition_timeline.png")
+        print(f"\nwrote {plot}")
+    if not report.feasible:
+        print("partition infeasible: " + "; ".join(report.violations), file=sys.stderr)
+        sys.exit(INFEASIBLE_STATUS)

@@ -1,24 +1,28 @@
 """What a compute partition implies: loads, response times, latencies (paper §2.0, §4.0).
 
-Tasks and rates. Every task's period is read from the parameter dataclass its system uses
-(:func:`tasks_from_params`), so the partition and the simulation share one set of rates.
+Tasks, rates and messages are the task graph's (``mm_drake.compute.task_graph``): every task's
+period is read from the scenario field its system uses (:func:`tasks_from_scenario`), so the
+partition and the simulation share one set of rates, and every message is one diagram port.
 
 Execution time of task i on unit u (s):
 
     C_i = W_i / (peak_u * efficiency_u) + IO_i + sum over its messages to other units of
           (t_msg + w t_word),
 
-with W_i the flop-equivalents of one update (``mm_drake.compute.costs``), IO_i the register
-accesses and A/D conversion waits, t_msg = 3 us and t_word = 0.18 us the mailbox costs (§2.0).
-A message to another unit interrupts the receiver, which reads it (again t_msg + w t_word): each
-received message is an interrupt job on the receiving unit at the sender's period, above every
-task. Messages between tasks on one unit cost nothing (shared memory).
+with W_i the flop-equivalents of one update (``mm_drake.compute.costs``), IO_i its register
+accesses (``ComputeConfig.io_word_time`` each), t_msg = 3 us and t_word = 0.18 us the mailbox
+costs (§2.0). A message to another unit interrupts the receiver, which reads it (again
+t_msg + w t_word): each received message is an interrupt job on the receiving unit at the
+sender's period, above every task. Messages between tasks on one unit cost nothing (shared
+memory). The A/D's conversions run on their own, asynchronously to the CPUs (§2.0), and cost no
+CPU time: they make the force reading older (the task's ``sample_age``, n x 3 us).
 
 Scheduling: each unit runs its jobs preemptively by fixed priority, rate-monotonic (shorter
 period first; ties in data-flow order, TASK_NAMES), interrupts first. Utilisation U_u =
 sum C_j / T_j. Worst-case response time by response-time analysis (Joseph & Pandya 1986):
 R_i = C_i + sum over higher priority j of ceil(R_i / T_j) C_j, iterated to a fixed point; a task
-meets its rate if R_i <= T_i. A partition with U_u > 1 or a task with R_i > T_i is refused.
+meets its rate if R_i <= T_i. A partition is refused when a unit's U_u exceeds
+``ComputeConfig.max_utilisation`` or a task has R_i > T_i.
 
 Latency of a connection sender -> receiver (the age of the data when the receiver can use it,
 measured from the sender's release, which is when it sampled its inputs):
@@ -28,8 +32,11 @@ measured from the sender's release, which is when it sampled its inputs):
 
 plus ``ComputeConfig.extra_latency`` on every connection between units (a transport delay that
 loads no unit; 0 by default, the knob of the latency study ``mm_drake.studies.partition``).
+The age of the data at use adds the sender's ``sample_age`` (``Connection.age``), which the
+station's hardware already simulates.
 
-These are the delays the diagram builder applies (``PartitionReport.delays``).
+These are the delays the diagram builder applies (``PartitionReport.delays``,
+``mm_drake.compute.apply``).
 """
 
 import dataclasses
@@ -37,162 +44,79 @@ import math
 
 from mm_drake.compute import costs
 from mm_drake.compute.costs import TaskCost
+from mm_drake.compute.task_graph import MESSAGES, TASK_NAMES, periods
 from mm_drake.params.base import validate
 from mm_drake.params.compute import ComputeConfig
-
-TASK_NAMES = (
-    "micro_sensor_read",
-    "adc_read",
-    "macro_sensor_read",
-    "planner",
-    "macro_state",
-    "impedance_force",
-    "impedance_position",
-    "macro_trajectory",
-    "macro_ik",
-    "joint_servos",
-    "micro_dac_write",
-    "macro_dac_write",
-)
-"""All tasks, in data-flow order (used to break rate-monotonic priority ties)."""
 
 _NS = 1e-9
 
 
 @dataclasses.dataclass(frozen=True)
 class Task:
-    """One periodic task: its period (s, from the system's parameters) and update cost."""
+    """One periodic task: its period (s, from the system's parameters), its update cost and
+    the age of the sensor data it reads at its release (s; the A/D's scan, else 0)."""
 
     name: str
     period: float
     cost: TaskCost
+    sample_age: float = 0.0
 
 
-def tasks_from_params(
-    impedance,
-    servo,
-    macro_trajectory,
-    macro_ik,
-    planner,
-    hardware,
-    robot=None,
-    scenario=None,
-) -> list[Task]:
-    """The tasks with their periods from the systems' own parameters and their measured costs.
-
-    Args:
-      impedance: ImpedanceParams (force_period, position_period);
-      servo: JointServoParams (period); macro_trajectory: MacroTrajectoryParams (period);
-      macro_ik: MacroIkParams (period); planner: PlannerParams (period);
-      hardware: HardwareParams (encoder/velocity/gauge/DAC sample periods);
-      robot: RobotParams of the controllers' models (default RobotParams());
-      scenario: the Scenario the planner runs (default the bundled approach_slide_leave).
-    """
+def tasks_from_scenario(scenario) -> list[Task]:
+    """The tasks of the task graph with their periods from ``scenario`` (the fields named in
+    ``task_graph.TASKS``), their costs measured on the systems ``scenario`` configures, and
+    their I/O at ``scenario.compute.io_word_time`` per register access."""
     from mm_drake.kinematics.macro import MacroKinematics
     from mm_drake.models import home_configuration
-    from mm_drake.params import RobotParams
-    from mm_drake.scenario import load_scenario
+    from mm_drake.params.hardware import GAUGE_CHANNELS
     from mm_drake.systems.impedance import ImpedanceController
     from mm_drake.systems.joint_servo import JointServos
     from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
     from mm_drake.systems.planner import TrajectoryPlanner
 
-    robot = RobotParams() if robot is None else robot
-    scenario = load_scenario("approach_slide_leave") if scenario is None else scenario
-    for prefix, params in (
-        ("impedance.", impedance),
-        ("servo.", servo),
-        ("trajectory.", macro_trajectory),
-        ("ik.", macro_ik),
-        ("planner.", planner),
-        ("hardware.", hardware),
-    ):
-        validate(params, prefix=prefix)
-    config = ComputeConfig()
-    io_word = config.io_word_time
-    controller = ImpedanceController(robot, impedance)
-    generator = MacroTrajectoryGenerator(
-        TrajectoryPlanner(scenario, planner).plan.evaluate(0.0).x, macro_trajectory
-    )
-    sensor_period = min(hardware.encoder.sample_period, hardware.velocity.sample_period)
+    validate(scenario)
+    period = periods(scenario)
+    robot, control = scenario.robot, scenario.macro_control
+    io_word = scenario.compute.io_word_time
+    controller = ImpedanceController(robot, scenario.impedance)
+    planner = TrajectoryPlanner(scenario, scenario.planner)
+    generator = MacroTrajectoryGenerator(planner.plan.evaluate(0.0).x, control.trajectory)
+    gauges = scenario.hardware.gauges
     entries = {
-        "micro_sensor_read": (sensor_period, costs.encoder_read_cost(3, io_word)),
+        "micro_sensor_read": (costs.encoder_read_cost(3, io_word), 0.0),
         "adc_read": (
-            hardware.gauges.sample_period,
-            costs.adc_read_cost(5, hardware.gauges.conversion_time, io_word),
+            costs.adc_read_cost(GAUGE_CHANNELS, 0.0, io_word),
+            GAUGE_CHANNELS * gauges.conversion_time,
         ),
-        "macro_sensor_read": (sensor_period, costs.encoder_read_cost(5, io_word)),
-        "planner": (
-            planner.period,
-            costs.planner_cost(TrajectoryPlanner(scenario, planner), planner.period),
-        ),
-        # The diagram runs the macro state estimator at the position group's period.
-        "macro_state": (impedance.position_period, costs.macro_state_cost()),
-        "impedance_force": (impedance.force_period, costs.impedance_force_cost(controller)),
-        "impedance_position": (
-            impedance.position_period,
-            costs.impedance_position_cost(controller),
-        ),
-        "macro_trajectory": (macro_trajectory.period, costs.macro_trajectory_cost(generator)),
+        "macro_sensor_read": (costs.encoder_read_cost(5, io_word), 0.0),
+        "planner": (costs.planner_cost(planner, period["planner"]), 0.0),
+        "macro_state": (costs.macro_state_cost(), 0.0),
+        "impedance_force": (costs.impedance_force_cost(controller), 0.0),
+        "impedance_position": (costs.impedance_position_cost(controller), 0.0),
+        "macro_trajectory": (costs.macro_trajectory_cost(generator), 0.0),
         "macro_ik": (
-            macro_ik.period,
             costs.macro_ik_cost(
-                macro_ik,
-                macro_trajectory.period,
+                control.ik,
+                period["macro_trajectory"],
                 MacroKinematics.from_params(robot),
                 home_configuration(robot),
             ),
+            0.0,
         ),
-        "joint_servos": (servo.period, costs.joint_servo_cost(JointServos(servo, robot.macro))),
-        "micro_dac_write": (hardware.dac.sample_period, costs.dac_write_cost(3, io_word)),
-        "macro_dac_write": (hardware.dac.sample_period, costs.dac_write_cost(6, io_word)),
+        "joint_servos": (costs.joint_servo_cost(JointServos(control.servo, robot.macro)), 0.0),
+        "micro_dac_write": (costs.dac_write_cost(3, io_word), 0.0),
+        "macro_dac_write": (costs.dac_write_cost(6, io_word), 0.0),
     }
-    return [Task(name, *entries[name]) for name in TASK_NAMES]
+    return [Task(name, period[name], *entries[name]) for name in TASK_NAMES]
 
 
 def default_tasks(scenario=None) -> list[Task]:
-    """:func:`tasks_from_params` with the parameters of ``scenario`` where it carries them
-    (fields ``impedance_params``/``controller`` ... once the lead nests them) else defaults."""
-    from mm_drake.params import (
-        HardwareParams,
-        ImpedanceParams,
-        JointServoParams,
-        MacroIkParams,
-        MacroTrajectoryParams,
+    """:func:`tasks_from_scenario` of ``scenario`` (default the bundled approach_slide_leave)."""
+    from mm_drake.scenario import load_scenario
+
+    return tasks_from_scenario(
+        load_scenario("approach_slide_leave") if scenario is None else scenario
     )
-    from mm_drake.params.planner import PlannerParams
-
-    def pick(name, cls):
-        value = getattr(scenario, name, None) if scenario is not None else None
-        return value if isinstance(value, cls) else cls()
-
-    robot = scenario.robot if scenario is not None else None
-    macro_control = getattr(scenario, "macro_control", None)
-    servo = getattr(macro_control, "servo", None) or pick("servo", JointServoParams)
-    trajectory = getattr(macro_control, "trajectory", None) or pick(
-        "macro_trajectory", MacroTrajectoryParams
-    )
-    ik = getattr(macro_control, "ik", None) or pick("macro_ik", MacroIkParams)
-    impedance = _first_instance(scenario, ImpedanceParams)
-    return tasks_from_params(
-        impedance,
-        servo,
-        trajectory,
-        ik,
-        pick("planner", PlannerParams),
-        pick("hardware", HardwareParams),
-        robot=robot,
-        scenario=scenario,
-    )
-
-
-def _first_instance(scenario, cls):
-    if scenario is not None:
-        for field in dataclasses.fields(scenario):
-            value = getattr(scenario, field.name)
-            if isinstance(value, cls):
-                return value
-    return cls()
 
 
 # --- analysis --------------------------------------------------------------------------------
@@ -229,12 +153,14 @@ class Connection:
 
     sender: str
     receiver: str
+    port: str
     words: int
     sender_unit: str
     receiver_unit: str
     sender_response: float
     read_response: float
     extra: float = 0.0  # ComputeConfig.extra_latency on a connection between units, s
+    sample_age: float = 0.0  # the sender's data age at its release (the A/D's scan), s
 
     @property
     def crosses_units(self) -> bool:
@@ -242,7 +168,13 @@ class Connection:
 
     @property
     def latency(self) -> float:
+        """L = R_sender + R_read + extra, s: what the diagram puts on the wire."""
         return self.sender_response + self.read_response + self.extra
+
+    @property
+    def age(self) -> float:
+        """Age of the data when the receiver can use it, s: L + the sender's sample age."""
+        return self.latency + self.sample_age
 
 
 @dataclasses.dataclass(frozen=True)
@@ -268,7 +200,7 @@ class PartitionReport:
 
     @property
     def delays(self) -> dict[tuple[str, str], float]:
-        """(sender, receiver) -> latency, s, for every message of the configuration."""
+        """(sender, receiver) -> latency, s, for every message of the task graph."""
         return {(c.sender, c.receiver): c.latency for c in self.connections}
 
     def unit_of(self, task: str) -> str:
@@ -321,13 +253,13 @@ def _check_assignment(tasks: list[Task], config: ComputeConfig) -> dict[str, str
     missing = sorted(names - set(assignment))
     if missing:
         raise ValueError(f"compute.assignment: tasks {missing} are not assigned to a unit")
-    for k, message in enumerate(config.messages):
-        for role in ("sender", "receiver"):
-            if getattr(message, role) not in names:
-                raise ValueError(
-                    f"compute.messages[{k}].{role} = {getattr(message, role)!r}: not a task"
-                )
     return assignment
+
+
+def messages_of(tasks: list[Task]):
+    """The task graph's messages between the given tasks."""
+    names = {t.name for t in tasks}
+    return [m for m in MESSAGES if m.sender in names and m.receiver in names]
 
 
 def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
@@ -339,8 +271,9 @@ def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
     execution = {
         t.name: flop_time(t, units[assignment[t.name]], config) + t.cost.io_time for t in tasks
     }
+    messages = messages_of(tasks)
     interrupts: dict[str, list[tuple[str, float, float]]] = {u: [] for u in units}
-    for message in config.messages:
+    for message in messages:
         sender_unit = assignment[message.sender]
         receiver_unit = assignment[message.receiver]
         if sender_unit != receiver_unit:
@@ -366,6 +299,13 @@ def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
                 f"(utilisation {100.0 * utilisation:.1f} %)"
             )
             rts = [math.inf] * len(jobs)
+        elif utilisation > config.max_utilisation:
+            violations.append(
+                f"{unit_name} is loaded {100.0 * utilisation:.1f} %, "
+                f"{100.0 * (utilisation - config.max_utilisation):.1f} % above "
+                f"compute.max_utilisation = {100.0 * config.max_utilisation:.1f} %"
+            )
+            rts = response_times(jobs)
         else:
             rts = response_times(jobs)
         jobs = [dataclasses.replace(j, response=r) for j, r in zip(jobs, rts, strict=True)]
@@ -378,8 +318,9 @@ def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
                     + f" by at least {late * 1e6:.1f} us"
                 )
         unit_reports.append(UnitReport(unit_name, tuple(jobs), utilisation))
+    ages = {t.name: t.sample_age for t in tasks}
     connections = []
-    for message in config.messages:
+    for message in messages:
         sender_unit, receiver_unit = assignment[message.sender], assignment[message.receiver]
         read = (
             responses[f"read {message.sender}->{message.receiver} (isr)"]
@@ -390,12 +331,14 @@ def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
             Connection(
                 message.sender,
                 message.receiver,
+                message.port,
                 message.words,
                 sender_unit,
                 receiver_unit,
                 responses[message.sender],
                 read,
                 config.extra_latency if sender_unit != receiver_unit else 0.0,
+                ages[message.sender],
             )
         )
     return PartitionReport(
@@ -413,8 +356,9 @@ def analyse(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
     """The report of a partition that meets its rates.
 
     Raises:
-      ValueError: naming each unit that is over (and by how much) or task that misses its
-        period, or a bad configuration (unknown task or unit, a task not assigned).
+      ValueError: naming each unit that is over ``max_utilisation`` or its capacity (and by
+        how much) or task that misses its period, or a bad configuration (unknown task or
+        unit, a task not assigned).
     """
     report = evaluate(tasks, config)
     if not report.feasible:

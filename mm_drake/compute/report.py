@@ -3,6 +3,7 @@
 import math
 from pathlib import Path
 
+from mm_drake.compute.apply import WireDelay, wire_delays
 from mm_drake.compute.balance import Balance
 from mm_drake.compute.partition import PartitionReport, hyperperiod, simulate_schedule
 from mm_drake.params.compute import ComputeConfig
@@ -10,6 +11,14 @@ from mm_drake.params.compute import ComputeConfig
 
 def _us(seconds: float) -> str:
     return f"{seconds * 1e6:9.1f}" if math.isfinite(seconds) else "      inf"
+
+
+def _hold(delay: WireDelay | None) -> str:
+    if delay is None:
+        return "-"
+    if not math.isfinite(delay.latency):
+        return "?"
+    return "built" if delay.observable else f"elided (L < gcd {delay.grid * 1e6:g} us)"
 
 
 def table(report: PartitionReport, config: ComputeConfig) -> str:
@@ -33,11 +42,16 @@ def table(report: PartitionReport, config: ComputeConfig) -> str:
             f"{unit.name:6} load {100 * unit.utilisation:6.1f} %   slack {100 * unit.slack:6.1f} %"
         )
         lines.append("")
-    lines.append(f"{'connection':44} {'words':>5} {'units':>12} {'latency us':>10}")
+    lines.append(
+        f"{'connection':40} {'port':15} {'words':>5} {'units':>12} {'latency us':>10} "
+        f"{'age us':>9}  hold"
+    )
+    holds = wire_delays(report)
     for c in report.connections:
         units = f"{c.sender_unit}>{c.receiver_unit}" if c.crosses_units else c.sender_unit
         lines.append(
-            f"{c.sender + ' -> ' + c.receiver:44} {c.words:5d} {units:>12} {_us(c.latency)}"
+            f"{c.sender + ' -> ' + c.receiver:40} {c.port:15} {c.words:5d} {units:>12} "
+            f"{_us(c.latency):>10} {_us(c.age)}  {_hold(holds.get((c.sender, c.receiver)))}"
         )
     lines.append("")
     lines.append("feasible" if report.feasible else "INFEASIBLE: " + "; ".join(report.violations))
@@ -47,10 +61,12 @@ def table(report: PartitionReport, config: ComputeConfig) -> str:
 def summary(report: PartitionReport, config: ComputeConfig, balance: Balance | None = None) -> dict:
     """JSON-ready summary: ``units`` [{name, utilisation (0..1, capped), demand (uncapped),
     slack, tasks}], ``tasks`` [{name, unit, period_s, ops, flop_equivalents, execution_s,
-    response_s, method}], ``connections`` [{sender, receiver, words, latency_s, ...}],
+    response_s, method}], ``connections`` [{sender, receiver, port, words, latency_s, age_s,
+    hold: "built", "elided" or "-" (same unit)}],
     ``feasible``, ``violations`` and, when given, the balancer's result."""
     w = config.flop_weights
     responses = {j.name: j.response for u in report.units for j in u.jobs}
+    holds = wire_delays(report)
 
     def finite(x: float):
         return x if math.isfinite(x) else None
@@ -77,6 +93,7 @@ def summary(report: PartitionReport, config: ComputeConfig, balance: Balance | N
                 ops=t.cost.ops.as_dict(),
                 flop_equivalents=t.cost.ops.weighted(w.divide, w.sqrt, w.trig, w.compare),
                 io_s=t.cost.io_time,
+                sample_age_s=t.sample_age,
                 execution_s=report.execution[t.name],
                 response_s=finite(responses[t.name]),
                 method=t.cost.method,
@@ -87,10 +104,13 @@ def summary(report: PartitionReport, config: ComputeConfig, balance: Balance | N
             dict(
                 sender=c.sender,
                 receiver=c.receiver,
+                port=c.port,
                 words=c.words,
                 sender_unit=c.sender_unit,
                 receiver_unit=c.receiver_unit,
                 latency_s=finite(c.latency),
+                age_s=finite(c.age),
+                hold=_hold(holds.get((c.sender, c.receiver))).split(" ")[0],
             )
             for c in report.connections
         ],

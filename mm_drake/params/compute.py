@@ -2,17 +2,16 @@
 
 The controller runs on four TMS320C31 compute units (33 MFLOPS peak each, §2.0) that talk
 through a mailbox in the global memory unit (about 3 us per message plus 180 ns per 32-bit word,
-§2.0) and read the force sensors through a multiplexed A/D (3 us per sampled channel, §2.0).
-One unit runs the trajectory planner, the other three the control law, partitioned by hand
-(§4.0). This file holds that description as data; ``mm_drake.compute.partition`` turns it into
-loads, response times and the delays between tasks.
+§2.0). One unit runs the trajectory planner, the other three the control law, partitioned
+by hand (§4.0). This file holds that description as data; ``mm_drake.compute.partition`` turns
+it into loads, response times and the delays between tasks. The tasks and the messages between
+them are the task graph's (``mm_drake.compute.task_graph``): a configuration places the tasks
+on units and sets the units' and the mailbox's costs.
 
-Task names (``mm_drake.compute.partition.TASK_NAMES``): planner, impedance_force,
-impedance_position, macro_state, macro_trajectory, macro_ik, joint_servos, micro_sensor_read,
-macro_sensor_read, adc_read, micro_dac_write, macro_dac_write. ``macro_state`` (the macro's
-forward kinematics and motion of the micro frame from the measured joints, which the impedance
-law and the macro trajectory generator both need) is not named in the paper; it is listed
-separately so that it can be placed.
+The multiplexed A/D converts continuously and asynchronously to the CPUs (§2.0: 3 us per
+channel): its conversion time is no CPU time but the age of the force reading, which the
+station's converter models (``StrainGaugeParams.conversion_time``) and the partition report
+shows as the reading's sample age.
 """
 
 import dataclasses
@@ -50,17 +49,6 @@ class TaskAssignment:
 
     task: str = "planner"
     unit: str = "unit1"
-
-
-@dataclasses.dataclass
-class MessageConfig:
-    """Data a task sends to another task at the sender's rate: ``words`` 32-bit words."""
-
-    sender: str = "planner"
-    receiver: str = "impedance_force"
-    words: int = param(
-        1, unit="word", source=_ASSUMED + "one 32-bit float per scalar signal (C31 floats)"
-    )
 
 
 @dataclasses.dataclass
@@ -121,53 +109,17 @@ def _default_assignment() -> list[TaskAssignment]:
     return [TaskAssignment(task=task, unit=unit) for task, unit in _PAPER_ASSIGNMENT]
 
 
-_MESSAGES = (
-    # Planner outputs (Figure 9): X_0, X_0', X_0'' and M_s, C_s, K_s to the force group; the
-    # feed-forward X_0', X_0'' to the macro trajectory generator; o_d to the macro IK.
-    ("planner", "impedance_force", 18),
-    ("planner", "macro_trajectory", 6),
-    ("planner", "macro_ik", 3),
-    # Sensors: micro theta, theta_dot; the 5 gauge readings and their valid flags; macro q, q'.
-    ("micro_sensor_read", "impedance_force", 6),
-    ("micro_sensor_read", "impedance_position", 3),
-    ("adc_read", "impedance_force", 10),
-    ("macro_sensor_read", "joint_servos", 10),
-    # Position group state (POSITION_GROUP_LAYOUT: theta, J, J^-1, M, tau_static, fault).
-    ("impedance_position", "impedance_force", 34),
-    # Macro motion estimate (MACRO_STATE_LAYOUT, 24) from the macro FK of the measured joints:
-    # all of it to the force group, R_WM to the position group, x_a and R_WM to the generator.
-    ("macro_sensor_read", "macro_state", 10),
-    ("macro_state", "impedance_force", 24),
-    ("macro_state", "impedance_position", 9),
-    ("macro_state", "macro_trajectory", 12),
-    # Micro offset x_i back to the macro trajectory generator (Figure 9's feedback).
-    ("impedance_force", "macro_trajectory", 3),
-    ("impedance_force", "micro_dac_write", 3),
-    ("macro_trajectory", "macro_ik", 6),
-    # The generator's x_ad'' fed forward into the macro state estimate (its xdd_a).
-    ("macro_trajectory", "macro_state", 3),
-    ("macro_ik", "joint_servos", 10),
-    ("joint_servos", "macro_dac_write", 5),
-)
-
-
-def _default_messages() -> list[MessageConfig]:
-    return [MessageConfig(sender=s, receiver=r, words=w) for s, r, w in _MESSAGES]
-
-
 @dataclasses.dataclass
 class ComputeConfig:
-    """The compute units, the task-to-unit assignment, the messages between tasks and the I/O
-    costs. The default follows the paper's manual partition (§4.0): the planner alone on
-    unit 1, the control law on units 2-4, by hand for balanced loads and short latencies: the
-    micro force loop and its I/O on unit 2; the position-rate work (impedance position group,
-    macro state, macro IK, joint servos and the macro's I/O) on unit 3; the macro trajectory
-    QP alone on unit 4. Measured loads (``mm-drake partition``): see the module's tests, every
-    unit at most ``max_utilisation``."""
+    """The compute units, the task-to-unit assignment and the mailbox and I/O costs. The
+    default follows the paper's manual partition (§4.0): the planner alone on unit 1, the
+    control law on units 2-4, by hand for balanced loads and short latencies: the micro force
+    loop and its I/O on unit 2; the position-rate work (impedance position group, macro state,
+    macro IK, joint servos and the macro's I/O) on unit 3; the macro trajectory QP alone on
+    unit 4. Measured loads: ``mm-drake partition``; every unit at most ``max_utilisation``."""
 
     units: list[ComputeUnitConfig] = dataclasses.field(default_factory=_default_units)
     assignment: list[TaskAssignment] = dataclasses.field(default_factory=_default_assignment)
-    messages: list[MessageConfig] = dataclasses.field(default_factory=_default_messages)
     mailbox_message_time: float = param(
         3.0e-6,
         unit="s",
@@ -177,11 +129,6 @@ class ComputeConfig:
         0.18e-6,
         unit="s",
         source="paper §2.0: '... and another 180ns for each 32-bit word'",
-    )
-    adc_channel_time: float = param(
-        3.0e-6,
-        unit="s",
-        source="paper §2.0: 'Each channel requires 3 us of conversion time'",
     )
     io_word_time: float = param(
         0.18e-6,
@@ -195,7 +142,7 @@ class ComputeConfig:
         unit="s",
         check=NONNEGATIVE,
         upper=1.0,
-        source="study knob (issue 7, item 6; mm_drake.studies.partition): a transport delay "
+        source="study knob (mm_drake.studies.partition): a transport delay "
         "added to every message between two units on top of the mailbox's R_sender + R_read, "
         "loading no unit (a DMA or networked link, or messages posted once per communication "
         "frame); 0 is the paper's global-memory mailbox (§2.0), whose costs are the fields above",
@@ -204,7 +151,8 @@ class ComputeConfig:
         0.7,
         unit="-",
         upper=1.0,
-        source="issue 7: the default partition must leave every unit at most 70 % loaded",
+        source="project requirement: the partition leaves every unit at most 70 % loaded; a "
+        "partition that loads a unit beyond this is refused, naming the unit",
     )
     flop_weights: FlopWeights = dataclasses.field(default_factory=FlopWeights)
 
@@ -216,12 +164,6 @@ class ComputeConfig:
             raise ValueError(f"{prefix}units: unit names {names} must be distinct")
         for k, unit in enumerate(self.units):
             validate(unit, prefix=f"{prefix}units[{k}].")
-        for k, message in enumerate(self.messages):
-            validate(message, prefix=f"{prefix}messages[{k}].")
-            if isinstance(message.words, bool) or not isinstance(message.words, int):
-                raise ValueError(
-                    f"{prefix}messages[{k}].words = {message.words!r}: must be an integer >= 1"
-                )
         for k, entry in enumerate(self.assignment):
             if entry.unit not in names:
                 raise ValueError(
