@@ -27,20 +27,24 @@ class Balance:
     words_crossing: int
 
 
-def _score(tasks: list[Task], config: ComputeConfig, assignment: dict[str, str]):
+def _score(tasks: list[Task], config: ComputeConfig, assignment: dict[str, str], messages):
     trial = dataclasses.replace(
         config, assignment=[TaskAssignment(task=t, unit=u) for t, u in assignment.items()]
     )
-    report = evaluate(tasks, trial)
+    report = evaluate(tasks, trial, messages)
     crossing = sum(
-        m.words for m in messages_of(tasks) if assignment[m.sender] != assignment[m.receiver]
+        m.words
+        for m in messages_of(tasks, messages)
+        if assignment[m.sender] != assignment[m.receiver]
     )
     return report.max_utilisation, crossing, trial.assignment
 
 
-def balance(tasks: list[Task], config: ComputeConfig, units: int | None = None) -> Balance:
+def balance(
+    tasks: list[Task], config: ComputeConfig, units: int | None = None, messages=None
+) -> Balance:
     """Best assignment of ``tasks`` onto the first ``units`` units of ``config`` (default all),
-    the planner alone on the first unit.
+    the planner alone on the first unit, with the task graph's messages (or ``messages``).
 
     Raises:
       ValueError: if fewer than two units are available or there is no planner task.
@@ -69,7 +73,7 @@ def balance(tasks: list[Task], config: ComputeConfig, units: int | None = None) 
         if max(unit_load.values()) >= best[0]:
             return
         if index == len(others):
-            score = _score(tasks, config, dict(partial))
+            score = _score(tasks, config, dict(partial), messages)
             if (score[0], score[1]) < (best[0], best[1]):
                 best[:] = list(score)
             return

@@ -44,7 +44,7 @@ import math
 
 from mm_drake.compute import costs
 from mm_drake.compute.costs import TaskCost
-from mm_drake.compute.task_graph import MESSAGES, TASK_NAMES, periods
+from mm_drake.compute.task_graph import MESSAGES, TASK_NAMES, Message, periods
 from mm_drake.params.base import validate
 from mm_drake.params.compute import ComputeConfig
 
@@ -256,14 +256,17 @@ def _check_assignment(tasks: list[Task], config: ComputeConfig) -> dict[str, str
     return assignment
 
 
-def messages_of(tasks: list[Task]):
-    """The task graph's messages between the given tasks."""
+def messages_of(tasks: list[Task], messages=None) -> list[Message]:
+    """The messages (default the task graph's) between the given tasks."""
     names = {t.name for t in tasks}
-    return [m for m in MESSAGES if m.sender in names and m.receiver in names]
+    messages = MESSAGES if messages is None else messages
+    return [m for m in messages if m.sender in names and m.receiver in names]
 
 
-def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
-    """The report of a partition, feasible or not (see :func:`analyse`, which refuses)."""
+def evaluate(tasks: list[Task], config: ComputeConfig, messages=None) -> PartitionReport:
+    """The report of a partition, feasible or not (see :func:`analyse`, which refuses), with
+    the task graph's messages between ``tasks`` (or the given ``messages``, for studies of
+    other graphs)."""
     assignment = _check_assignment(tasks, config)
     units = {u.name: u for u in config.units}
     by_name = {t.name: t for t in tasks}
@@ -271,7 +274,7 @@ def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
     execution = {
         t.name: flop_time(t, units[assignment[t.name]], config) + t.cost.io_time for t in tasks
     }
-    messages = messages_of(tasks)
+    messages = messages_of(tasks, messages)
     interrupts: dict[str, list[tuple[str, float, float]]] = {u: [] for u in units}
     for message in messages:
         sender_unit = assignment[message.sender]
@@ -352,7 +355,7 @@ def evaluate(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
     )
 
 
-def analyse(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
+def analyse(tasks: list[Task], config: ComputeConfig, messages=None) -> PartitionReport:
     """The report of a partition that meets its rates.
 
     Raises:
@@ -360,7 +363,7 @@ def analyse(tasks: list[Task], config: ComputeConfig) -> PartitionReport:
         how much) or task that misses its period, or a bad configuration (unknown task or
         unit, a task not assigned).
     """
-    report = evaluate(tasks, config)
+    report = evaluate(tasks, config, messages)
     if not report.feasible:
         raise ValueError("partition refused: " + "; ".join(report.violations))
     return report

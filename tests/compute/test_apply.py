@@ -10,12 +10,9 @@ from mm_drake.compute.apply import WireDelay, connect_with_latency, wire_delays
 from mm_drake.compute.costs import TaskCost
 from mm_drake.compute.flops import OpCounts
 from mm_drake.compute.partition import Task, analyse
-from mm_drake.params.compute import (
-    ComputeConfig,
-    ComputeUnitConfig,
-    MessageConfig,
-    TaskAssignment,
-)
+from mm_drake.compute.task_graph import Message
+from mm_drake.layouts import Layout
+from mm_drake.params.compute import ComputeConfig, ComputeUnitConfig, TaskAssignment
 
 
 class _Ticker(LeafSystem):
@@ -60,12 +57,12 @@ def _report():
             TaskAssignment(task="impedance_force", unit="a"),
             TaskAssignment(task="macro_ik", unit="b"),
         ],
-        messages=[
-            MessageConfig(sender="planner", receiver="impedance_force", words=10),
-            MessageConfig(sender="planner", receiver="macro_ik", words=3),
-        ],
     )
-    return analyse(tasks, config)
+    messages = [
+        Message("planner", "impedance_force", "targets", Layout("m", data=10)),
+        Message("planner", "macro_ik", "o_d", Layout("m", data=3)),
+    ]
+    return analyse(tasks, config, messages)
 
 
 def test_latency_by_hand_and_same_unit_gets_no_delay():
@@ -97,7 +94,7 @@ def test_signal_crossing_two_units_is_late_by_the_latency():
 
     def build(builder, output_port, input_port):
         return connect_with_latency(
-            builder, report, "planner", "impedance_force", output_port, input_port
+            builder, report, "planner", "impedance_force", output_port, input_port, elide=False
         )
 
     ticks = np.arange(1, 6) * 1e-3
@@ -109,7 +106,7 @@ def test_signal_crossing_two_units_is_late_by_the_latency():
 
 
 def test_latency_longer_than_the_period():
-    delay = WireDelay("planner", "impedance_force", 2.5e-3, 1e-3)
+    delay = WireDelay("planner", "impedance_force", "targets", 2.5e-3, 1e-3, 0.25e-3)
 
     def build(builder, output_port, input_port):
         block = builder.AddSystem(delay.make_system(1))

@@ -31,9 +31,8 @@ def test_balance_finds_the_even_split():
     config = ComputeConfig(
         units=units,
         assignment=[TaskAssignment(task=n, unit="p") for n in names],
-        messages=[],
     )
-    result = balance(tasks, config)
+    result = balance(tasks, config, messages=[])
     assert result.max_utilisation == pytest.approx(0.7)
     where = {a.task: a.unit for a in result.assignment}
     assert where["planner"] == "p" and "p" not in {where[n] for n in names[1:]}
@@ -67,11 +66,13 @@ def test_cli_json_shape(tmp_path, capsys):
     assert [u["name"] for u in data["units"]] == [u.name for u in ComputeConfig().units]
     assert all(0.0 <= u["utilisation"] <= 1.0 for u in data["units"])
     assert {t["name"] for t in data["tasks"]} >= {"planner", "impedance_force", "macro_ik"}
+    assert not (tmp_path / "partition_timeline.png").exists()
+    assert main(["partition", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "partition_timeline.png").stat().st_size > 0
 
 
 def test_default_partition_is_feasible_within_the_load_limit(tasks):
-    """Issue 7: the default scenario's partition meets its rates with every unit at most 70 %
+    """The default scenario's partition meets its rates with every unit at most 70 %
     loaded (the utilisations recomputed here from the execution times and periods)."""
     config = ComputeConfig()
     report = evaluate(tasks, config)

@@ -1,5 +1,6 @@
 """Utilisation, response-time and latency arithmetic against hand-computed cases."""
 
+import dataclasses
 import math
 
 import pytest
@@ -15,12 +16,9 @@ from mm_drake.compute.partition import (
     response_times,
     simulate_schedule,
 )
-from mm_drake.params.compute import (
-    ComputeConfig,
-    ComputeUnitConfig,
-    MessageConfig,
-    TaskAssignment,
-)
+from mm_drake.compute.task_graph import Message
+from mm_drake.layouts import Layout
+from mm_drake.params.compute import ComputeConfig, ComputeUnitConfig, TaskAssignment
 
 # 1 flop-eq takes 1 / (10 MFLOPS * 0.5) = 0.2 us on these units.
 UNITS = [ComputeUnitConfig(name=n, peak_mflops=10.0, efficiency=0.5) for n in ("a", "b")]
@@ -30,12 +28,15 @@ def _task(name: str, period: float, adds: float, io: float = 0.0) -> Task:
     return Task(name, period, TaskCost(OpCounts(add=adds), io, "hand"))
 
 
-def _config(assignment: dict[str, str], messages=()) -> ComputeConfig:
+def _config(assignment: dict[str, str]) -> ComputeConfig:
     return ComputeConfig(
         units=list(UNITS),
         assignment=[TaskAssignment(task=t, unit=u) for t, u in assignment.items()],
-        messages=[MessageConfig(sender=s, receiver=r, words=w) for s, r, w in messages],
     )
+
+
+def _messages(*triples) -> list[Message]:
+    return [Message(s, r, "m", Layout("m", data=w)) for s, r, w in triples]
 
 
 def test_utilisation_response_and_latency_by_hand():
@@ -46,11 +47,9 @@ def test_utilisation_response_and_latency_by_hand():
         _task("impedance_force", 0.25e-3, 250.0, io=10e-6),
         _task("macro_ik", 5e-3, 2500.0),
     ]
-    config = _config(
-        {"planner": "b", "impedance_force": "a", "macro_ik": "a"},
-        messages=[("planner", "impedance_force", 10), ("impedance_force", "macro_ik", 3)],
-    )
-    report = analyse(tasks, config)
+    config = _config({"planner": "b", "impedance_force": "a", "macro_ik": "a"})
+    messages = _messages(("planner", "impedance_force", 10), ("impedance_force", "macro_ik", 3))
+    report = analyse(tasks, config, messages)
     write = 3e-6 + 10 * 0.18e-6  # 4.8 us, charged to the planner and read on unit a
     c_planner = 200e-6 + write
     c_force = 60e-6
@@ -76,8 +75,18 @@ def test_overloaded_unit_is_refused_with_its_name_and_excess():
     tasks = [_task("planner", 1e-3, 100.0), _task("impedance_force", 1e-3, 6000.0)]
     config = _config({"planner": "a", "impedance_force": "b"})
     with pytest.raises(ValueError, match=r"b is over by 20\.0 %"):
-        analyse(tasks, config)
-    assert not evaluate(tasks, config).feasible
+        analyse(tasks, config, [])
+    assert not evaluate(tasks, config, []).feasible
+
+
+def test_unit_above_max_utilisation_is_refused_with_its_name_and_excess():
+    # b: 3750 flop = 750 us every 1 ms, U = 0.75: schedulable, but above the 0.7 limit.
+    tasks = [_task("planner", 1e-3, 100.0), _task("impedance_force", 1e-3, 3750.0)]
+    config = _config({"planner": "a", "impedance_force": "b"})
+    with pytest.raises(ValueError, match=r"b is loaded 75\.0 %, 5\.0 % above"):
+        analyse(tasks, config, [])
+    relaxed = dataclasses.replace(config, max_utilisation=0.8)
+    assert analyse(tasks, relaxed, []).units[1].utilisation == pytest.approx(0.75)
 
 
 def test_deadline_miss_below_full_load_is_refused():

@@ -18,11 +18,12 @@ from mm_drake.compute.costs import TaskCost
 from mm_drake.compute.flops import OpCounts
 from mm_drake.compute.partition import Task, analyse, default_tasks, evaluate
 from mm_drake.compute.report import summary, table
+from mm_drake.compute.task_graph import Message
 from mm_drake.hardware.delay import TransportDelay
+from mm_drake.layouts import Layout
 from mm_drake.params.compute import (
     ComputeConfig,
     ComputeUnitConfig,
-    MessageConfig,
     TaskAssignment,
 )
 from mm_drake.params.hardware import VelocityParams
@@ -234,10 +235,10 @@ def _two_unit_report(extra):
             TaskAssignment(task="planner", unit="p"),
             TaskAssignment(task="impedance_force", unit="f"),
         ],
-        messages=[MessageConfig(sender="planner", receiver="impedance_force", words=5)],
         extra_latency=extra,
     )
-    return analyse(tasks, config)
+    messages = [Message("planner", "impedance_force", "targets", Layout("m", data=5))]
+    return analyse(tasks, config, messages)
 
 
 def _value_seen(report, times):
@@ -251,6 +252,7 @@ def _value_seen(report, times):
         "impedance_force",
         counter.get_output_port(),
         reader.get_input_port(),
+        elide=False,
     )
     simulator = Simulator(builder.Build())
     simulator.Initialize()
@@ -282,7 +284,7 @@ def test_full_diagram_puts_the_extra_on_the_force_feedback_wire():
     scenario = case_scenario(case)
     robot = build_diagram(scenario)
     latency = robot.partition.delays[("adc_read", "impedance_force")]
-    block = robot.diagram.GetSubsystemByName("delay_adc_read_impedance_force_f")
+    block = robot.diagram.GetSubsystemByName("delay_adc_read_impedance_force_force_reading")
     assert isinstance(block, TransportDelay)
     # TransportDelay(L - T, T): whole periods m and remainder r of L - T, T = 0.5 ms.
     period = scenario.hardware.gauges.sample_period
@@ -290,5 +292,5 @@ def test_full_diagram_puts_the_extra_on_the_force_feedback_wire():
     assert latency > extra
     paper = build_diagram(case_scenario(make_case("latency", 2000.0, extra_latency=extra)))
     names = {s.get_name() for s in paper.diagram.GetSystems()}
-    assert "delay_adc_read_impedance_force_f" not in names
+    assert "delay_adc_read_impedance_force_force_reading" not in names
     assert "delay_macro_state_impedance_force_macro_state" in names
