@@ -22,9 +22,11 @@ Two layers, in the style of Drake's hardware station:
              query_object, contact_results, body_poses   for visualisers and loggers
 
 * ``build_diagram(scenario)`` adds the station and the Figure 9 controllers to one builder: the
-  trajectory planner, the impedance law, the macro state estimator, the macro trajectory
-  generator, the macro inverse kinematics and the joint servos, plus loggers. Any of them can be
-  replaced by building the station and wiring your own (see tutorials/).
+  trajectory planner, the impedance law's position and force groups, the macro state estimator,
+  the macro trajectory generator, the macro inverse kinematics and the joint servos, plus
+  loggers. Their wiring is the task graph's (``mm_drake.compute.task_graph``): one port per
+  message, with the compute partition's latencies on the wires between units. Any of them can
+  be replaced by building the station and wiring your own (see tutorials/).
 """
 
 from __future__ import annotations
@@ -44,13 +46,15 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
-from mm_drake.compute.apply import connect_with_latency
+from mm_drake.compute.apply import connect_with_latency, initialize_holds
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
+from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, task
 from mm_drake.hardware.dac_amplifier import DacAmplifier
 from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
 from mm_drake.hardware.velocity_estimator import VelocityEstimator
 from mm_drake.kinematics.macro import MacroKinematics
+from mm_drake.layouts import FORCE_READING, MACRO_TARGET, MICRO_SENSORS, PLANNER_TARGETS, Layout
 from mm_drake.params import validate
 from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
@@ -58,29 +62,32 @@ from mm_drake.physics.tool_wrench import ToolWrench
 from mm_drake.plan import EquilibriumPlan
 from mm_drake.plant import HOME_Q, RobotHandles, add_robot
 from mm_drake.scenario import Scenario
-from mm_drake.systems.impedance import ImpedanceController
+from mm_drake.systems.impedance_force import ImpedanceForceGroup
+from mm_drake.systems.impedance_position import ImpedancePositionGroup
 from mm_drake.systems.joint_servo import JointServos
 from mm_drake.systems.macro_ik import MacroInverseKinematics
 from mm_drake.systems.macro_state_estimator import MacroStateEstimator
 from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
 from mm_drake.systems.planner import TrajectoryPlanner
 
-MICRO_CONTROLLER_INPUTS = (
-    "x_eq",
-    "xd_eq",
-    "xdd_eq",
-    "Ms",
-    "Cs",
-    "Ks",
-    "o_d",
-    "f_desired",
-    "theta",
-    "theta_dot",
-    "f",
-    "f_valid",
-    "macro_state",
+MICRO_CONTROLLER_SIGNALS: dict[str, tuple[str, str, Layout | None]] = {
+    **{name: ("planner", "targets", PLANNER_TARGETS) for name in PLANNER_TARGETS.names},
+    "o_d": ("planner", "o_d", None),
+    "f_desired": ("planner", "f_desired", None),
+    **{name: ("micro_sensor_read", "micro_sensors", MICRO_SENSORS) for name in MICRO_SENSORS.names},
+    **{name: ("adc_read", "force_reading", FORCE_READING) for name in FORCE_READING.names},
+}
+"""The single signals ``build_diagram`` offers a micro controller besides the force group's
+messages: input port name -> (sender task, the sender's port, the layout of that port when the
+signal is one field of it, else None)."""
+
+MICRO_CONTROLLER_INPUTS = tuple(
+    dict.fromkeys(
+        [m.input_port for m in MESSAGES if m.receiver == "impedance_force"]
+        + list(MICRO_CONTROLLER_SIGNALS)
+    )
 )
-"""The signals ``build_diagram`` offers a micro controller, by input port name."""
+"""Every input port name a micro controller may have (connected by name)."""
 
 LOG_PERIOD = 1.0e-3
 """Sample period of the loggers, s (1 kHz: the force metrics resolve the contact transients)."""
@@ -217,12 +224,20 @@ def MakeMacroMicroStation(scenario: Scenario) -> Station:
 
 @dataclasses.dataclass
 class MacroMicroDiagram:
-    """The whole Figure 9 diagram and handles to its parts."""
+    """The whole Figure 9 diagram and handles to its parts.
+
+    ``systems`` maps every task of the task graph (``mm_drake.compute.task_graph``) to the
+    system that runs it (the station for the sensor reads, the ``tau_command`` Multiplexer for
+    the D/A writes); ``impedance`` is the force group (or the micro controller that replaced
+    it) and ``impedance_position`` the position group (None when the replacement has no
+    ``position_group`` input). ``holds`` are the partition's latency blocks on the wires;
+    ``meshcat`` is whatever was passed to ``build_diagram``."""
 
     diagram: Diagram
     station: Station
     planner: TrajectoryPlanner
     impedance: LeafSystem
+    impedance_position: ImpedancePositionGroup | None
     estimator: MacroStateEstimator
     macro_trajectory: LeafSystem
     macro_ik: MacroInverseKinematics
@@ -230,10 +245,15 @@ class MacroMicroDiagram:
     loggers: dict[str, VectorLogSink]
     q0: np.ndarray
     partition: PartitionReport | None
+    systems: dict[str, object]
+    holds: list
+    meshcat: object = None
 
     def initialize(self, root_context) -> None:
-        """Puts the plant at the start pose: macro at q0, micro centred, spindle at speed."""
+        """Puts the plant at the start pose (macro at q0, micro centred, spindle at speed) and
+        every latency hold at its input's initial value (``compute.apply.initialize_holds``)."""
         self.station.initialize(root_context, self.q0)
+        initialize_holds(self.diagram, self.holds, root_context)
 
 
 def partition_report(scenario: Scenario) -> PartitionReport:
@@ -241,7 +261,8 @@ def partition_report(scenario: Scenario) -> PartitionReport:
     of the systems it configures.
 
     Raises:
-      ValueError: if the partition cannot meet its rates (naming the unit and by how much).
+      ValueError: if the partition cannot meet its rates or its load limit (naming the unit
+        and by how much).
     """
     return analyse(default_tasks(scenario), scenario.compute)
 
@@ -253,8 +274,16 @@ def build_diagram(
     centring: bool = True,
     apply_partition: bool = True,
     micro_controller: LeafSystem | None = None,
+    meshcat=None,
+    elide_holds: bool = True,
 ) -> MacroMicroDiagram:
     """The station and the Figure 9 controllers in one diagram, with loggers at LOG_PERIOD.
+
+    Every message of the task graph (``mm_drake.compute.task_graph.MESSAGES``) is one wire
+    from the sender's output port to the receiver's input port of the same name, through the
+    partition's latency when the two tasks are on different units
+    (``mm_drake.compute.apply.connect_with_latency``); the D/A-write tasks are the
+    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive).
 
     Args:
       scenario: the validated scenario.
@@ -262,14 +291,21 @@ def build_diagram(
       centring: run the macro trajectory generator; False holds the macro's desired tip at its
         start (the redundancy unused, for comparison).
       apply_partition: put the compute partition's inter-unit latencies on the wires between
-        the tasks (``mm_drake.compute.apply``); False connects them directly.
-      micro_controller: a LeafSystem to use instead of the ImpedanceController. It must have
-        the output ports ``tau`` (3) and ``x_i`` (3) and may have any of the impedance law's
-        input ports (x_eq, xd_eq, xdd_eq, Ms, Cs, Ks, theta, theta_dot, f, f_valid,
-        macro_state, o_d, f_desired), which are connected by name.
+        the tasks; False connects them directly.
+      micro_controller: a LeafSystem to run instead of the impedance force group (and of the
+        position group too when it has no ``position_group`` input). It must have the output
+        ports ``tau`` (3) and ``x_i`` (3) and may have any input port of
+        MICRO_CONTROLLER_INPUTS: the force group's messages (targets, micro_sensors,
+        force_reading, macro_state, position_group) or single signals (x_eq, xd_eq, xdd_eq,
+        Ms, Cs, Ks, o_d, f_desired, theta, theta_dot, f, f_valid), connected by name with the
+        latency of their sender task.
+      meshcat: a Meshcat instance for the live visualisation (kept on the result).
+      elide_holds: leave out the holds the receivers cannot observe (default True;
+        ``mm_drake.compute.apply``); False builds every hold, for tests.
 
     Raises:
-      ValueError: for a bad scenario, an unreachable start pose or an infeasible partition.
+      ValueError: for a bad scenario, an unreachable start pose, an infeasible partition or a
+        micro controller with an unknown input port or without ``tau``/``x_i``.
     """
     validate(scenario)
     report = partition_report(scenario) if apply_partition else None
@@ -278,111 +314,82 @@ def build_diagram(
     builder.AddNamedSystem("station", station.diagram)
     st = station.diagram
     kinematics = MacroKinematics.from_params(scenario.robot)
-    planner = builder.AddNamedSystem("planner", TrajectoryPlanner(scenario, scenario.planner))
+    planner = builder.AddNamedSystem(
+        task("planner").system, TrajectoryPlanner(scenario, scenario.planner)
+    )
     q0 = initial_macro_configuration(planner.plan, kinematics)
     if micro_controller is None:
-        micro_controller = ImpedanceController(
+        micro_controller = ImpedanceForceGroup(
             scenario.robot, scenario.impedance, base_motion_terms=base_motion_terms
         )
-    impedance = builder.AddNamedSystem("micro_controller", micro_controller)
+    else:
+        _check_micro_controller(micro_controller)
+    impedance = builder.AddNamedSystem(task("impedance_force").system, micro_controller)
+    position = None
+    if impedance.HasInputPort("position_group"):
+        position = builder.AddNamedSystem(
+            task("impedance_position").system,
+            ImpedancePositionGroup(scenario.robot, scenario.impedance),
+        )
     estimator = builder.AddNamedSystem(
-        "macro_state_estimator",
+        task("macro_state").system,
         MacroStateEstimator(kinematics, q0, scenario.impedance.position_period),
     )
     control = scenario.macro_control
     x_a0, _ = kinematics.fk(q0)
-    if centring:
-        macro_trajectory = builder.AddNamedSystem(
-            "macro_trajectory_generator", MacroTrajectoryGenerator(x_a0, control.trajectory)
-        )
-    else:
-        macro_trajectory = builder.AddNamedSystem("macro_hold", _MacroHold(x_a0))
+    generator = MacroTrajectoryGenerator(x_a0, control.trajectory) if centring else _MacroHold(x_a0)
+    macro_trajectory = builder.AddNamedSystem(task("macro_trajectory").system, generator)
     macro_ik = builder.AddNamedSystem(
-        "macro_ik", MacroInverseKinematics(q0, control.ik, kinematics)
+        task("macro_ik").system, MacroInverseKinematics(q0, control.ik, kinematics)
     )
     servos = builder.AddNamedSystem(
-        "joint_servos", JointServos(control.servo, scenario.robot.macro)
+        task("joint_servos").system, JointServos(control.servo, scenario.robot.macro)
     )
-    commands = builder.AddNamedSystem("tau_command", Multiplexer([5, 3, 1]))
+    commands = builder.AddNamedSystem(
+        task("micro_dac_write").system, Multiplexer(list(TAU_COMMAND_SIZES))
+    )
+    systems = {
+        "micro_sensor_read": st,
+        "adc_read": st,
+        "macro_sensor_read": st,
+        "planner": planner,
+        "macro_state": estimator,
+        "impedance_force": impedance,
+        "impedance_position": position,
+        "macro_trajectory": macro_trajectory,
+        "macro_ik": macro_ik,
+        "joint_servos": servos,
+        "micro_dac_write": commands,
+        "macro_dac_write": commands,
+    }
+    holds = []
 
     def wire(sender: str, receiver: str, output, input_) -> None:
         if report is None:
             builder.Connect(output, input_)
-        else:
-            connect_with_latency(builder, report, sender, receiver, output, input_)
+            return
+        hold = connect_with_latency(
+            builder, report, sender, receiver, output, input_, elide=elide_holds
+        )
+        if hold is not None:
+            holds.append(hold)
 
-    known = set(MICRO_CONTROLLER_INPUTS)
-    for index in range(impedance.num_input_ports()):
-        name = impedance.get_input_port(index).get_name()
-        if name not in known:
-            raise ValueError(
-                f"micro_controller input port {name!r} is not one the diagram provides: "
-                f"use one of {MICRO_CONTROLLER_INPUTS}"
-            )
-    for name in ("tau", "x_i"):
-        if not impedance.HasOutputPort(name) or impedance.GetOutputPort(name).size() != 3:
-            raise ValueError(f"micro_controller needs an output port {name!r} of size 3")
-
-    def to_micro(sender: str, output, name: str) -> None:
+    for message in MESSAGES:
+        receiver = systems[message.receiver]
+        if receiver is None or not receiver.HasInputPort(message.input_port):
+            continue
+        wire(
+            message.sender,
+            message.receiver,
+            systems[message.sender].GetOutputPort(message.port),
+            receiver.GetInputPort(message.input_port),
+        )
+    for name, (sender, port, layout) in MICRO_CONTROLLER_SIGNALS.items():
         if impedance.HasInputPort(name):
-            wire(sender, "impedance_force", output, impedance.GetInputPort(name))
-
-    for name in ("x_eq", "xd_eq", "xdd_eq", "Ms", "Cs", "Ks", "o_d", "f_desired"):
-        to_micro("planner", planner.GetOutputPort(name), name)
-    for name in ("theta", "theta_dot"):
-        to_micro("micro_sensor_read", st.GetOutputPort(name), name)
-    for name in ("f", "f_valid"):
-        to_micro("adc_read", st.GetOutputPort(name), name)
-    to_micro("macro_state", estimator.GetOutputPort("macro_state"), "macro_state")
-    for name in ("q", "q_dot"):
-        wire(
-            "macro_sensor_read", "macro_state", st.GetOutputPort(name), estimator.GetInputPort(name)
-        )
-        wire("macro_sensor_read", "joint_servos", st.GetOutputPort(name), servos.GetInputPort(name))
-    wire(
-        "macro_trajectory",
-        "macro_state",
-        macro_trajectory.GetOutputPort("xdd_ad"),
-        estimator.GetInputPort("xdd_ad"),
-    )
-    if centring:
-        wire(
-            "impedance_force",
-            "macro_trajectory",
-            impedance.GetOutputPort("x_i"),
-            macro_trajectory.GetInputPort("x_i"),
-        )
-        for name in ("R_WM", "x_a"):
-            wire(
-                "macro_state",
-                "macro_trajectory",
-                estimator.GetOutputPort(name),
-                macro_trajectory.GetInputPort(name),
-            )
-        for name in ("xd_eq", "xdd_eq"):
-            wire(
-                "planner",
-                "macro_trajectory",
-                planner.GetOutputPort(name),
-                macro_trajectory.GetInputPort(name),
-            )
-    for name in ("x_ad", "xd_ad"):
-        wire(
-            "macro_trajectory",
-            "macro_ik",
-            macro_trajectory.GetOutputPort(name),
-            macro_ik.GetInputPort(name),
-        )
-    wire("planner", "macro_ik", planner.GetOutputPort("o_d"), macro_ik.GetInputPort("o_d"))
-    for name in ("q_d", "qd_d"):
-        wire("macro_ik", "joint_servos", macro_ik.GetOutputPort(name), servos.GetInputPort(name))
-    wire("joint_servos", "macro_dac_write", servos.GetOutputPort("tau"), commands.get_input_port(0))
-    wire(
-        "impedance_force",
-        "micro_dac_write",
-        impedance.GetOutputPort("tau"),
-        commands.get_input_port(1),
-    )
+            source = systems[sender].GetOutputPort(port)
+            if layout is not None:
+                source = _field(builder, f"{name}_of_{port}", source, layout, name)
+            wire(sender, "impedance_force", source, impedance.GetInputPort(name))
     builder.Connect(st.GetOutputPort("spindle_command"), commands.get_input_port(2))
     builder.Connect(commands.get_output_port(), st.GetInputPort("tau_command"))
 
@@ -393,20 +400,25 @@ def build_diagram(
     )
     builder.Connect(pulse.get_output_port(), st.GetInputPort("f_disturbance_W"))
 
+    targets = planner.GetOutputPort("targets")
+    macro_target = macro_trajectory.GetOutputPort("macro_target")
     logged = {
         "state": st.GetOutputPort("state"),
         "contact_force_W": st.GetOutputPort("contact_force_W"),
         "f_measured": st.GetOutputPort("f"),
         "tau": st.GetOutputPort("tau"),
-        "X0_W": planner.GetOutputPort("x_eq"),
+        "X0_W": _field(builder, "log_x_eq_of_targets", targets, PLANNER_TARGETS, "x_eq"),
         "desired_force_W": planner.GetOutputPort("f_desired"),
         "phase": planner.GetOutputPort("phase"),
         "o_d": planner.GetOutputPort("o_d"),
         "f_disturbance_W": pulse.get_output_port(),
-        "x_ad": macro_trajectory.GetOutputPort("x_ad"),
+        "x_ad": _field(builder, "log_x_ad_of_macro_target", macro_target, MACRO_TARGET, "x_ad"),
     }
     if centring:
-        for name in ("xd_ad", "xdd_ad", "limit_active"):
+        logged["xd_ad"] = _field(
+            builder, "log_xd_ad_of_macro_target", macro_target, MACRO_TARGET, "xd_ad"
+        )
+        for name in ("xdd_ad", "limit_active"):
             logged[name] = macro_trajectory.GetOutputPort(name)
     if impedance.HasOutputPort("fault"):
         logged["impedance_fault"] = impedance.GetOutputPort("fault")
@@ -422,6 +434,7 @@ def build_diagram(
         station=station,
         planner=planner,
         impedance=impedance,
+        impedance_position=position,
         estimator=estimator,
         macro_trajectory=macro_trajectory,
         macro_ik=macro_ik,
@@ -429,22 +442,50 @@ def build_diagram(
         loggers=loggers,
         q0=q0,
         partition=report,
+        systems=systems,
+        holds=holds,
+        meshcat=meshcat,
     )
+
+
+def _check_micro_controller(system: LeafSystem) -> None:
+    for index in range(system.num_input_ports()):
+        name = system.get_input_port(index).get_name()
+        if name not in MICRO_CONTROLLER_INPUTS:
+            raise ValueError(
+                f"micro_controller input port {name!r} is not one the diagram provides: "
+                f"use one of {MICRO_CONTROLLER_INPUTS}"
+            )
+    for name in ("tau", "x_i"):
+        if not system.HasOutputPort(name) or system.GetOutputPort(name).size() != 3:
+            raise ValueError(f"micro_controller needs an output port {name!r} of size 3")
+
+
+def _field(builder: DiagramBuilder, name: str, port, layout: Layout, field: str):
+    """The output port of a C++ MatrixGain (named ``name``) picking ``field`` of ``layout``
+    out of ``port``."""
+    rows = np.arange(layout.size)[layout.slice(field)]
+    pick = builder.AddNamedSystem(name, MatrixGain(_selector(rows, layout.size)))
+    builder.Connect(port, pick.get_input_port())
+    return pick.get_output_port()
 
 
 class _MacroHold(LeafSystem):
     """Stands in for the macro trajectory generator when centring is off: x_ad held at its
-    start, xd_ad = xdd_ad = 0 (output ports as MacroTrajectoryGenerator's)."""
+    start, xd_ad = xdd_ad = 0 (the generator's ``macro_target`` and ``xdd_ad`` ports)."""
 
     def __init__(self, x_ad0: np.ndarray):
         super().__init__()
+        target = MACRO_TARGET.pack(x_ad=x_ad0)
         self.DeclareVectorOutputPort(
-            "x_ad", 3, lambda context, out: out.SetFromVector(x_ad0), {self.nothing_ticket()}
+            "macro_target",
+            MACRO_TARGET.size,
+            lambda context, out: out.SetFromVector(target),
+            {self.nothing_ticket()},
         )
-        for name in ("xd_ad", "xdd_ad"):
-            self.DeclareVectorOutputPort(
-                name, 3, lambda context, out: out.SetZero(), {self.nothing_ticket()}
-            )
+        self.DeclareVectorOutputPort(
+            "xdd_ad", 3, lambda context, out: out.SetZero(), {self.nothing_ticket()}
+        )
 
 
 def _pulse_source(force_W: list[float], start: float, duration: float):
