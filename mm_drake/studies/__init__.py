@@ -1,1 +1,1 @@
-"""Parameter studies over whole closed-loop runs (sweeps in a process pool, DESIGN §7)."""
+"""Parameter studies over whole closed-loop runs (sweeps in a process pool)."""

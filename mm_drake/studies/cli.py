@@ -1,4 +1,5 @@
-"""``mm-drake study partition [--out DIR] [--quick]``: the rate and latency study of issue 7."""
+"""``mm-drake study partition [--out DIR] [--quick] [--workers N]``: the force-group rate and
+inter-unit latency study (``mm_drake.studies.partition``)."""
 
 import argparse
 from pathlib import Path
@@ -16,9 +17,7 @@ def add_study_parser(subparsers) -> None:
     partition.add_argument(
         "--quick", action="store_true", help="two short cases per sweep (for tests, ~30 s)"
     )
-    partition.add_argument(
-        "--workers", type=int, default=2, help="simulations at once (1 or 2, default 2)"
-    )
+    partition.add_argument("--workers", type=int, default=2, help="simulations at once (default 2)")
     partition.add_argument("--quiet", action="store_true", help="no progress bar")
     partition.set_defaults(func=run_partition_study)
 

@@ -1,5 +1,5 @@
-"""How force tracking degrades with the force-group rate and with inter-unit latency (issue 7,
-item 6): where the approach-slide-leave loop of Figure 8 goes unstable.
+"""How force tracking degrades with the force-group rate and with inter-unit latency: where the
+approach-slide-leave loop of Figure 8 goes unstable.
 
 Two sweeps of whole closed-loop runs of ``approach_slide_leave`` (the paper's Figure 8 task):
 
@@ -36,7 +36,8 @@ RMS error above ``rms_fraction`` F_d. The boundary is bracketed between the last
 first unstable value of each sweep and narrowed by ``refine`` rounds of two more runs each.
 
 Every case is plain data (the base scenario name and its overrides); each worker of the
-process pool builds its own diagram from it (DESIGN §7).
+process pool builds its own diagram from it (nothing but plain data crosses processes). The
+latencies are the partition's, on the task graph's messages (``mm_drake.compute.task_graph``).
 """
 
 from __future__ import annotations
@@ -56,8 +57,8 @@ from mm_drake.params.base import param, validate
 BASE_SCENARIO = "approach_slide_leave"
 POSITION_RATIO = 4
 """force_rate / position_rate in every case (the default 2000 Hz / 500 Hz)."""
-MAX_WORKERS = 2
-"""At most two simulations at once (the machines have two cores)."""
+DEFAULT_WORKERS = 2
+"""Simulations at once by default (one per core of a two-core machine)."""
 PARTITIONS = ("paper", "gauges_remote")
 """``paper``: the default assignment (ComputeConfig); ``gauges_remote``: adc_read on unit 3, so
 the force readings reach the force group on unit 2 through the mailbox."""
@@ -360,11 +361,14 @@ def run_case(case: StudyCase, criteria: StabilityCriteria | None = None) -> dict
     return record
 
 
-def run_cases(cases: list[StudyCase], *, workers: int = MAX_WORKERS, progress: bool = True):
-    """Runs ``cases`` in a process pool of at most MAX_WORKERS; records in the cases' order."""
+def run_cases(cases: list[StudyCase], *, workers: int = DEFAULT_WORKERS, progress: bool = True):
+    """Runs ``cases`` in a process pool of ``workers`` processes; records in the cases' order.
+
+    Raises:
+      ValueError: if ``workers`` is not an integer >= 1.
+    """
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers:
-        raise ValueError(f"workers = {workers!r}: must be an integer in [1, {MAX_WORKERS}]")
-    workers = min(workers, MAX_WORKERS, len(cases)) or 1
+        raise ValueError(f"workers = {workers!r}: must be an integer >= 1")
     records: list[dict | None] = [None] * len(cases)
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(run_case, case): k for k, case in enumerate(cases)}
@@ -422,7 +426,7 @@ class StudyConfig:
     duration: float | None = None
     refine: int = 1
     control_run: bool = True
-    workers: int = MAX_WORKERS
+    workers: int = DEFAULT_WORKERS
 
     @classmethod
     def quick(cls) -> StudyConfig:

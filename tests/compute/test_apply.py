@@ -6,7 +6,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from mm_drake.compute.apply import WireDelay, connect_with_latency, wire_delays
+from mm_drake.compute.apply import WireDelay, connect_with_latency, initialize_holds, wire_delays
 from mm_drake.compute.costs import TaskCost
 from mm_drake.compute.flops import OpCounts
 from mm_drake.compute.partition import Task, analyse
@@ -139,3 +139,119 @@ def test_direct_connection_on_one_unit_and_unknown_task():
         connect_with_latency(
             DiagramBuilder(), report, "planner", "nobody", ticker.get_output_port(), None
         )
+
+
+class _Recorder(LeafSystem):
+    """A receiver sampled at its period T_r (offset 0): its state is the input it last read."""
+
+    def __init__(self, period):
+        super().__init__()
+        self.DeclareVectorInputPort("u", 1)
+        self._state = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("y", self._state)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _update(self, context, state):
+        state.get_mutable_vector(0).SetFromVector(self.get_input_port().Eval(context))
+
+
+class _Source(_Ticker):
+    """A _Ticker starting (initialization event) at -1 and then counting its ticks."""
+
+    def _start(self, context, state):
+        state.get_mutable_vector(0).SetFromVector([-1.0])
+
+
+def _received(sender_period, receiver_period, latency, *, elide, horizon):
+    """What the receiver read at each of its ticks in [0, horizon], through the hold of a
+    message of latency L between units (or directly when the hold is elided)."""
+    tasks = [
+        Task("planner", sender_period, TaskCost(OpCounts(), 0.0, "hand")),
+        Task("macro_ik", receiver_period, TaskCost(OpCounts(), 0.0, "hand")),
+    ]
+    config = ComputeConfig(
+        units=[ComputeUnitConfig(name=n) for n in ("a", "b")],
+        assignment=[
+            TaskAssignment(task="planner", unit="a"),
+            TaskAssignment(task="macro_ik", unit="b"),
+        ],
+    )
+    messages = [Message("planner", "macro_ik", "o_d", Layout("m", data=1))]
+    # The mailbox's write and read (no flops) plus the extra latency that makes L = latency.
+    mailbox = analyse(tasks, config, messages).delays[("planner", "macro_ik")]
+    config.extra_latency = latency - mailbox
+    report = analyse(tasks, config, messages)
+    assert report.delays[("planner", "macro_ik")] == pytest.approx(latency, abs=1e-15)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(_Source(sender_period))
+    recorder = builder.AddSystem(_Recorder(receiver_period))
+    hold = connect_with_latency(
+        builder,
+        report,
+        "planner",
+        "macro_ik",
+        source.get_output_port(),
+        recorder.get_input_port(),
+        elide=elide,
+    )
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    initialize_holds(diagram, [] if hold is None else [hold], context)
+    simulator.Initialize()
+    seen = []
+    for m in range(round(horizon / receiver_period) + 1):
+        simulator.AdvanceTo(m * receiver_period + 1e-7)
+        seen.append(recorder.get_output_port().Eval(recorder.GetMyContextFromRoot(context))[0])
+    return hold, np.array(seen)
+
+
+@pytest.mark.parametrize(
+    "sender_period, receiver_period, latency",
+    [
+        (2e-3, 0.5e-3, 0.4e-3),  # g = 0.5 ms
+        (0.5e-3, 5e-3, 0.3e-3),  # g = 0.5 ms
+        (5e-3, 5e-3, 2.7e-3),  # same rate: g = T
+        (2e-3, 5e-3, 0.9e-3),  # g = 1 ms
+        (0.75e-3, 1e-3, 0.2e-3),  # g = 0.25 ms
+    ],
+)
+def test_a_hold_below_the_gcd_of_the_periods_is_unobservable_and_not_built(
+    sender_period, receiver_period, latency
+):
+    horizon = 60e-3
+    forced, with_hold = _received(
+        sender_period, receiver_period, latency, elide=False, horizon=horizon
+    )
+    elided, direct = _received(sender_period, receiver_period, latency, elide=True, horizon=horizon)
+    assert forced is not None and elided is None
+    np.testing.assert_array_equal(with_hold, direct)
+
+
+@pytest.mark.parametrize(
+    "sender_period, receiver_period, latency",
+    [
+        (2e-3, 0.5e-3, 0.5e-3),  # L = g: observable
+        (2e-3, 0.5e-3, 1.3e-3),
+        (5e-3, 2e-3, 2.7e-3),  # g = 1 ms
+        (0.5e-3, 5e-3, 7.2e-3),  # L > T_s: a TransportDelay
+        (0.75e-3, 1e-3, 0.3e-3),  # g = 0.25 ms
+    ],
+)
+def test_an_observable_hold_shows_each_sample_exactly_latency_late(
+    sender_period, receiver_period, latency
+):
+    horizon = 60e-3
+    hold, seen = _received(sender_period, receiver_period, latency, elide=True, horizon=horizon)
+    assert hold is not None
+    # Independent expectation: at t = m T_r the receiver reads the sender's tick k (value k,
+    # -1 before the first) with the largest k T_s < t - L; the tick at 0 leaves -1 until
+    # the next: the source's initial value is what the hold starts from.
+    n_s = round(sender_period * 1e9)
+    n_l = round(latency * 1e9)
+    expected = []
+    for m in range(len(seen)):
+        age = round(m * receiver_period * 1e9) - n_l  # t - L in ns
+        k = (age - 1) // n_s if age > 0 else -1  # no tick yet: the initial -1
+        expected.append(float(k))
+    np.testing.assert_array_equal(seen, expected)

@@ -56,3 +56,26 @@ def test_quick_cli(tmp_path, capsys):
     data = json.loads((tmp_path / "partition_study.json").read_text())
     assert len(data["cases"]) == 8
     assert (tmp_path / "partition_study.png").stat().st_size > 10_000
+
+
+def test_workers_are_honoured_without_a_cap(monkeypatch):
+    """``--workers N`` sizes the process pool at N, also above two; N < 1 is refused."""
+    import concurrent.futures
+
+    import mm_drake.studies.partition as study
+
+    sizes = []
+
+    class RecordingPool(concurrent.futures.ThreadPoolExecutor):
+        def __init__(self, max_workers):
+            sizes.append(max_workers)
+            super().__init__(max_workers=max_workers)
+
+    monkeypatch.setattr(study.concurrent.futures, "ProcessPoolExecutor", RecordingPool)
+    monkeypatch.setattr(study, "run_case", lambda case: {"label": case.label})
+    cases = [study.make_case("latency", 2000.0, extra_latency=k * 1e-3) for k in range(2)]
+    records = study.run_cases(cases, workers=5, progress=False)
+    assert sizes == [5]
+    assert [r["label"] for r in records] == [c.label for c in cases]
+    with pytest.raises(ValueError, match="workers = 0"):
+        study.run_cases(cases, workers=0, progress=False)
