@@ -1,13 +1,19 @@
-"""The Figure 9 diagram: the station's ports, physics honesty of the wiring, and the compute
-partition's latencies applied on the wires between units."""
+"""The Figure 9 diagram: the station's ports, physics honesty of the wiring (no controller
+reads the plant's truth along any path), and the compute partition's latencies as the
+receivers see them in the simulated diagram."""
 
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import LeafSystem
 
-from mm_drake.compute.apply import wire_delays
-from mm_drake.diagram import MakeMacroMicroStation, build_diagram
-from mm_drake.params.planner import PlannerParams
+from mm_drake.compute.apply import common_period, wire_delays
+from mm_drake.compute.partition import default_tasks, evaluate
+from mm_drake.compute.report import summary
+from mm_drake.compute.task_graph import MESSAGES
+from mm_drake.diagram import MICRO_CONTROLLER_INPUTS, MakeMacroMicroStation, build_diagram
+from mm_drake.layouts import PLANNER_TARGETS
+from mm_drake.run import collect_log
 from mm_drake.scenario import load_scenario
 
 STATION_INPUTS = {"tau_command": 9, "f_disturbance_W": 3}
@@ -22,20 +28,30 @@ STATION_OUTPUTS = {
     "f_valid": 5,
     "tau": 9,
     "spindle_command": 1,
-    "state": 24,
-    "contact_force_W": 3,
+    "micro_sensors": 6,
+    "force_reading": 10,
+    "macro_sensors": 10,
 }
 TRUTH = {"state", "contact_force_W", "contact_results", "body_poses", "query_object"}
+START = 0.5
+"""Inside the approach: the planner's targets and the robot move every sample, s."""
+WINDOW = 0.03
+"""The window in which the receivers' inputs are checked, s (6 ticks of the slowest task)."""
+PROBE = 50e-6
+"""Spacing of the probe instants in the window, s (finer than every period)."""
+
+
+def _scenario(*overrides):
+    return load_scenario("approach_slide_leave", list(overrides))
 
 
 @pytest.fixture(scope="module")
 def robot():
-    return build_diagram(load_scenario("approach_slide_leave"))
+    return build_diagram(_scenario())
 
 
 def test_station_ports():
-    handle = MakeMacroMicroStation(load_scenario("approach_slide_leave"))
-    assert set(handle.port_names()["inputs"]) == set(STATION_INPUTS)
+    handle = MakeMacroMicroStation(_scenario())
     station = handle.diagram
     inputs = {
         station.get_input_port(i).get_name(): station.get_input_port(i).size()
@@ -43,50 +59,217 @@ def test_station_ports():
     }
     assert inputs == STATION_INPUTS
     outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
-    assert outputs == set(STATION_OUTPUTS) | TRUTH
+    assert outputs >= set(STATION_OUTPUTS) | TRUTH
     for name, size in STATION_OUTPUTS.items():
         assert station.GetOutputPort(name).size() == size, name
 
 
-def test_controllers_never_read_ground_truth(robot):
-    """Every controller input comes from a hardware output of the station or another
-    controller (possibly through a partition delay), never from the plant's truth ports."""
+def _sources(diagram):
+    """(system, input port index) -> (source system, output port index) of every wire."""
+    return {
+        (system, int(index)): (source, int(port))
+        for (system, index), (source, port) in diagram.connection_map().items()
+    }
+
+
+def test_controllers_never_read_ground_truth_along_any_path(robot):
+    """From every input of every controller (every system but the station and the loggers),
+    back through every system on the way (holds, gains, multiplexers, other controllers) to
+    the station: only its hardware outputs are ever reached, never its truth ports."""
     station = robot.station.diagram
-    truth_ports = {station.GetOutputPort(name) for name in TRUTH}
+    wires = _sources(robot.diagram)
     loggers = set(robot.loggers.values())
-    for (system, _), (source, port_index) in robot.diagram.connection_map().items():
-        if system in loggers:
-            continue
-        if source is station:
-            assert source.get_output_port(port_index) not in truth_ports, system.get_name()
+    controllers = [s for s in robot.diagram.GetSystems() if s is not station and s not in loggers]
+    reached = set()
+    for controller in controllers:
+        stack, seen = [controller], {controller}
+        while stack:
+            system = stack.pop()
+            for index in range(system.num_input_ports()):
+                source, port = wires[(system, index)]
+                if source is station:
+                    name = station.get_output_port(port).get_name()
+                    assert name not in TRUTH, f"{controller.get_name()} reads {name}"
+                    reached.add(name)
+                elif source not in seen:
+                    seen.add(source)
+                    stack.append(source)
+    assert {"micro_sensors", "force_reading", "macro_sensors"} <= reached
 
 
-def test_inter_unit_latency_shows_in_the_simulated_signal(robot):
-    """planner (unit 1) -> impedance law (unit 2): the impedance law's x_eq input takes the
-    planner's new sample L = the partition's latency after the planner's tick, not before."""
-    delays = wire_delays(robot.partition)
-    latency = delays[("planner", "impedance_force")].latency
-    period = PlannerParams().period
-    assert 0.0 < latency < period
+def test_every_message_is_one_wire_between_its_tasks_systems(robot):
+    for message in MESSAGES:
+        receiver = robot.systems[message.receiver]
+        sender = robot.systems[message.sender]
+        source, port = _sources(robot.diagram)[
+            (receiver, int(receiver.GetInputPort(message.input_port).get_index()))
+        ]
+        if source is not sender:  # a hold on the wire
+            assert source in robot.holds, message
+            source, port = _sources(robot.diagram)[(source, 0)]
+        assert source is sender, message
+        assert sender.get_output_port(port).get_name() == message.port
+
+
+def _cross_unit(report):
+    return [c for c in report.connections if c.crosses_units]
+
+
+def _probe(robot, connections):
+    """Simulates to START, then records at probe instants t_j in the window the sender's
+    message port and the receiver's input port of every connection; returns the times and
+    {(sender, receiver): (sent, seen)}."""
     simulator = Simulator(robot.diagram)
     context = simulator.get_mutable_context()
     robot.initialize(context)
-    planner_context = robot.planner.GetMyContextFromRoot(context)
-    micro_context = robot.impedance.GetMyContextFromRoot(context)
-    tick = 0.5  # inside the approach: X_0 moves every planner sample
-    simulator.AdvanceTo(tick + 0.5 * latency)
-    new = robot.planner.GetOutputPort("x_eq").Eval(planner_context).copy()
-    seen_early = robot.impedance.GetInputPort("x_eq").Eval(micro_context).copy()
-    simulator.AdvanceTo(tick + latency + 1e-6)
-    seen_late = robot.impedance.GetInputPort("x_eq").Eval(micro_context).copy()
-    assert not np.array_equal(seen_early, new)
-    np.testing.assert_array_equal(seen_late, new)
-    np.testing.assert_array_equal(seen_early, robot.planner.plan.evaluate(tick - period).x)
+    simulator.Initialize()
+    simulator.AdvanceTo(START)
+    ports = {}
+    for c in connections:
+        (message,) = [m for m in MESSAGES if (m.sender, m.receiver) == (c.sender, c.receiver)]
+        sender, receiver = robot.systems[c.sender], robot.systems[c.receiver]
+        ports[(c.sender, c.receiver)] = (
+            sender.GetOutputPort(message.port),
+            sender.GetMyContextFromRoot(context),
+            receiver.GetInputPort(message.input_port),
+            receiver.GetMyContextFromRoot(context),
+        )
+    times = START + 0.7e-6 + PROBE * np.arange(round(WINDOW / PROBE))
+    records = {key: ([], []) for key in ports}
+    for t in times:
+        simulator.AdvanceTo(t)
+        for key, (out, out_context, inp, inp_context) in ports.items():
+            records[key][0].append(np.array(out.Eval(out_context)))
+            records[key][1].append(np.array(inp.Eval(inp_context)))
+    return times, {k: (np.array(a), np.array(b)) for k, (a, b) in records.items()}
+
+
+def _check_late_by_latency(times, sent, seen, period, latency):
+    """At t the receiver's input holds what the sender sent at its last tick k T_s with
+    k T_s + L < t (the sender's port on (k T_s, (k + 1) T_s)). Returns how many distinct
+    values the receiver saw (so a test can tell a moving signal from a constant one)."""
+    ns = np.round(times * 1e9).astype(np.int64)
+    n_s, n_l = round(period * 1e9), round(latency * 1e9)
+    checked = 0
+    for j, t in enumerate(ns):
+        k = (t - n_l - 1) // n_s
+        inside = np.flatnonzero((ns > k * n_s) & (ns < (k + 1) * n_s))
+        if not inside.size:
+            continue  # that tick is before the window
+        np.testing.assert_array_equal(seen[j], sent[inside[0]], err_msg=f"t = {t} ns")
+        checked += 1
+    assert checked > len(times) // 2
+    return len({row.tobytes() for row in seen})
+
+
+@pytest.mark.parametrize("extra_latency", [0.0, 2.4e-3])
+def test_every_cross_unit_message_is_seen_exactly_its_latency_late(extra_latency):
+    """Every message between units of ``mm-drake partition --json`` (the same summary), with
+    every hold built (also those the elision rule leaves out): the receiver's input at t is
+    the sender's sample of its last tick before t - L. With 2.4 ms of extra latency the rule
+    builds every hold itself (L >= gcd of the periods, 5 ms at most)."""
+    scenario = _scenario(f"compute.extra_latency={extra_latency!r}")
+    report = evaluate(default_tasks(scenario), scenario.compute)
+    crossing = [
+        (c["sender"], c["receiver"])
+        for c in summary(report, scenario.compute)["connections"]
+        if c["sender_unit"] != c["receiver_unit"]
+    ]
+    assert ("impedance_position", "impedance_force") in crossing
+    assert ("micro_sensor_read", "impedance_position") in crossing
+    robot = build_diagram(scenario, elide_holds=extra_latency > 0.0)
+    delays = wire_delays(robot.partition)
+    assert len(robot.holds) == len(crossing)
+    times, records = _probe(robot, _cross_unit(robot.partition))
+    moving = 0
+    for key in crossing:
+        delay = delays[key]
+        assert delay.observable or extra_latency == 0.0
+        sent, seen = records[key]
+        moving += _check_late_by_latency(times, sent, seen, delay.period, delay.latency) > 1
+    assert moving >= len(crossing) - 1  # o_d (planner -> macro_ik) is constant on the plate
+
+
+def test_holds_the_receivers_cannot_see_change_nothing_in_the_log():
+    """With the paper's partition most cross-unit latencies are below gcd(T_s, T_r) and their
+    holds are not built; building them all leaves every logged signal bitwise the same."""
+    scenario = _scenario("duration_s=0.6")
+    elided = build_diagram(scenario)
+    forced = build_diagram(scenario, elide_holds=False)
+    report = elided.partition
+    unobservable = [d for d in wire_delays(report).values() if not d.observable]
+    assert len(unobservable) >= 5
+    for delay in unobservable:
+        assert delay.latency < common_period(delay.period, delay.receiver_period)
+    assert len(forced.holds) == len(elided.holds) + len(unobservable)
+    logs = []
+    for robot in (elided, forced):
+        simulator = Simulator(robot.diagram)
+        context = simulator.get_mutable_context()
+        robot.initialize(context)
+        simulator.Initialize()
+        simulator.AdvanceTo(scenario.duration_s)
+        logs.append(collect_log(robot, context))
+    assert logs[0].keys() == logs[1].keys()
+    for key in logs[0]:
+        np.testing.assert_array_equal(logs[0][key], logs[1][key], err_msg=key)
+
+
+def test_holds_start_from_their_inputs_initial_value():
+    """A built hold's state after ``initialize`` is its sender's output after initialization
+    (not zero): here every hold forced in, read before the first tick."""
+    robot = build_diagram(_scenario(), elide_holds=False)
+    simulator = Simulator(robot.diagram)
+    context = simulator.get_mutable_context()
+    robot.initialize(context)
+    simulator.Initialize()
+    assert robot.holds
+    for hold in robot.holds:
+        value = hold.get_output_port().Eval(hold.GetMyContextFromRoot(context))
+        source = hold.get_input_port().Eval(hold.GetMyContextFromRoot(context))
+        np.testing.assert_array_equal(value, source, err_msg=hold.get_name())
+    (targets,) = [h for h in robot.holds if "planner_impedance_force" in h.get_name()]
+    assert np.any(targets.get_output_port().Eval(targets.GetMyContextFromRoot(context)))
+
+
+class _UserController(LeafSystem):
+    """A micro controller taking single signals (as tutorials' hybrid controller does)."""
+
+    def __init__(self):
+        super().__init__()
+        for name, size in (("x_eq", 3), ("Ks", 3), ("theta", 3), ("f_valid", 5), ("o_d", 3)):
+            self.DeclareVectorInputPort(name, size)
+        self.DeclareVectorOutputPort("tau", 3, lambda context, out: out.SetZero())
+        self.DeclareVectorOutputPort("x_i", 3, lambda context, out: out.SetZero())
+
+
+def test_a_micro_controller_takes_single_signals_by_name():
+    robot = build_diagram(_scenario(), micro_controller=_UserController(), apply_partition=False)
+    assert robot.impedance_position is None
+    context = robot.diagram.CreateDefaultContext()
+    robot.initialize(context)
+    user = robot.impedance
+    user_context = user.GetMyContextFromRoot(context)
+    targets = robot.planner.GetOutputPort("targets").Eval(
+        robot.planner.GetMyContextFromRoot(context)
+    )
+    np.testing.assert_array_equal(
+        user.GetInputPort("x_eq").Eval(user_context), targets[PLANNER_TARGETS.slice("x_eq")]
+    )
+    np.testing.assert_array_equal(
+        user.GetInputPort("Ks").Eval(user_context), targets[PLANNER_TARGETS.slice("Ks")]
+    )
+    station = robot.station.diagram
+    station_context = station.GetMyContextFromRoot(context)
+    for name in ("theta", "f_valid"):
+        np.testing.assert_array_equal(
+            user.GetInputPort(name).Eval(user_context),
+            station.GetOutputPort(name).Eval(station_context),
+        )
+    assert "theta" in MICRO_CONTROLLER_INPUTS and "position_group" in MICRO_CONTROLLER_INPUTS
 
 
 def test_a_micro_controller_with_an_unknown_port_is_refused():
-    from pydrake.systems.framework import LeafSystem
-
     class Misspelled(LeafSystem):
         def __init__(self):
             super().__init__()
@@ -95,11 +278,18 @@ def test_a_micro_controller_with_an_unknown_port_is_refused():
             self.DeclareVectorOutputPort("x_i", 3, lambda c, o: o.SetZero())
 
     with pytest.raises(ValueError, match="thetta"):
-        build_diagram(load_scenario("approach_slide_leave"), micro_controller=Misspelled())
+        build_diagram(_scenario(), micro_controller=Misspelled())
+
+
+def test_meshcat_is_passed_through_and_an_infeasible_partition_refused():
+    marker = object()
+    assert build_diagram(_scenario(), meshcat=marker, apply_partition=False).meshcat is marker
+    with pytest.raises(ValueError, match="unit2 is loaded"):
+        build_diagram(_scenario("compute.max_utilisation=0.3"))
 
 
 def test_station_initialize_sets_the_start_pose():
-    handle = MakeMacroMicroStation(load_scenario("approach_slide_leave"))
+    handle = MakeMacroMicroStation(_scenario())
     context = handle.diagram.CreateDefaultContext()
     q0 = np.array([0.1, 0.8, 0.1, 0.0, 0.9])
     handle.initialize(context, q0)

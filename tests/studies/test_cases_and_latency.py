@@ -162,12 +162,15 @@ def test_extra_latency_is_added_to_every_cross_unit_connection_only():
     assert crossing >= 10
     assert [u.utilisation for u in late.units] == [u.utilisation for u in base.units]
     # The table and the JSON report the latency with the extra.
-    lines = {line[:44].strip(): line for line in table(late, config).splitlines()}
+    lines = {line[:40].strip(): line for line in table(late, config).splitlines()}
     row = lines["planner -> impedance_force"]
+    assert row.split()[3:6] == ["targets", "18", "unit1>unit2"]
     planner_force = next(
         c for c in base.connections if (c.sender, c.receiver) == ("planner", "impedance_force")
     )
-    assert float(row.split()[-1]) == pytest.approx((planner_force.latency + extra) * 1e6, abs=0.1)
+    latency_us = float(row.split()[6])
+    assert latency_us == pytest.approx((planner_force.latency + extra) * 1e6, abs=0.1)
+    assert row.split()[8] == "built"
     connections = summary(late, config)["connections"]
     latency = {(c["sender"], c["receiver"]): c["latency_s"] for c in connections}
     assert latency[("planner", "impedance_force")] == pytest.approx(planner_force.latency + extra)
