@@ -275,7 +275,7 @@ def build_diagram(
     apply_partition: bool = True,
     micro_controller: LeafSystem | None = None,
     meshcat=None,
-    elide_holds: bool = True,
+    exact_holds: bool = False,
 ) -> MacroMicroDiagram:
     """The station and the Figure 9 controllers in one diagram, with loggers at LOG_PERIOD.
 
@@ -300,8 +300,9 @@ def build_diagram(
         Ms, Cs, Ks, o_d, f_desired, theta, theta_dot, f, f_valid), connected by name with the
         latency of their sender task.
       meshcat: a Meshcat instance for the live visualisation (kept on the result).
-      elide_holds: leave out the holds the receivers cannot observe (default True;
-        ``mm_drake.compute.apply``); False builds every hold, for tests.
+      exact_holds: put a hold of the exact latency on every wire between units, also where
+        the receiver cannot observe it (for tests); by default only the observable holds are
+        built, each on its receiver's coarse grid (``mm_drake.compute.apply``).
 
     Raises:
       ValueError: for a bad scenario, an unreachable start pose, an infeasible partition or a
@@ -369,7 +370,7 @@ def build_diagram(
             builder.Connect(output, input_)
             return
         hold = connect_with_latency(
-            builder, report, sender, receiver, output, input_, elide=elide_holds
+            builder, report, sender, receiver, output, input_, exact=exact_holds
         )
         if hold is not None:
             holds.append(hold)

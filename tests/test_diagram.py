@@ -35,10 +35,13 @@ STATION_OUTPUTS = {
 TRUTH = {"state", "contact_force_W", "contact_results", "body_poses", "query_object"}
 START = 0.5
 """Inside the approach: the planner's targets and the robot move every sample, s."""
-WINDOW = 0.03
-"""The window in which the receivers' inputs are checked, s (6 ticks of the slowest task)."""
-PROBE = 50e-6
-"""Spacing of the probe instants in the window, s (finer than every period)."""
+WINDOW = 0.05
+"""The window in which the receivers' inputs are checked, s (10 ticks of the slowest task)."""
+GRID = 500e-6
+"""Every task's period is a multiple of this, s: the receivers' instants are on it."""
+BEFORE = 0.7e-6
+"""The receivers' inputs are probed this long before each instant of the grid, s (what a
+receiver sampled at t reads is its input just before t: events at t are simultaneous)."""
 
 
 def _scenario(*overrides):
@@ -116,9 +119,9 @@ def _cross_unit(report):
 
 
 def _probe(robot, connections):
-    """Simulates to START, then records at probe instants t_j in the window the sender's
-    message port and the receiver's input port of every connection; returns the times and
-    {(sender, receiver): (sent, seen)}."""
+    """Simulates to START, then records just before every grid instant t_j of the window the
+    sender's message port and the receiver's input port of every connection; returns the
+    instants and {(sender, receiver): (sent, seen)}."""
     simulator = Simulator(robot.diagram)
     context = simulator.get_mutable_context()
     robot.initialize(context)
@@ -134,40 +137,45 @@ def _probe(robot, connections):
             receiver.GetInputPort(message.input_port),
             receiver.GetMyContextFromRoot(context),
         )
-    times = START + 0.7e-6 + PROBE * np.arange(round(WINDOW / PROBE))
+    instants = START + GRID * np.arange(1, round(WINDOW / GRID) + 1)
     records = {key: ([], []) for key in ports}
-    for t in times:
-        simulator.AdvanceTo(t)
+    for t in instants:
+        simulator.AdvanceTo(t - BEFORE)
         for key, (out, out_context, inp, inp_context) in ports.items():
             records[key][0].append(np.array(out.Eval(out_context)))
             records[key][1].append(np.array(inp.Eval(inp_context)))
-    return times, {k: (np.array(a), np.array(b)) for k, (a, b) in records.items()}
+    return instants, {k: (np.array(a), np.array(b)) for k, (a, b) in records.items()}
 
 
-def _check_late_by_latency(times, sent, seen, period, latency):
-    """At t the receiver's input holds what the sender sent at its last tick k T_s with
-    k T_s + L < t (the sender's port on (k T_s, (k + 1) T_s)). Returns how many distinct
-    values the receiver saw (so a test can tell a moving signal from a constant one)."""
-    ns = np.round(times * 1e9).astype(np.int64)
-    n_s, n_l = round(period * 1e9), round(latency * 1e9)
-    checked = 0
+def _check_late_by_latency(instants, sent, seen, period, receiver_period, latency):
+    """At each of its instants t the receiver reads what the sender sent at its last tick
+    k T_s with k T_s + L < t (the sender's port on (k T_s, (k + 1) T_s)). Returns how many
+    distinct values the receiver read (so a test can tell a moving signal from a constant
+    one)."""
+    ns = np.round(instants * 1e9).astype(np.int64)
+    probes = ns - round(BEFORE * 1e9)
+    n_s, n_r, n_l = round(period * 1e9), round(receiver_period * 1e9), round(latency * 1e9)
+    read = []
     for j, t in enumerate(ns):
+        if t % n_r:
+            continue  # not an instant of this receiver
         k = (t - n_l - 1) // n_s
-        inside = np.flatnonzero((ns > k * n_s) & (ns < (k + 1) * n_s))
+        inside = np.flatnonzero((probes > k * n_s) & (probes < (k + 1) * n_s))
         if not inside.size:
             continue  # that tick is before the window
         np.testing.assert_array_equal(seen[j], sent[inside[0]], err_msg=f"t = {t} ns")
-        checked += 1
-    assert checked > len(times) // 2
-    return len({row.tobytes() for row in seen})
+        read.append(seen[j].tobytes())
+    assert len(read) >= 4
+    return len(set(read))
 
 
 @pytest.mark.parametrize("extra_latency", [0.0, 2.4e-3])
 def test_every_cross_unit_message_is_seen_exactly_its_latency_late(extra_latency):
     """Every message between units of ``mm-drake partition --json`` (the same summary), with
-    every hold built (also those the elision rule leaves out): the receiver's input at t is
-    the sender's sample of its last tick before t - L. With 2.4 ms of extra latency the rule
-    builds every hold itself (L >= gcd of the periods, 5 ms at most)."""
+    every hold built at its exact latency (also those the elision rule leaves out): at each of
+    its instants t the receiver reads the sender's sample of its last tick before t - L. With
+    2.4 ms of extra latency the rule builds every hold itself (L >= gcd of the periods, 5 ms at
+    most), at the middle of L's gcd interval, and the receivers read the same."""
     scenario = _scenario(f"compute.extra_latency={extra_latency!r}")
     report = evaluate(default_tasks(scenario), scenario.compute)
     crossing = [
@@ -177,7 +185,7 @@ def test_every_cross_unit_message_is_seen_exactly_its_latency_late(extra_latency
     ]
     assert ("impedance_position", "impedance_force") in crossing
     assert ("micro_sensor_read", "impedance_position") in crossing
-    robot = build_diagram(scenario, elide_holds=extra_latency > 0.0)
+    robot = build_diagram(scenario, exact_holds=extra_latency == 0.0)
     delays = wire_delays(robot.partition)
     assert len(robot.holds) == len(crossing)
     times, records = _probe(robot, _cross_unit(robot.partition))
@@ -186,7 +194,12 @@ def test_every_cross_unit_message_is_seen_exactly_its_latency_late(extra_latency
         delay = delays[key]
         assert delay.observable or extra_latency == 0.0
         sent, seen = records[key]
-        moving += _check_late_by_latency(times, sent, seen, delay.period, delay.latency) > 1
+        moving += (
+            _check_late_by_latency(
+                times, sent, seen, delay.period, delay.receiver_period, delay.latency
+            )
+            > 1
+        )
     assert moving >= len(crossing) - 1  # o_d (planner -> macro_ik) is constant on the plate
 
 
@@ -195,7 +208,7 @@ def test_holds_the_receivers_cannot_see_change_nothing_in_the_log():
     holds are not built; building them all leaves every logged signal bitwise the same."""
     scenario = _scenario("duration_s=0.6")
     elided = build_diagram(scenario)
-    forced = build_diagram(scenario, elide_holds=False)
+    forced = build_diagram(scenario, exact_holds=True)
     report = elided.partition
     unobservable = [d for d in wire_delays(report).values() if not d.observable]
     assert len(unobservable) >= 5
@@ -218,7 +231,7 @@ def test_holds_the_receivers_cannot_see_change_nothing_in_the_log():
 def test_holds_start_from_their_inputs_initial_value():
     """A built hold's state after ``initialize`` is its sender's output after initialization
     (not zero): here every hold forced in, read before the first tick."""
-    robot = build_diagram(_scenario(), elide_holds=False)
+    robot = build_diagram(_scenario(), exact_holds=True)
     simulator = Simulator(robot.diagram)
     context = simulator.get_mutable_context()
     robot.initialize(context)

@@ -28,9 +28,15 @@ receiver sees iff
 
 and such a hold is not built (``WireDelay.observable`` False): it would only add simulator
 instants. A receiver sampled at its sender's rate already sees data one sender period old,
-more than any L < T_s. The hold is built with the exact L (not rounded down to a multiple of g,
-which would behave alike but put its samples on the receiver's instants, where the strict
-order above then rests on floating-point equality of the two event times).
+more than any L < T_s.
+
+For the same reason a hold that is built may sample at any L' with n g < L' < (n + 1) g,
+n = floor(L / g): the receiver sees tick k iff m T_r - k T_s > L, i.e. (a multiple of g)
+>= (n + 1) g, i.e. > L'. The hold samples at the middle, L' = (n + 1/2) g
+(``WireDelay.hold_latency``): g/2 away from every receiver instant, so the strict order never
+rests on two event times being equal in floating point, and on the grid of g/2, which the
+other tasks' instants usually share (no new simulator instants). ``exact=True`` builds every
+hold, observable or not, with the exact L: the reference the tests compare with.
 
 Every hold that is built starts from its input's initial value: :func:`initialize_holds` (run
 by ``MacroMicroDiagram.initialize``) sets its state to what its input reads after the
@@ -98,11 +104,19 @@ class WireDelay:
         """Whether the receiver can see the hold at all: L >= g (module docstring)."""
         return self.latency >= self.grid * (1.0 - 1e-9)
 
-    def make_system(self, size: int) -> LeafSystem | TransportDelay:
-        """The Drake block that delays a ``size``-vector by this latency (module docstring)."""
-        if self.latency < self.period:
-            return ZeroOrderHold(self.period, size, self.latency)
-        return TransportDelay(self.latency - self.period, self.period, size)
+    @property
+    def hold_latency(self) -> float:
+        """L' = (floor(L / g) + 1/2) g, s: the receiver sees what L would show it."""
+        g = self.grid
+        return (math.floor(self.latency / g + 1e-9) + 0.5) * g
+
+    def make_system(self, size: int, *, exact: bool = False) -> LeafSystem | TransportDelay:
+        """The Drake block that delays a ``size``-vector by ``hold_latency`` (or, with
+        ``exact``, by the latency itself; module docstring)."""
+        latency = self.latency if exact else self.hold_latency
+        if latency < self.period:
+            return ZeroOrderHold(self.period, size, latency)
+        return TransportDelay(latency - self.period, self.period, size)
 
 
 def wire_delays(report: PartitionReport) -> dict[tuple[str, str], WireDelay]:
@@ -125,13 +139,14 @@ def connect_with_latency(
     output_port: OutputPort,
     input_port: InputPort,
     *,
-    elide: bool = True,
+    exact: bool = False,
 ) -> LeafSystem | TransportDelay | None:
     """Connects ``output_port`` (of the system running task ``sender``) to ``input_port`` (of
     the system running ``receiver``), through the partition's hold when the two tasks are on
-    different units (a named system ``delay_<sender>_<receiver>_<port>``) and, with ``elide``
-    (the default), the receiver can observe it (``WireDelay.observable``); returns the hold,
-    or None for a direct connection.
+    different units (a named system ``delay_<sender>_<receiver>_<port>``) and the receiver
+    can observe it (``WireDelay.observable``), sampled at ``WireDelay.hold_latency``; with
+    ``exact``, through a hold of the exact latency whether observable or not. Returns the
+    hold, or None for a direct connection.
 
     Raises:
       ValueError: if ``sender`` or ``receiver`` is not a task of the report.
@@ -140,11 +155,11 @@ def connect_with_latency(
         if task not in report.assignment:
             raise ValueError(f"{role} = {task!r}: not a task of the partition")
     delay = wire_delays(report).get((sender, receiver))
-    if delay is None or (elide and not delay.observable):
+    if delay is None or not (exact or delay.observable):
         builder.Connect(output_port, input_port)
         return None
-    name = f"delay_{sender}_{receiver}_{output_port.get_name()}"
-    block = builder.AddNamedSystem(name, delay.make_system(output_port.size()))
+    name = f"delay_{sender}_{receiver}_{input_port.get_name()}"
+    block = builder.AddNamedSystem(name, delay.make_system(output_port.size(), exact=exact))
     builder.Connect(output_port, block.get_input_port())
     builder.Connect(block.get_output_port(), input_port)
     return block

@@ -94,7 +94,7 @@ def test_signal_crossing_two_units_is_late_by_the_latency():
 
     def build(builder, output_port, input_port):
         return connect_with_latency(
-            builder, report, "planner", "impedance_force", output_port, input_port, elide=False
+            builder, report, "planner", "impedance_force", output_port, input_port, exact=True
         )
 
     ticks = np.arange(1, 6) * 1e-3
@@ -109,7 +109,7 @@ def test_latency_longer_than_the_period():
     delay = WireDelay("planner", "impedance_force", "targets", 2.5e-3, 1e-3, 0.25e-3)
 
     def build(builder, output_port, input_port):
-        block = builder.AddSystem(delay.make_system(1))
+        block = builder.AddSystem(delay.make_system(1, exact=True))
         builder.Connect(output_port, block.get_input_port())
         builder.Connect(block.get_output_port(), input_port)
         return block
@@ -162,7 +162,7 @@ class _Source(_Ticker):
         state.get_mutable_vector(0).SetFromVector([-1.0])
 
 
-def _received(sender_period, receiver_period, latency, *, elide, horizon):
+def _received(sender_period, receiver_period, latency, *, exact, horizon):
     """What the receiver read at each of its ticks in [0, horizon], through the hold of a
     message of latency L between units (or directly when the hold is elided)."""
     tasks = [
@@ -192,7 +192,7 @@ def _received(sender_period, receiver_period, latency, *, elide, horizon):
         "macro_ik",
         source.get_output_port(),
         recorder.get_input_port(),
-        elide=elide,
+        exact=exact,
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -221,9 +221,11 @@ def test_a_hold_below_the_gcd_of_the_periods_is_unobservable_and_not_built(
 ):
     horizon = 60e-3
     forced, with_hold = _received(
-        sender_period, receiver_period, latency, elide=False, horizon=horizon
+        sender_period, receiver_period, latency, exact=True, horizon=horizon
     )
-    elided, direct = _received(sender_period, receiver_period, latency, elide=True, horizon=horizon)
+    elided, direct = _received(
+        sender_period, receiver_period, latency, exact=False, horizon=horizon
+    )
     assert forced is not None and elided is None
     np.testing.assert_array_equal(with_hold, direct)
 
@@ -242,7 +244,7 @@ def test_an_observable_hold_shows_each_sample_exactly_latency_late(
     sender_period, receiver_period, latency
 ):
     horizon = 60e-3
-    hold, seen = _received(sender_period, receiver_period, latency, elide=True, horizon=horizon)
+    hold, seen = _received(sender_period, receiver_period, latency, exact=False, horizon=horizon)
     assert hold is not None
     # Independent expectation: at t = m T_r the receiver reads the sender's tick k (value k,
     # -1 before the first) with the largest k T_s < t - L; the tick at 0 leaves -1 until
@@ -255,3 +257,16 @@ def test_an_observable_hold_shows_each_sample_exactly_latency_late(
         k = (age - 1) // n_s if age > 0 else -1  # no tick yet: the initial -1
         expected.append(float(k))
     np.testing.assert_array_equal(seen, expected)
+    # The hold samples at the middle of L's gcd interval, and the receiver sees what the
+    # exact latency shows it.
+    g = round(np.gcd(n_s, round(receiver_period * 1e9)))
+    assert hold.get_name().startswith("delay_planner_macro_ik")
+    assert round(wire_delay_of(sender_period, receiver_period, latency).hold_latency * 1e9) == (
+        n_l // g * g + g // 2
+    )
+    _, exact = _received(sender_period, receiver_period, latency, exact=True, horizon=horizon)
+    np.testing.assert_array_equal(seen, exact)
+
+
+def wire_delay_of(sender_period, receiver_period, latency):
+    return WireDelay("planner", "macro_ik", "o_d", latency, sender_period, receiver_period)

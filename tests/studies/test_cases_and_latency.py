@@ -255,7 +255,7 @@ def _value_seen(report, times):
         "impedance_force",
         counter.get_output_port(),
         reader.get_input_port(),
-        elide=False,
+        exact=True,
     )
     simulator = Simulator(builder.Build())
     simulator.Initialize()
