@@ -298,7 +298,8 @@ def build_diagram(
         MICRO_CONTROLLER_INPUTS: the force group's messages (targets, micro_sensors,
         force_reading, macro_state, position_group) or single signals (x_eq, xd_eq, xdd_eq,
         Ms, Cs, Ks, o_d, f_desired, theta, theta_dot, f, f_valid), connected by name with the
-        latency of their sender task.
+        latency of their sender task. The partition's holds assume it samples its inputs
+        every ``impedance.force_period`` at offset 0, as the force group does.
       meshcat: a Meshcat instance for the live visualisation (kept on the result).
       exact_holds: put a hold of the exact latency on every wire between units, also where
         the receiver cannot observe it (for tests); by default only the observable holds are
