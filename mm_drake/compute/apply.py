@@ -171,6 +171,8 @@ def initialize_holds(diagram: Diagram, holds, root_context: Context) -> None:
     a copy of ``root_context`` (whose plant and parameters must already be set). Repeated until
     no hold changes, for holds whose sender reads another hold at initialization."""
     holds = list(holds)
+    if not holds:
+        return
     for _ in range(len(holds) + 1):
         scratch = root_context.Clone()
         diagram.ExecuteInitializationEvents(scratch)

@@ -21,6 +21,12 @@ def _hold(delay: WireDelay | None) -> str:
     return "built" if delay.observable else f"elided (L < gcd {delay.grid * 1e6:g} us)"
 
 
+def _hold_latency(delay: WireDelay | None) -> float | None:
+    if delay is None or not math.isfinite(delay.latency) or not delay.observable:
+        return None
+    return delay.hold_latency
+
+
 def table(report: PartitionReport, config: ComputeConfig) -> str:
     """Units x tasks (period, flops, C, R), load and slack per unit, latency per connection."""
     w = config.flop_weights
@@ -62,7 +68,8 @@ def summary(report: PartitionReport, config: ComputeConfig, balance: Balance | N
     """JSON-ready summary: ``units`` [{name, utilisation (0..1, capped), demand (uncapped),
     slack, tasks}], ``tasks`` [{name, unit, period_s, ops, flop_equivalents, execution_s,
     response_s, method}], ``connections`` [{sender, receiver, port, words, latency_s, age_s,
-    hold: "built", "elided" or "-" (same unit)}],
+    hold: "built", "elided" or "-" (same unit), hold_latency_s: where the built hold samples
+    (``compute.apply.WireDelay.hold_latency``) or None}],
     ``feasible``, ``violations`` and, when given, the balancer's result."""
     w = config.flop_weights
     responses = {j.name: j.response for u in report.units for j in u.jobs}
@@ -111,6 +118,7 @@ def summary(report: PartitionReport, config: ComputeConfig, balance: Balance | N
                 latency_s=finite(c.latency),
                 age_s=finite(c.age),
                 hold=_hold(holds.get((c.sender, c.receiver))).split(" ")[0],
+                hold_latency_s=_hold_latency(holds.get((c.sender, c.receiver))),
             )
             for c in report.connections
         ],
