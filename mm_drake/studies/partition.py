@@ -31,8 +31,9 @@ A run is **unstable** when it fails (an exception or a non-finite state), diverg
 slide (normal force below ``contact_fraction`` F_d after the settling time), exceeds the force
 capacity, drives the micro to its workspace limit, sets an impedance fault after the start hold
 (the law's initialization may flag the force readings at t = 0, before the A/D's first
-read), or tracks with an RMS error above ``rms_fraction`` F_d. The boundary is bracketed between the last stable and the
-first unstable value of each sweep and narrowed by ``refine`` rounds of two more runs each.
+read), or tracks with an RMS error above ``rms_fraction`` F_d. The boundary is bracketed
+between the last stable and the first unstable value of each sweep and narrowed by ``refine``
+rounds of two more runs each.
 
 Every case is plain data (the base scenario name and its overrides); each worker of the
 process pool builds its own diagram from it (nothing but plain data crosses processes). The
