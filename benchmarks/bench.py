@@ -20,25 +20,33 @@ time is Drake's own work: the plant's step (SAP, contact), the simulator's event
 C++ primitives and loggers. The timers add about a microsecond per call, so the profiled run is
 slightly slower than the timed one; its shares are reported against its own wall time.
 
+Before these, two fresh processes time the start (import, build, initialize, 10 ms simulated):
+one with an empty numba cache, which compiles every kernel, one with the cache that filled; the
+difference is the compile (JIT) time a first run pays, reported apart from the timings above,
+which run warm.
+
 Writes ``--out`` (JSON): full_wall_s_per_sim_s, plant_wall_s_per_sim_s, ratio,
-realtime_factor, shares (per system: seconds per simulated second, share of the profiled wall
-time, calls into the system per simulated second, microseconds per call), and the machine.
+realtime_factor, simulator_counts (steps and updates per simulated second), start (cold, warm,
+compile seconds), shares (per system: seconds per simulated second, share of the profiled wall
+time, calls into the system per simulated second, microseconds per call), and the machine with the packages' versions.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import importlib.metadata
 import inspect
 import json
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-import pydrake
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
@@ -81,14 +89,22 @@ def full_diagram_simulator(scenario: Scenario):
     return built, simulator
 
 
-def time_full(scenario: Scenario, duration: float) -> tuple[float, np.ndarray]:
-    """Wall s per simulated s of the full diagram, and the plant's initial state."""
+def time_full(scenario: Scenario, duration: float) -> tuple[float, np.ndarray, dict]:
+    """Wall s per simulated s of the full diagram, the plant's initial state, and the
+    simulator's counts per simulated second (steps, discrete and unrestricted updates)."""
     built, simulator = full_diagram_simulator(scenario)
     plant = built.station.robot.plant
     context = plant.GetMyContextFromRoot(simulator.get_context())
     x0 = plant.GetPositionsAndVelocities(context).copy()
+    simulator.ResetStatistics()
     wall = advance_with_progress(simulator, duration, "full diagram")
-    return wall / duration, x0
+    counts = {
+        "steps_per_sim_s": simulator.get_num_steps_taken() / duration,
+        "discrete_updates_per_sim_s": simulator.get_num_discrete_updates() / duration,
+        "unrestricted_updates_per_sim_s": simulator.get_num_unrestricted_updates() / duration,
+        "publishes_per_sim_s": simulator.get_num_publishes() / duration,
+    }
+    return wall / duration, x0, counts
 
 
 def time_plant_alone(scenario: Scenario, x0: np.ndarray, duration: float) -> float:
@@ -230,9 +246,59 @@ def machine_info(cpu: int | None) -> dict:
         "load_average_1_5_15": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
         "platform": platform.platform(),
         "python": sys.version.split()[0],
-        "drake": pydrake.__version__ if hasattr(pydrake, "__version__") else None,
-        "numpy": np.__version__,
+        "versions": package_versions(),
     }
+
+
+VERSIONED_PACKAGES = ("mm_drake", "drake", "pin", "osqp", "numba", "numpy", "scipy")
+
+
+def package_versions() -> dict[str, str | None]:
+    """Installed versions of the packages the timings depend on (None: not installed)."""
+    versions = {}
+    for name in VERSIONED_PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+# --- cold start: compiling the kernels -------------------------------------------------------
+
+_START_SCRIPT = """
+import sys, time
+tic = time.perf_counter()
+from mm_drake.diagram import build_diagram
+from mm_drake.scenario import load_scenario
+from pydrake.systems.analysis import Simulator
+built = build_diagram(load_scenario(sys.argv[1]))
+simulator = Simulator(built.diagram)
+built.initialize(simulator.get_mutable_context())
+simulator.Initialize()
+simulator.AdvanceTo(0.01)
+print(time.perf_counter() - tic)
+"""
+
+
+def start_times(scenario_name: str) -> dict[str, float]:
+    """Wall seconds from import to 10 ms simulated, in fresh processes: with an empty numba
+    cache (every kernel compiled), then again with the cache that run filled. Their difference
+    is the kernels' compile time, which a first run pays once per machine and source version."""
+    with tempfile.TemporaryDirectory() as cache:
+        environment = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        times = []
+        for _ in range(2):
+            done = subprocess.run(
+                [sys.executable, "-c", _START_SCRIPT, scenario_name],
+                env=environment,
+                check=True,
+                capture_output=True,
+                text=True,
+            )
+            times.append(float(done.stdout.strip().splitlines()[-1]))
+    cold, warm = times
+    return {"cold_start_s": cold, "warm_start_s": warm, "compile_s": cold - warm}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -251,7 +317,12 @@ def main(argv: list[str] | None = None) -> int:
     duration = min(args.duration, scenario.duration_s)
     print(f"{args.scenario}: plant step {scenario.time_step * 1e3:.2f} ms, {duration} sim s")
 
-    full, x0 = time_full(scenario, duration)
+    starts = start_times(args.scenario)
+    print(
+        f"  start to 10 ms simulated: cold cache {starts['cold_start_s']:.1f} s, warm "
+        f"{starts['warm_start_s']:.1f} s (kernel compile {starts['compile_s']:.1f} s)"
+    )
+    full, x0, counts = time_full(scenario, duration)
     plant_only = time_plant_alone(scenario, x0, duration)
     shares, profiled = profile_shares(scenario, min(args.profile_duration, duration))
     results = {
@@ -262,6 +333,8 @@ def main(argv: list[str] | None = None) -> int:
         "plant_wall_s_per_sim_s": plant_only,
         "ratio": full / plant_only,
         "realtime_factor": 1.0 / full,
+        "simulator_counts": counts,
+        "start": starts,
         "profiled_wall_s_per_sim_s": profiled,
         "shares": shares,
         "share_method": "exclusive wall time of each Python system's callbacks (timer wrappers "
@@ -276,6 +349,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{'':50s} {'wall s/sim s':>12s}")
     print(f"{'full diagram':50s} {full:12.3f}   real-time factor {1.0 / full:.2f}")
     print(f"{'plant alone':50s} {plant_only:12.3f}   ratio full/plant {full / plant_only:.1f}")
+    print(
+        f"simulator steps per sim s {counts['steps_per_sim_s']:.0f}, discrete updates "
+        f"{counts['discrete_updates_per_sim_s']:.0f}, unrestricted "
+        f"{counts['unrestricted_updates_per_sim_s']:.0f}"
+    )
     print(f"\nwhere the time goes (profiled run, {profiled:.3f} wall s/sim s):")
     print(f"{'system':50s} {'s/sim s':>8s} {'share':>6s} {'calls/s':>8s} {'us/call':>8s}")
     for name, row in shares.items():
