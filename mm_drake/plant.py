@@ -1,4 +1,4 @@
-"""The robot's MultibodyPlant (DESIGN §3): the macro arm, the micro welded to its flange, the
+"""The robot's MultibodyPlant: the macro arm, the micro welded to its flange, the
 spindle tool, the chosen work piece, the micro's closing constraints, flex-bearing springs and
 point contact, in a discrete plant with the SAP solver.
 
@@ -253,11 +253,12 @@ def plant_config(time_step: float) -> MultibodyPlantConfig:
     """Discrete plant, SAP solver with the "similar" contact approximation, point contact.
 
     All of Drake's SAP approximations ("sap", "similar", "lagged") run the SAP solver, which the
-    micro's distance constraints need (DESIGN §8). "similar" is chosen because it models the
-    pad's Hunt-Crossley dissipation: with the "sap" approximation (which ignores it and uses a
-    relaxation time instead) the pad pressed at 11 N on a plate sliding at 50 mm/s with
-    friction 0.3 chattered between 0 and ~20 N from step to step (standard deviation 9.8 N,
-    plant alone, arms at constant torque), with "similar" it slid at a constant 11.38 N.
+    micro's distance constraints need (TAMSI and continuous integrators refuse them). "similar"
+    is chosen because it models the pad's Hunt-Crossley dissipation: with the "sap"
+    approximation (which ignores it and uses a relaxation time instead) the pad pressed at 11 N
+    on a plate sliding at 50 mm/s with friction 0.3 chattered between 0 and ~20 N from step to
+    step (standard deviation 9.8 N, plant alone, arms at constant torque), with "similar" it
+    slid at a constant 11.38 N.
     """
     if not (math.isfinite(time_step) and time_step > 0):
         raise ValueError(f"time_step = {time_step!r}: must be a finite number > 0 s")

@@ -1,4 +1,4 @@
-"""The work pieces (DESIGN §3): a flat plate, an inclined plate, a curved surface, a burr plate.
+"""The work pieces: a flat plate, an inclined plate, a curved surface, a burr plate.
 
 Each is one body "workpiece" welded to the world (a fixed joint to "world" in the file) with its
 frame at the centre of the top surface, workpiece.position in W, and z up:
