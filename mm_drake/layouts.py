@@ -152,3 +152,18 @@ MICRO_GEOMETRY_R = MICRO_GEOMETRY.offset("r")
 MICRO_GEOMETRY_AXIS = MICRO_GEOMETRY.offset("axis")
 MICRO_GEOMETRY_PIVOT = MICRO_GEOMETRY.offset("pivot")
 MICRO_GEOMETRY_SIZE = MICRO_GEOMETRY.size
+
+# --- macro side: the joint servos' memory --------------------------------------------------------
+
+SERVO_MEMORY = Layout(
+    "servo_memory", integral=5, velocity=5, velocity_ready=1, setpoint=5, setpoint_time=1
+)
+"""The joint servos' state between ticks: the error integral z [rad*s], the low-passed
+velocity v [rad/s], 1.0 once v holds a first estimate, the q_d last received [rad] and the
+time it was received [s] (NaN before the first tick)."""
+SERVO_MEMORY_INTEGRAL = SERVO_MEMORY.offset("integral")
+SERVO_MEMORY_VELOCITY = SERVO_MEMORY.offset("velocity")
+SERVO_MEMORY_VELOCITY_READY = SERVO_MEMORY.offset("velocity_ready")
+SERVO_MEMORY_SETPOINT = SERVO_MEMORY.offset("setpoint")
+SERVO_MEMORY_SETPOINT_TIME = SERVO_MEMORY.offset("setpoint_time")
+SERVO_MEMORY_SIZE = SERVO_MEMORY.size

@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import scipy.optimize
 
-from mm_drake.compute.flops import OpCounts, count, counted
+from mm_drake.compute.flops import Counted, OpCounts, count, counted
 
 SE3_PRODUCT = OpCounts(add=27.0, mul=36.0)
 """X_AC = X_AB X_BC: R_AB R_BC (27 mul + 18 add) and R_AB p_BC + p_AB (9 mul + 9 add)."""
@@ -173,17 +173,38 @@ def impedance_force_cost(controller) -> TaskCost:
 
 
 def joint_servo_cost(servo) -> TaskCost:
-    """``JointServos.control_law`` instrumented (PID, clip, anti-windup)."""
+    """``joint_servo.servo_tick`` instrumented (interpreted on counting scalars): the input
+    checks, the velocity filter, the setpoint extrapolation, PID, clip and anti-windup, on a
+    tick that keeps the last setpoint (the filter and the extrapolation both run)."""
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import JOINT_TARGET, MACRO_SENSORS, SERVO_MEMORY
+    from mm_drake.systems.joint_servo import servo_tick
+
     q = np.array([0.1, -0.4, 0.8, 0.0, 0.3])
-    ops, _ = count(
-        servo.control_law,
-        counted(q + 1e-3),
-        counted(np.full(5, 0.01)),
-        counted(q),
-        counted(np.full(5, 0.02)),
-        counted(np.full(5, 1e-4)),
+    q_d = q + 1e-3
+    memory = SERVO_MEMORY.pack(
+        integral=np.full(5, 1e-4),
+        velocity=np.full(5, 0.015),
+        velocity_ready=1.0,
+        setpoint=q_d,
+        setpoint_time=0.0,
     )
-    return TaskCost(ops, 0.0, "instrumented JointServos.control_law")
+    ops, _ = count(
+        interpreted(servo_tick),
+        counted(JOINT_TARGET.pack(q_d=q_d, qd_d=np.full(5, 0.01))),
+        counted(MACRO_SENSORS.pack(q=q, q_dot=np.full(5, 0.02))),
+        Counted(servo.period),
+        servo.kp,
+        servo.kd,
+        servo.ki,
+        servo.tau_max,
+        servo.z_max,
+        servo.period,
+        servo.velocity_gain,
+        counted(memory),
+        np.empty(5, dtype=object),
+    )
+    return TaskCost(ops, 0.0, "instrumented joint_servo.servo_tick")
 
 
 _CACHE: dict[tuple[str, str], tuple] = {}
@@ -402,8 +423,6 @@ def macro_state_cost() -> TaskCost:
 def planner_cost(planner, period: float) -> TaskCost:
     """``TrajectoryPlanner.sample`` instrumented at every planner instant of its scenario; the
     worst instant is used."""
-    from mm_drake.compute.flops import Counted
-
     worst = OpCounts()
     duration = planner.plan.duration
     for t in np.arange(0.0, duration, max(period, duration / 400.0)):

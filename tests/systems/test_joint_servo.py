@@ -10,6 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, VectorLogSink
 
+from mm_drake.layouts import JOINT_TARGET, MACRO_SENSORS, SERVO_MEMORY
 from mm_drake.params import RobotParams
 from mm_drake.params.macro_control import JointServoParams
 from mm_drake.params.robot import MacroParams
@@ -22,22 +23,30 @@ TAU_MAX = np.array(MACRO.effort_limit)
 
 
 def _fix(dut, context, q_d, qd_d, q, q_dot):
-    for name, value in (("q_d", q_d), ("qd_d", qd_d), ("q", q), ("q_dot", q_dot)):
-        dut.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
+    dut.GetInputPort("joint_target").FixValue(context, JOINT_TARGET.pack(q_d=q_d, qd_d=qd_d))
+    dut.GetInputPort("macro_sensors").FixValue(context, MACRO_SENSORS.pack(q=q, q_dot=q_dot))
+
+
+def _set_integral(dut, context, z):
+    memory = context.get_discrete_state(dut.memory_state_index).get_value().copy()
+    memory[SERVO_MEMORY.slice("integral")] = z
+    context.SetDiscreteState(dut.memory_state_index, memory)
+
+
+def _integral(dut, values):
+    return values.get_vector(dut.memory_state_index).get_value()[SERVO_MEMORY.slice("integral")]
 
 
 def test_structure():
     dut = JointServos()
     assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
-        "q_d",
-        "qd_d",
-        "q",
-        "q_dot",
+        "joint_target",
+        "macro_sensors",
     ]
-    assert all(dut.get_input_port(i).size() == 5 for i in range(4))
+    assert all(dut.get_input_port(i).size() == 10 for i in range(2))
     assert dut.GetOutputPort("tau").size() == 5
     assert dut.GetOutputPort("fault").size() == 1
-    assert dut.num_discrete_state_groups() == 5
+    assert dut.num_discrete_state_groups() == 3
     assert dut.num_continuous_states() == 0
     assert not dut.HasAnyDirectFeedthrough()
     assert dut.period == pytest.approx(JointServoParams().period)
@@ -57,7 +66,7 @@ def test_step_update_by_hand():
     q = [0.0, 0.0, 0.0, 0.0, 0.0]
     q_dot = [0.0, 0.02, 0.0, 0.0, 0.05]
     z0 = np.array([1e-4, -2e-4, 0.0, 1e-3, 0.0])
-    context.SetDiscreteState(dut.integral_state_index, z0)
+    _set_integral(dut, context, z0)
     _fix(dut, context, q_d, qd_d, q, q_dot)
     update = dut.EvalUniquePeriodicDiscreteUpdate(context)
     # Joint-side gains N^2 k: 62500 * 0.4 = 25000, 62500 * 0.01 = 625, 62500 * 1 = 62500 on
@@ -71,10 +80,12 @@ def test_step_update_by_hand():
             1000 * -0.01 + 20 * -0.05,
         ]
     )
-    np.testing.assert_allclose(update.get_vector(0).get_value(), expected_tau, rtol=1e-12)
+    np.testing.assert_allclose(
+        update.get_vector(dut.tau_state_index).get_value(), expected_tau, rtol=1e-12
+    )
     expected_z = z0 + 1e-3 * np.array(q_d)
-    np.testing.assert_allclose(update.get_vector(1).get_value(), expected_z, rtol=1e-12)
-    assert update.get_vector(2).get_value()[0] == 0.0
+    np.testing.assert_allclose(_integral(dut, update), expected_z, rtol=1e-12)
+    assert update.get_vector(dut.fault_state_index).get_value()[0] == 0.0
 
 
 def test_saturation_at_effort_limit():
@@ -82,7 +93,7 @@ def test_saturation_at_effort_limit():
     context = dut.CreateDefaultContext()
     big = np.array([1.0, -1.0, 1.0, -1.0, 1.0])
     _fix(dut, context, big, np.zeros(5), np.zeros(5), np.zeros(5))
-    tau = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    tau = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(dut.tau_state_index).get_value()
     np.testing.assert_array_equal(tau, np.sign(big) * TAU_MAX)
 
 
@@ -98,7 +109,7 @@ def test_integral_anti_windup_bound():
     e = np.array([2e-3, -2e-3, 1.0, 1.0, -1.0])
     _fix(dut, context, e, np.zeros(5), np.zeros(5), np.zeros(5))
     simulator.AdvanceTo(2.0)
-    z = context.get_discrete_state(dut.integral_state_index).get_value()
+    z = _integral(dut, context.get_discrete_state())
     ki_joint = N**2 * np.array(params.ki_motor)
     limit = np.array(params.integral_torque_limit)
     np.testing.assert_allclose(np.abs(ki_joint[:2] * z[:2]), limit[:2], rtol=1e-12)
@@ -123,19 +134,20 @@ def test_negative_integral_gain_rejected():
         JointServos(params)
 
 
-@pytest.mark.parametrize("port", ["q_d", "qd_d", "q", "q_dot"])
-def test_nan_input_flagged_never_a_torque(port):
+@pytest.mark.parametrize("field", ["q_d", "qd_d", "q", "q_dot"])
+def test_nan_input_flagged_never_a_torque(field):
     dut = JointServos()
     context = dut.CreateDefaultContext()
     z0 = np.full(5, 1e-4)
-    context.SetDiscreteState(dut.integral_state_index, z0)
+    _set_integral(dut, context, z0)
+    memory = context.get_discrete_state(dut.memory_state_index).get_value().copy()
     values = {name: np.full(5, 0.01) for name in ("q_d", "qd_d", "q", "q_dot")}
-    values[port][2] = np.nan
+    values[field][2] = np.nan
     _fix(dut, context, *values.values())
     update = dut.EvalUniquePeriodicDiscreteUpdate(context)
-    np.testing.assert_array_equal(update.get_vector(0).get_value(), np.zeros(5))
-    np.testing.assert_array_equal(update.get_vector(1).get_value(), z0)
-    assert update.get_vector(2).get_value()[0] == 1.0
+    np.testing.assert_array_equal(update.get_vector(dut.tau_state_index).get_value(), np.zeros(5))
+    np.testing.assert_array_equal(update.get_vector(dut.memory_state_index).get_value(), memory)
+    assert update.get_vector(dut.fault_state_index).get_value()[0] == 1.0
 
 
 finite = st.floats(-10.0, 10.0, allow_nan=False)
@@ -146,12 +158,18 @@ vec5 = st.lists(finite, min_size=5, max_size=5)
 @given(q_d=vec5, qd_d=vec5, q=vec5, q_dot=vec5, z=vec5)
 def test_torque_never_exceeds_effort_limit(q_d, qd_d, q, q_dot, z):
     dut = JointServos()
-    tau, z_next, fault = dut.control_law(
-        np.array(q_d), np.array(qd_d), np.array(q), np.array(q_dot), np.array(z)
+    memory = SERVO_MEMORY.pack(integral=z, setpoint=np.full(5, np.nan), setpoint_time=np.nan)
+    tau = np.empty(5)
+    fault = dut.tick(
+        JOINT_TARGET.pack(q_d=q_d, qd_d=qd_d),
+        MACRO_SENSORS.pack(q=q, q_dot=q_dot),
+        0.0,
+        memory,
+        tau,
     )
     assert not fault
     assert np.all(np.abs(tau) <= TAU_MAX)
-    assert np.all(np.abs(z_next) <= dut.z_max)
+    assert np.all(np.abs(memory[SERVO_MEMORY.slice("integral")]) <= dut.z_max)
 
 
 def _servo_step_response(step):
@@ -163,26 +181,24 @@ def _servo_step_response(step):
     plant = robot.plant
     nq = plant.num_positions()
     pick_q = np.zeros((5, nq + plant.num_velocities()))
-    pick_v = np.zeros_like(pick_q)
+    pick_sensors = np.zeros((10, nq + plant.num_velocities()))
     for i, joint in enumerate(robot.macro_joints):
         pick_q[i, joint.position_start()] = 1.0
-        pick_v[i, nq + joint.velocity_start()] = 1.0
+        pick_sensors[i, joint.position_start()] = 1.0
+        pick_sensors[5 + i, nq + joint.velocity_start()] = 1.0
     to_actuation = np.zeros((plant.num_actuators(), 5))
     for i, actuator in enumerate(robot.macro_actuators):
         to_actuation[int(actuator), i] = 1.0
     dut = builder.AddSystem(JointServos())
     q_sel = builder.AddSystem(MatrixGain(pick_q))
-    v_sel = builder.AddSystem(MatrixGain(pick_v))
+    sensors = builder.AddSystem(MatrixGain(pick_sensors))
     actuation = builder.AddSystem(MatrixGain(to_actuation))
-    q_d = builder.AddSystem(ConstantVectorSource(HOME_Q))
-    qd_d = builder.AddSystem(ConstantVectorSource(np.zeros(5)))
+    target = builder.AddSystem(ConstantVectorSource(JOINT_TARGET.pack(q_d=HOME_Q)))
     log = builder.AddSystem(VectorLogSink(5, 1e-3))
     builder.Connect(plant.get_state_output_port(), q_sel.get_input_port())
-    builder.Connect(plant.get_state_output_port(), v_sel.get_input_port())
-    builder.Connect(q_sel.get_output_port(), dut.GetInputPort("q"))
-    builder.Connect(v_sel.get_output_port(), dut.GetInputPort("q_dot"))
-    builder.Connect(q_d.get_output_port(), dut.GetInputPort("q_d"))
-    builder.Connect(qd_d.get_output_port(), dut.GetInputPort("qd_d"))
+    builder.Connect(plant.get_state_output_port(), sensors.get_input_port())
+    builder.Connect(sensors.get_output_port(), dut.GetInputPort("macro_sensors"))
+    builder.Connect(target.get_output_port(), dut.GetInputPort("joint_target"))
     builder.Connect(dut.GetOutputPort("tau"), actuation.get_input_port())
     builder.Connect(actuation.get_output_port(), plant.get_actuation_input_port())
     builder.Connect(q_sel.get_output_port(), log.get_input_port())
@@ -191,7 +207,9 @@ def _servo_step_response(step):
     robot.set_macro_positions(plant.GetMyContextFromRoot(context), HOME_Q)
     simulator.AdvanceTo(3.0)
     q_before = q_sel.get_output_port().Eval(q_sel.GetMyContextFromRoot(context))
-    q_d.get_mutable_source_value(q_d.GetMyContextFromRoot(context)).set_value(HOME_Q + step)
+    target.get_mutable_source_value(target.GetMyContextFromRoot(context)).set_value(
+        JOINT_TARGET.pack(q_d=HOME_Q + step)
+    )
     simulator.AdvanceTo(5.0)
     data = log.FindLog(context)
     after = data.sample_times() >= 3.0
