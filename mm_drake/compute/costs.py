@@ -405,19 +405,42 @@ def macro_ik_cost(ik_params, trajectory_period: float, kinematics=None, q=None) 
     return TaskCost(ops, 0.0, method)
 
 
+def pinocchio_joint_jacobian_flops(joints: int) -> OpCounts:
+    """``pin.computeJointJacobians`` after a forward pass, then ``pin.getFrameJacobian``
+    (LOCAL_WORLD_ALIGNED): per column the joint axis in W (a column of oMi, free) and its
+    linear part p_i x axis (6 mul + 3 add), shifted to the frame's origin by
+    (p_frame - p_i) x axis (3 add + 6 mul + 3 add)."""
+    return OpCounts(add=9.0, mul=12.0).scaled(joints)
+
+
 def macro_state_cost() -> TaskCost:
-    """``MacroKinematics.motion``: Pinocchio's position, velocity and acceleration passes
-    (formula) and the R', R'' products with ``skew`` (instrumented)."""
-    from mm_drake.kinematics.macro import skew
+    """``MacroStateEstimator.estimate``: Pinocchio's position, velocity and acceleration passes
+    and the joint Jacobians from the same placements (formulas), then the base acceleration
+    ``macro_state_estimator.base_acceleration`` instrumented (the task matrix, the 5x5 normal
+    equations, their Cholesky solution, J q'' + J' q')."""
+    from mm_drake.jit import interpreted
+    from mm_drake.kinematics.macro import MacroKinematics
+    from mm_drake.layouts import MACRO_STATE_SIZE
+    from mm_drake.models import home_configuration
+    from mm_drake.params import RobotParams
+    from mm_drake.systems.macro_state_estimator import base_acceleration
 
-    omega, omega_dot = counted([0.1, 0.2, 0.3]), counted([0.3, 0.2, 0.1])
-    rotation = counted(np.eye(3) * 0.5 + 0.1)
-
-    def products():
-        return skew(omega) @ rotation, (skew(omega_dot) + skew(omega) @ skew(omega)) @ rotation
-
-    skews, _ = count(products)
-    return TaskCost(pinocchio_motion_flops(5) + skews, 0.0, "formula (Pinocchio) + instrumented")
+    kinematics = MacroKinematics()
+    q = home_configuration(RobotParams())
+    placement, _, bias, jacobian = kinematics.velocity_terms(q, np.full(5, 0.1))
+    kernel_ops, _ = count(
+        interpreted(base_acceleration),
+        counted(np.ascontiguousarray(jacobian).reshape(-1)),
+        counted(bias.vector),
+        counted(placement.rotation[:, 2]),
+        counted([0.1, -0.1, 0.05]),
+        np.empty(30, dtype=object),
+        np.empty(25, dtype=object),
+        np.empty(5, dtype=object),
+        np.empty(MACRO_STATE_SIZE, dtype=object),
+    )
+    ops = pinocchio_motion_flops(5) + pinocchio_joint_jacobian_flops(5) + kernel_ops
+    return TaskCost(ops, 0.0, "formula (Pinocchio) + instrumented base_acceleration")
 
 
 def planner_cost(planner, period: float) -> TaskCost:

@@ -28,6 +28,7 @@ JOINT_NAMES = ("waist", "shoulder", "elbow", "wrist_roll", "wrist_pitch")
 FLANGE_FRAME = "flange"
 MICRO_FRAME = "micro_centre"
 _WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_NO_QDD = np.zeros(5)
 
 
 def skew(w: np.ndarray) -> np.ndarray:
@@ -344,25 +345,40 @@ class MacroKinematics:
         q = self._check_q(q)
         return pin.computeFrameJacobian(self.model, self.data, q, self.frame_id, _WORLD_ALIGNED)
 
+    def velocity_terms(
+        self, q: np.ndarray, q_dot: np.ndarray
+    ) -> tuple[pin.SE3, pin.Motion, pin.Motion, np.ndarray]:
+        """One Pinocchio pass at (q, q'), for checked float arrays: the pose of M in W, its
+        spatial velocity (linear: xd_a, angular: omega), its classical acceleration with
+        q'' = 0 (the velocity-product part J' q'), all expressed in W, and the 6x5 Jacobian J
+        (linear rows first, LOCAL_WORLD_ALIGNED) from the same placements; the acceleration for
+        any q'' is then J q'' + J' q'."""
+        model, data, frame = self.model, self.data, self.frame_id
+        pin.forwardKinematics(model, data, q, q_dot, _NO_QDD)
+        pin.updateFramePlacements(model, data)
+        pin.computeJointJacobians(model, data)
+        return (
+            data.oMf[frame],
+            pin.getFrameVelocity(model, data, frame, _WORLD_ALIGNED),
+            pin.getFrameClassicalAcceleration(model, data, frame, _WORLD_ALIGNED),
+            pin.getFrameJacobian(model, data, frame, _WORLD_ALIGNED),
+        )
+
     def motion(self, q: np.ndarray, q_dot: np.ndarray, q_ddot: np.ndarray) -> MacroMotion:
-        """Pose, velocity and acceleration of M from the joint motion (q, q', q'')."""
+        """Pose, velocity and acceleration of M from the joint motion (q, q', q''):
+        the classical acceleration J q'' + J' q' from :meth:`velocity_terms`."""
         q = self._check_q(q)
         q_dot = self._check_q(q_dot, "q_dot")
         q_ddot = self._check_q(q_ddot, "q_ddot")
-        pin.forwardKinematics(self.model, self.data, q, q_dot, q_ddot)
-        pin.updateFramePlacements(self.model, self.data)
-        placement = self.data.oMf[self.frame_id]
-        velocity = pin.getFrameVelocity(self.model, self.data, self.frame_id, _WORLD_ALIGNED)
-        accel = pin.getFrameClassicalAcceleration(
-            self.model, self.data, self.frame_id, _WORLD_ALIGNED
-        )
+        placement, velocity, bias, jacobian = self.velocity_terms(q, q_dot)
         rotation = placement.rotation.copy()
-        omega, omega_dot = velocity.angular.copy(), accel.angular.copy()
+        acceleration = jacobian @ q_ddot
+        omega, omega_dot = velocity.angular.copy(), bias.angular + acceleration[3:]
         return MacroMotion(
             x_a=placement.translation.copy(),
             R_WM=rotation,
             xd_a=velocity.linear.copy(),
-            xdd_a=accel.linear.copy(),
+            xdd_a=bias.linear + acceleration[:3],
             omega=omega,
             omega_dot=omega_dot,
             R_dot=skew(omega) @ rotation,

@@ -6,17 +6,110 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from mm_drake.jit import kernel
 from mm_drake.kinematics.macro import MacroKinematics
-from mm_drake.systems.impedance import MACRO_STATE_LAYOUT, MACRO_STATE_SIZE
-
-_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-_NO_QDD = np.zeros(5)  # q'' unknown: the classical acceleration is the velocity-product part
-_X_A, _XD_A, _XDD_A, _R_WM, _OMEGA, _OMEGA_DOT = (
-    MACRO_STATE_LAYOUT[name] for name in ("x_a", "xd_a", "xdd_a", "R_WM", "omega_WM", "omegadot_WM")
+from mm_drake.layouts import (
+    MACRO_SENSORS,
+    MACRO_SENSORS_SIZE,
+    MACRO_STATE,
+    MACRO_STATE_OMEGADOT_WM,
+    MACRO_STATE_SIZE,
+    MACRO_STATE_XDD_A,
 )
+
+NUM_JOINTS = 5
+ACCELERATION_DAMPING = 1.0e-4
+"""lambda of the damped least squares (A^T A + lambda^2 I) q'' = A^T b of
+:func:`base_acceleration`, in the units of A (m/rad, 1/rad; the macro's reach is ~1 m): it
+changes q'' by a relative (lambda / sigma_min)^2, below 1e-6 where the task's smallest singular
+value sigma_min is above 0.1, and bounds q'' at the wrist and elbow singularities."""
+
+
+@kernel
+def base_acceleration(jacobian, bias, tool_axis, xdd_ad, task, normal, rhs, macro_state):
+    """The base acceleration of M from one estimate of q'' (the law of
+    :class:`MacroStateEstimator`).
+
+    q'' is the joint acceleration of the commanded tool motion: the tip accelerates at xdd_ad
+    and the tool axis z_M is not turned,
+      J_v q'' + a_v = xdd_ad,   (J_w q'' + a_w) x z_M = 0,
+    that is A q'' = b with A = [J_v; -[z_M]x J_w] (6x5, rank 5 away from singularities),
+    b = [xdd_ad - a_v; [z_M]x a_w], solved by damped least squares
+    (A^T A + lambda^2 I) q'' = A^T b (Cholesky, lambda = ACCELERATION_DAMPING). Then
+      xdd_a = J_v q'' + a_v,   omegadot = J_w q'' + a_w,
+    both from the same q'', with (a_v, a_w) = J' q' the velocity-product acceleration.
+
+    Args (flat float64 arrays):
+      jacobian (30): J = [J_v; J_w] of M in W, 6x5 row-major [m/rad, 1/rad];
+      bias (6): a_v [m/s^2], a_w [rad/s^2];  tool_axis (3): z_M in W;  xdd_ad (3) [m/s^2];
+      task (30), normal (25), rhs (5): scratch (A, the normal matrix, then q'');
+      macro_state (MACRO_STATE): xdd_a and omegadot_WM written.
+    """
+    z0, z1, z2 = tool_axis[0], tool_axis[1], tool_axis[2]
+    for j in range(NUM_JOINTS):
+        for r in range(3):
+            task[r * NUM_JOINTS + j] = jacobian[r * NUM_JOINTS + j]
+        w0 = jacobian[3 * NUM_JOINTS + j]
+        w1 = jacobian[4 * NUM_JOINTS + j]
+        w2 = jacobian[5 * NUM_JOINTS + j]
+        task[3 * NUM_JOINTS + j] = w1 * z2 - w2 * z1
+        task[4 * NUM_JOINTS + j] = w2 * z0 - w0 * z2
+        task[5 * NUM_JOINTS + j] = w0 * z1 - w1 * z0
+    b3 = z1 * bias[5] - z2 * bias[4]
+    b4 = z2 * bias[3] - z0 * bias[5]
+    b5 = z0 * bias[4] - z1 * bias[3]
+    b0 = xdd_ad[0] - bias[0]
+    b1 = xdd_ad[1] - bias[1]
+    b2 = xdd_ad[2] - bias[2]
+    damping = ACCELERATION_DAMPING * ACCELERATION_DAMPING
+    for j in range(NUM_JOINTS):
+        rhs[j] = (
+            task[j] * b0
+            + task[NUM_JOINTS + j] * b1
+            + task[2 * NUM_JOINTS + j] * b2
+            + task[3 * NUM_JOINTS + j] * b3
+            + task[4 * NUM_JOINTS + j] * b4
+            + task[5 * NUM_JOINTS + j] * b5
+        )
+        for k in range(j + 1):
+            total = task[j] * task[k]
+            for r in range(1, 6):
+                total = total + task[r * NUM_JOINTS + j] * task[r * NUM_JOINTS + k]
+            if k == j:
+                total = total + damping
+            normal[j * NUM_JOINTS + k] = total
+    # Cholesky A^T A + lambda^2 I = L L^T in the lower triangle, then L y = rhs, L^T q'' = y.
+    for j in range(NUM_JOINTS):
+        diagonal = normal[j * NUM_JOINTS + j]
+        for k in range(j):
+            diagonal = diagonal - normal[j * NUM_JOINTS + k] * normal[j * NUM_JOINTS + k]
+        pivot = np.sqrt(diagonal)
+        normal[j * NUM_JOINTS + j] = pivot
+        for i in range(j + 1, NUM_JOINTS):
+            entry = normal[i * NUM_JOINTS + j]
+            for k in range(j):
+                entry = entry - normal[i * NUM_JOINTS + k] * normal[j * NUM_JOINTS + k]
+            normal[i * NUM_JOINTS + j] = entry / pivot
+    for i in range(NUM_JOINTS):
+        value = rhs[i]
+        for k in range(i):
+            value = value - normal[i * NUM_JOINTS + k] * rhs[k]
+        rhs[i] = value / normal[i * NUM_JOINTS + i]
+    for i in range(NUM_JOINTS - 1, -1, -1):
+        value = rhs[i]
+        for k in range(i + 1, NUM_JOINTS):
+            value = value - normal[k * NUM_JOINTS + i] * rhs[k]
+        rhs[i] = value / normal[i * NUM_JOINTS + i]
+    for r in range(3):
+        linear = bias[r]
+        angular = bias[3 + r]
+        for j in range(NUM_JOINTS):
+            linear = linear + jacobian[r * NUM_JOINTS + j] * rhs[j]
+            angular = angular + jacobian[(3 + r) * NUM_JOINTS + j] * rhs[j]
+        macro_state[MACRO_STATE_XDD_A + r] = linear
+        macro_state[MACRO_STATE_OMEGADOT_WM + r] = angular
 
 
 class MacroStateEstimator(LeafSystem):
@@ -25,18 +118,21 @@ class MacroStateEstimator(LeafSystem):
     Every ``period`` seconds, with q and q_dot from the encoders and velocity estimators and
     the macro trajectory generator's desired tip acceleration xdd_ad as feed-forward:
 
-        x_a, R_WM  = FK_M(q)                       (origin and rotation of the micro frame M)
-        xd_a       = J_v(q) q_dot,   omega = J_w(q) q_dot
-        xdd_a      = xdd_ad                        (the servos track the generator's motion)
-        omegadot   = Jdot_w(q, q_dot) q_dot        (the velocity-product part; q'' unknown)
+        x_a, R_WM   = FK_M(q)                    (origin and rotation of the micro frame M)
+        xd_a        = J_v(q) q_dot,   omega = J_w(q) q_dot
+        xdd_a       = J_v q'' + J_v' q_dot,  omegadot = J_w q'' + J_w' q_dot,
 
-    The encoders give no acceleration, and differencing the 10-bit velocity estimates twice
-    is noise; the paper's Figure 9 feeds the generator's x_ad'' forward for this reason.
+    with ONE estimate of q'' for both (:func:`base_acceleration`): the joint acceleration of the
+    commanded motion, which accelerates the tip at xdd_ad without turning the tool axis (the
+    macro IK holds z_M on o_d, and the servos track it). Away from singularities xdd_a =
+    xdd_ad; omegadot then holds both the velocity-product part and the J_w q'' part that the
+    tool's acceleration needs. The encoders give no acceleration, and differencing the 10-bit
+    velocity estimates twice is noise; the paper's Figure 9 feeds the generator's x_ad''
+    forward for this reason.
 
-    Input ports: q (5) rad, q_dot (5) rad/s, xdd_ad (3) m/s^2.
-    Output ports (from discrete state): macro_state (24, ``impedance.MACRO_STATE_LAYOUT``);
-      x_a (3) m; R_WM (9) row-major; valid (1): 0 when an input was not finite (the last
-      valid estimate is held).
+    Input ports: macro_sensors (10, MACRO_SENSORS: q rad, q_dot rad/s), xdd_ad (3) m/s^2.
+    Output ports (from discrete state): macro_state (24, MACRO_STATE); valid (1): 0 when an
+      input was not finite (the last valid estimate is held).
     """
 
     def __init__(self, kinematics: MacroKinematics, q0: np.ndarray, period: float):
@@ -48,62 +144,45 @@ class MacroStateEstimator(LeafSystem):
             raise ValueError(f"q0: expected 5 finite joint angles (rad), got {q0!r}")
         self._kinematics = kinematics
         self.period = period
-        self._q = self.DeclareVectorInputPort("q", 5)
-        self._q_dot = self.DeclareVectorInputPort("q_dot", 5)
+        self._task, self._normal, self._rhs = np.empty(30), np.empty(25), np.empty(5)
+        self._macro_sensors = self.DeclareVectorInputPort("macro_sensors", MACRO_SENSORS_SIZE)
         self._xdd_ad = self.DeclareVectorInputPort("xdd_ad", 3)
-        initial = self.estimate(q0, np.zeros(5), np.zeros(3))
+        initial = np.empty(MACRO_STATE_SIZE)
+        self.estimate(MACRO_SENSORS.pack(q=q0), np.zeros(3), initial)
         self._state = self.DeclareDiscreteState(BasicVector(initial))
-        self._x_a = self.DeclareDiscreteState(BasicVector(initial[0:3]))
-        self._R = self.DeclareDiscreteState(BasicVector(initial[9:18]))
         self._valid = self.DeclareDiscreteState(BasicVector([1.0]))
         self.DeclareStateOutputPort("macro_state", self._state)
-        self.DeclareStateOutputPort("x_a", self._x_a)
-        self.DeclareStateOutputPort("R_WM", self._R)
         self.DeclareStateOutputPort("valid", self._valid)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
-    def estimate(self, q: np.ndarray, q_dot: np.ndarray, xdd_ad: np.ndarray) -> np.ndarray:
-        """The macro_state vector (24) for the given measurements (q, q_dot: 5 finite values,
-        xdd_ad: 3; ValueError otherwise)."""
-        checked = []
-        for name, value, size in (("q", q, 5), ("q_dot", q_dot, 5), ("xdd_ad", xdd_ad, 3)):
-            value = np.asarray(value, dtype=float)
-            if value.shape != (size,) or not np.all(np.isfinite(value)):
-                raise ValueError(f"{name} = {value!r}: must be {size} finite values")
-            checked.append(value)
-        return self._estimate(*checked)
-
-    def _estimate(self, q: np.ndarray, q_dot: np.ndarray, xdd_ad: np.ndarray) -> np.ndarray:
-        """``estimate`` for checked float arrays: the pose, velocity and velocity-product
-        acceleration of M from the same Pinocchio pass as ``MacroKinematics.motion(q, q_dot,
-        0)``, without the terms the macro state does not hold."""
-        kinematics = self._kinematics
-        model, data, frame = kinematics.model, kinematics.data, kinematics.frame_id
-        pin.forwardKinematics(model, data, q, q_dot, _NO_QDD)
-        pin.updateFramePlacements(model, data)
-        placement = data.oMf[frame]
-        velocity = pin.getFrameVelocity(model, data, frame, _WORLD_ALIGNED)
-        accel = pin.getFrameClassicalAcceleration(model, data, frame, _WORLD_ALIGNED)
-        vector = np.empty(MACRO_STATE_SIZE)
-        vector[_X_A] = placement.translation
-        vector[_XD_A] = velocity.linear
-        vector[_XDD_A] = xdd_ad
-        vector[_R_WM] = placement.rotation.reshape(-1)
-        vector[_OMEGA] = velocity.angular
-        vector[_OMEGA_DOT] = accel.angular
-        return vector
+    def estimate(self, macro_sensors: np.ndarray, xdd_ad: np.ndarray, macro_state: np.ndarray):
+        """Writes the MACRO_STATE vector for finite readings (MACRO_SENSORS) and xdd_ad (3)
+        into ``macro_state`` (24)."""
+        sensors = MACRO_SENSORS.unpack(macro_sensors)
+        placement, velocity, bias, jacobian = self._kinematics.velocity_terms(
+            sensors["q"], sensors["q_dot"]
+        )
+        rotation = placement.rotation
+        macro_state[MACRO_STATE.slice("x_a")] = placement.translation
+        macro_state[MACRO_STATE.slice("xd_a")] = velocity.linear
+        macro_state[MACRO_STATE.slice("R_WM")] = rotation.reshape(-1)
+        macro_state[MACRO_STATE.slice("omega_WM")] = velocity.angular
+        base_acceleration(
+            np.ascontiguousarray(jacobian).reshape(-1),
+            bias.vector,
+            np.ascontiguousarray(rotation[:, 2]),
+            xdd_ad,
+            self._task,
+            self._normal,
+            self._rhs,
+            macro_state,
+        )
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        q, q_dot, xdd_ad = (
-            self._q.Eval(context),
-            self._q_dot.Eval(context),
-            self._xdd_ad.Eval(context),
-        )
-        if not (np.isfinite(q).all() and np.isfinite(q_dot).all() and np.isfinite(xdd_ad).all()):
-            discrete_state.set_value(self._valid, [0.0])
+        macro_sensors = self._macro_sensors.Eval(context)
+        xdd_ad = self._xdd_ad.Eval(context)
+        if not (np.isfinite(macro_sensors).all() and np.isfinite(xdd_ad).all()):
+            discrete_state.get_mutable_value(self._valid)[0] = 0.0
             return
-        state = self._estimate(q, q_dot, xdd_ad)
-        discrete_state.set_value(self._state, state)
-        discrete_state.set_value(self._x_a, state[_X_A])
-        discrete_state.set_value(self._R, state[_R_WM])
-        discrete_state.set_value(self._valid, [1.0])
+        self.estimate(macro_sensors, xdd_ad, discrete_state.get_mutable_value(self._state))
+        discrete_state.get_mutable_value(self._valid)[0] = 1.0
