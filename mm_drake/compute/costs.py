@@ -255,13 +255,19 @@ def osqp_check_flops(n: int, m: int, nnz_p: int, nnz_a: int) -> OpCounts:
 
 
 def macro_trajectory_cost(generator) -> TaskCost:
-    """``MacroTrajectoryGenerator._update``: input checks (formula), X_R = x_a + R x_i, the QP
+    """``MacroTrajectoryGenerator._update``: input checks (formula), the rotation check
+    ``is_rotation`` (instrumented kernel), X_R = x_a + R x_i, the QP
     vectors ``qp_vectors`` and the warm start ``warm_start`` (instrumented), OSQP at its
     iteration cap ``max_iterations`` (:func:`osqp_iteration_flops` each, plus
     :func:`osqp_check_flops` every ``CHECK_TERMINATION`` iterations and at the last; adaptive
     rho is off, so no refactorisation), the move projection ``_project`` and the state update
     (instrumented)."""
-    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION
+    from mm_drake.jit import interpreted
+    from mm_drake.systems.macro_trajectory import (
+        CHECK_TERMINATION,
+        ROTATION_TOLERANCE,
+        is_rotation,
+    )
 
     n_axis = generator.horizon
     n, m = 3 * n_axis, 6 * n_axis
@@ -275,7 +281,7 @@ def macro_trajectory_cost(generator) -> TaskCost:
     ).scaled(checks)
 
     x_i, x_a = counted([1e-3, -2e-3, 5e-4]), counted([0.6, 0.0, 0.4])
-    rotation = counted(np.eye(3))
+    rotation = counted([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     p0, v0 = counted([0.6, 0.0, 0.4]), counted([0.01, 0.0, 0.0])
     xd_eq, xdd_eq = counted([0.05, 0.0, 0.0]), counted([0.1, 0.0, 0.0])
 
@@ -287,9 +293,11 @@ def macro_trajectory_cost(generator) -> TaskCost:
         return p0 + generator.period * v0 + 0.5 * generator.period**2 * a0, v1
 
     around, _ = count(vectors_and_move)
-    ops = around + solver + ROTATION_CHECK + _validation(21)
+    check, _ = count(interpreted(is_rotation), rotation.reshape(-1), ROTATION_TOLERANCE)
+    ops = around + check + solver + _validation(21)
     method = (
-        f"instrumented qp_vectors/warm_start/_project + OSQP formula x {iterations} iterations "
+        f"instrumented is_rotation/qp_vectors/warm_start/_project + OSQP formula x {iterations} "
+        "iterations "
         f"(the cap) and {checks} termination check(s), nnz(L) = {3 * nnz_l_axis}"
     )
     return TaskCost(ops, 0.0, method)

@@ -8,8 +8,16 @@ import numpy as np
 import osqp
 import scipy.linalg
 import scipy.sparse as sparse
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from mm_drake.jit import kernel
+from mm_drake.layouts import (
+    MACRO_STATE,
+    MACRO_STATE_SIZE,
+    MACRO_TARGET,
+    PLANNER_TARGETS,
+    PLANNER_TARGETS_SIZE,
+)
 from mm_drake.params.base import validate
 from mm_drake.params.macro_control import MacroTrajectoryParams
 
@@ -21,6 +29,29 @@ _ACCEPTED = (
     osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
     osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
 )
+
+
+@kernel
+def is_rotation(rotation, tolerance):
+    """Whether the 3x3 row-major ``rotation`` (9) is a proper rotation: every entry of
+    R^T R - I within ``tolerance`` and det R > 0 (a reflection, det R = -1, is refused)."""
+    for i in range(3):
+        for j in range(3):
+            dot = (
+                rotation[i] * rotation[j]
+                + rotation[3 + i] * rotation[3 + j]
+                + rotation[6 + i] * rotation[6 + j]
+            )
+            if i == j:
+                dot = dot - 1.0
+            if not abs(dot) <= tolerance:
+                return False
+    det = (
+        rotation[0] * (rotation[4] * rotation[8] - rotation[5] * rotation[7])
+        - rotation[1] * (rotation[3] * rotation[8] - rotation[5] * rotation[6])
+        + rotation[2] * (rotation[3] * rotation[7] - rotation[4] * rotation[6])
+    )
+    return det > 0.0
 
 
 def double_integrator(step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -101,8 +132,9 @@ class MacroTrajectoryGenerator(LeafSystem):
     move within a fraction 1e-6 of a limit is put on it (changes of the order of the solver
     tolerance), so that the limits hold exactly and an active limit is met exactly.
 
-    A non-finite input, or an R_WM that is not a rotation, sets fault = 1 and the desired
-    trajectory brakes to rest at the acceleration limit without using the bad data.
+    A non-finite input, or an R_WM that is not a proper rotation (:func:`is_rotation`: R^T R = I
+    to ROTATION_TOLERANCE and det R > 0, so a reflection is refused), sets fault = 1 and the
+    desired trajectory brakes to rest at the acceleration limit without using the bad data.
 
     The OSQP workspace is a solver cache, not state: every update sets all of its data (q, l,
     u and the starting x, y; rho is fixed), so an update depends only on its inputs and the
@@ -110,13 +142,15 @@ class MacroTrajectoryGenerator(LeafSystem):
 
     Input ports:
       x_i (3) micro tip offset from its workspace centre in M, m;
-      R_WM (9) rotation M -> W, row-major;  x_a (3) macro tip (origin of M) in W, m;
-      xd_eq (3) m/s, xdd_eq (3) m/s^2: the equilibrium point's velocity and acceleration in W.
+      macro_state (24, MACRO_STATE): x_a, the macro tip (origin of M) in W, m, and R_WM are read;
+      targets (18, PLANNER_TARGETS): xd_eq m/s and xdd_eq m/s^2, the equilibrium point's
+        velocity and acceleration in W, are read.
     Output ports (sampled, from discrete state):
-      x_ad (3) m, xd_ad (3) m/s, xdd_ad (3) m/s^2: the macro's desired tip motion in W;
-      limit_active (2): [acceleration limit active, velocity limit active] on the applied move;
-      fault (1): 1.0 when the inputs were rejected.
-    Discrete state groups, one periodic update at ``params.period``: x_ad, xd_ad, xdd_ad,
+      macro_target (6, MACRO_TARGET): x_ad m, xd_ad m/s, the macro's desired tip motion in W;
+      xdd_ad (3) m/s^2;  limit_active (2): [acceleration limit active, velocity limit active]
+      on the applied move;  fault (1): 1.0 when the inputs were rejected;
+      x_ad (3), xd_ad (3): the fields of macro_target, for logging.
+    Discrete state groups, one periodic update at ``params.period``: macro_target, xdd_ad,
     limit_active, fault, in that order.
     """
 
@@ -134,21 +168,30 @@ class MacroTrajectoryGenerator(LeafSystem):
         self._setup_qp()
 
         self._x_i = self.DeclareVectorInputPort("x_i", 3)
-        self._R_WM = self.DeclareVectorInputPort("R_WM", 9)
-        self._x_a = self.DeclareVectorInputPort("x_a", 3)
-        self._xd_eq = self.DeclareVectorInputPort("xd_eq", 3)
-        self._xdd_eq = self.DeclareVectorInputPort("xdd_eq", 3)
-        self._x_ad_state = self.DeclareDiscreteState(x_ad0)
-        self._xd_ad_state = self.DeclareDiscreteState(3)
+        self._macro_state = self.DeclareVectorInputPort("macro_state", MACRO_STATE_SIZE)
+        self._targets = self.DeclareVectorInputPort("targets", PLANNER_TARGETS_SIZE)
+        self._target_state = self.DeclareDiscreteState(BasicVector(MACRO_TARGET.pack(x_ad=x_ad0)))
         self._xdd_ad_state = self.DeclareDiscreteState(3)
         self._limit_state = self.DeclareDiscreteState(2)
         self._fault_state = self.DeclareDiscreteState(1)
-        self.DeclareStateOutputPort("x_ad", self._x_ad_state)
-        self.DeclareStateOutputPort("xd_ad", self._xd_ad_state)
+        self.DeclareStateOutputPort("macro_target", self._target_state)
         self.DeclareStateOutputPort("xdd_ad", self._xdd_ad_state)
         self.DeclareStateOutputPort("limit_active", self._limit_state)
         self.DeclareStateOutputPort("fault", self._fault_state)
+        for name in ("x_ad", "xd_ad"):
+            self.DeclareVectorOutputPort(
+                name,
+                3,
+                self._target_field(MACRO_TARGET.slice(name)),
+                {self.discrete_state_ticket(self._target_state)},
+            )
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+    def _target_field(self, field: slice):
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(context.get_discrete_state(self._target_state).get_value()[field])
+
+        return calc
 
     def _setup_qp(self) -> None:
         p, n, h = self._params, self.horizon, self.period
@@ -281,26 +324,26 @@ class MacroTrajectoryGenerator(LeafSystem):
         return a0, v1, limits
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        p0 = context.get_discrete_state(self._x_ad_state).get_value()
-        v0 = context.get_discrete_state(self._xd_ad_state).get_value()
+        target = discrete_state.get_mutable_value(self._target_state)
+        p0 = target[MACRO_TARGET.slice("x_ad")].copy()
+        v0 = target[MACRO_TARGET.slice("xd_ad")].copy()
         x_i = self._x_i.Eval(context)
-        rotation = np.asarray(self._R_WM.Eval(context)).reshape(3, 3)
-        x_a = self._x_a.Eval(context)
-        xd_eq = self._xd_eq.Eval(context)
-        xdd_eq = self._xdd_eq.Eval(context)
-        values = np.concatenate([x_i, rotation.ravel(), x_a, xd_eq, xdd_eq])
-        fault = not np.all(np.isfinite(values)) or not (
-            np.max(np.abs(rotation.T @ rotation - np.eye(3))) <= ROTATION_TOLERANCE
-        )
+        macro = self._macro_state.Eval(context)
+        targets = self._targets.Eval(context)
+        rotation = macro[MACRO_STATE.slice("R_WM")]
+        x_a = macro[MACRO_STATE.slice("x_a")]
+        xd_eq = targets[PLANNER_TARGETS.slice("xd_eq")]
+        xdd_eq = targets[PLANNER_TARGETS.slice("xdd_eq")]
+        values = np.concatenate([x_i, rotation, x_a, xd_eq, xdd_eq])
+        fault = not np.all(np.isfinite(values)) or not is_rotation(rotation, ROTATION_TOLERANCE)
         if fault:
             a0 = np.clip(-v0 / self.period, -self.a_max, self.a_max)
         else:
-            x_r = x_a + rotation @ x_i
+            x_r = x_a + rotation.reshape(3, 3) @ x_i
             a0 = self.solve(p0, v0, x_r, xd_eq, xdd_eq)[:, 0]
         a0, v1, limits = self._project(a0, v0)
-        p1 = p0 + self.period * v0 + 0.5 * self.period**2 * a0
-        discrete_state.get_mutable_vector(self._x_ad_state).SetFromVector(p1)
-        discrete_state.get_mutable_vector(self._xd_ad_state).SetFromVector(v1)
-        discrete_state.get_mutable_vector(self._xdd_ad_state).SetFromVector(a0)
-        discrete_state.get_mutable_vector(self._limit_state).SetFromVector(limits)
-        discrete_state.get_mutable_vector(self._fault_state).SetFromVector([float(fault)])
+        target[MACRO_TARGET.slice("x_ad")] = p0 + self.period * v0 + 0.5 * self.period**2 * a0
+        target[MACRO_TARGET.slice("xd_ad")] = v1
+        discrete_state.get_mutable_value(self._xdd_ad_state)[:] = a0
+        discrete_state.get_mutable_value(self._limit_state)[:] = limits
+        discrete_state.get_mutable_value(self._fault_state)[0] = float(fault)

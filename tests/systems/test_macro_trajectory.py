@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource
 
+from mm_drake.layouts import MACRO_STATE, MACRO_TARGET, PLANNER_TARGETS
 from mm_drake.params.macro_control import MacroTrajectoryParams
 from mm_drake.params.robot import MicroParams
 from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
@@ -21,26 +21,39 @@ IDENTITY = np.eye(3).ravel()
 
 
 def _fix(dut, context, x_i, x_a, xd_eq=(0, 0, 0), xdd_eq=(0, 0, 0), R_WM=IDENTITY):
-    values = dict(x_i=x_i, R_WM=R_WM, x_a=x_a, xd_eq=xd_eq, xdd_eq=xdd_eq)
-    for name, value in values.items():
-        dut.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
+    dut.GetInputPort("x_i").FixValue(context, np.asarray(x_i, dtype=float))
+    dut.GetInputPort("macro_state").FixValue(context, MACRO_STATE.pack(x_a=x_a, R_WM=R_WM))
+    dut.GetInputPort("targets").FixValue(context, PLANNER_TARGETS.pack(xd_eq=xd_eq, xdd_eq=xdd_eq))
 
 
 def _set_desired(dut, context, p0, v0):
-    context.SetDiscreteState(0, np.asarray(p0, dtype=float))
-    context.SetDiscreteState(1, np.asarray(v0, dtype=float))
+    context.SetDiscreteState(0, MACRO_TARGET.pack(x_ad=p0, xd_ad=v0))
+
+
+def _groups(update):
+    """x_ad, xd_ad, xdd_ad, limit_active, fault of a discrete update, in that order."""
+    target = MACRO_TARGET.unpack(update.get_vector(0).get_value())
+    rest = [update.get_vector(k).get_value() for k in (1, 2, 3)]
+    return [target["x_ad"], target["xd_ad"], *rest]
 
 
 def test_structure():
     dut = MacroTrajectoryGenerator(np.zeros(3))
-    inputs = {dut.get_input_port(i).get_name(): dut.get_input_port(i).size() for i in range(5)}
-    assert inputs == {"x_i": 3, "R_WM": 9, "x_a": 3, "xd_eq": 3, "xdd_eq": 3}
+    inputs = {dut.get_input_port(i).get_name(): dut.get_input_port(i).size() for i in range(3)}
+    assert inputs == {"x_i": 3, "macro_state": 24, "targets": 18}
     outputs = {
         dut.get_output_port(i).get_name(): dut.get_output_port(i).size()
         for i in range(dut.num_output_ports())
     }
-    assert outputs == {"x_ad": 3, "xd_ad": 3, "xdd_ad": 3, "limit_active": 2, "fault": 1}
-    assert dut.num_discrete_state_groups() == 5
+    assert outputs == {
+        "macro_target": 6,
+        "xdd_ad": 3,
+        "limit_active": 2,
+        "fault": 1,
+        "x_ad": 3,
+        "xd_ad": 3,
+    }
+    assert dut.num_discrete_state_groups() == 4
     assert not dut.HasAnyDirectFeedthrough()
     context = dut.CreateDefaultContext()
     np.testing.assert_array_equal(dut.GetOutputPort("x_ad").Eval(context), np.zeros(3))
@@ -101,13 +114,11 @@ def test_step_update_by_hand():
     _fix(dut, context, x_i, x_a)
     update = dut.EvalUniquePeriodicDiscreteUpdate(context)
     a0 = dut.solve(p0, v0, x_a + x_i, np.zeros(3), np.zeros(3))[:, 0]
-    np.testing.assert_allclose(update.get_vector(2).get_value(), a0, atol=1e-12)
-    np.testing.assert_allclose(update.get_vector(1).get_value(), v0 + H * a0, atol=1e-12)
-    np.testing.assert_allclose(
-        update.get_vector(0).get_value(), p0 + H * v0 + 0.5 * H**2 * a0, atol=1e-12
-    )
-    np.testing.assert_array_equal(update.get_vector(3).get_value(), [0.0, 0.0])
-    assert update.get_vector(4).get_value()[0] == 0.0
+    np.testing.assert_allclose(_groups(update)[2], a0, atol=1e-12)
+    np.testing.assert_allclose(_groups(update)[1], v0 + H * a0, atol=1e-12)
+    np.testing.assert_allclose(_groups(update)[0], p0 + H * v0 + 0.5 * H**2 * a0, atol=1e-12)
+    np.testing.assert_array_equal(_groups(update)[3], [0.0, 0.0])
+    assert _groups(update)[4][0] == 0.0
 
 
 def test_rotation_maps_the_offset_into_world():
@@ -117,7 +128,7 @@ def test_rotation_maps_the_offset_into_world():
     context = dut.CreateDefaultContext()
     rotation = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     _fix(dut, context, [0.001, 0.0, 0.0], [0.0, 0.0, 0.0], R_WM=rotation.ravel())
-    a0 = dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(2).get_value()
+    a0 = _groups(dut.EvalUniquePeriodicDiscreteUpdate(context))[2]
     assert a0[1] > 0.01
     assert a0[0] == pytest.approx(0.0, abs=1e-8)
     assert a0[2] == pytest.approx(0.0, abs=1e-8)
@@ -129,11 +140,11 @@ def test_large_offset_saturates_acceleration_exactly():
     # The macro lags 3 cm behind its desired tip and the micro is out by 2 cm: 5 cm in all.
     _fix(dut, context, [0.02, -0.02, 0.0], [0.03, -0.03, 0.0])
     update = dut.EvalUniquePeriodicDiscreteUpdate(context)
-    a0 = update.get_vector(2).get_value()
+    a0 = _groups(update)[2]
     assert a0[0] == PARAMS.acceleration_limit
     assert a0[1] == -PARAMS.acceleration_limit
     assert a0[2] == pytest.approx(0.0, abs=1e-8)
-    np.testing.assert_array_equal(update.get_vector(3).get_value(), [1.0, 0.0])
+    np.testing.assert_array_equal(_groups(update)[3], [1.0, 0.0])
 
 
 def test_velocity_limit_holds_exactly_and_is_reported():
@@ -143,10 +154,10 @@ def test_velocity_limit_holds_exactly_and_is_reported():
     _set_desired(dut, context, np.zeros(3), v0)
     _fix(dut, context, [0.02, 0.0, 0.0], np.zeros(3), xd_eq=[0.5, 0.0, 0.0])
     update = dut.EvalUniquePeriodicDiscreteUpdate(context)
-    v1 = update.get_vector(1).get_value()
+    v1 = _groups(update)[1]
     assert v1[0] <= PARAMS.velocity_limit
     assert v1[0] == pytest.approx(PARAMS.velocity_limit, abs=1e-12)
-    assert update.get_vector(3).get_value()[1] == 1.0
+    assert _groups(update)[3][1] == 1.0
 
 
 finite = st.floats(-1.0, 1.0, allow_nan=False)
@@ -162,34 +173,50 @@ def test_limits_never_violated(v_fraction, offset, xd_eq, xdd_eq):
     _set_desired(dut, context, np.zeros(3), v0)
     _fix(dut, context, 0.05 * offset, np.zeros(3), xd_eq=2 * xd_eq, xdd_eq=10 * xdd_eq)
     update = dut.EvalUniquePeriodicDiscreteUpdate(context)
-    assert np.all(np.abs(update.get_vector(2).get_value()) <= PARAMS.acceleration_limit)
-    assert np.all(np.abs(update.get_vector(1).get_value()) <= PARAMS.velocity_limit)
+    assert np.all(np.abs(_groups(update)[2]) <= PARAMS.acceleration_limit)
+    assert np.all(np.abs(_groups(update)[1]) <= PARAMS.velocity_limit)
 
 
-@pytest.mark.parametrize("port", ["x_i", "R_WM", "x_a", "xd_eq", "xdd_eq"])
-def test_nan_input_is_a_fault_and_brakes(port):
+@pytest.mark.parametrize(
+    "port, layout, field",
+    [
+        ("x_i", None, None),
+        ("macro_state", MACRO_STATE, "R_WM"),
+        ("macro_state", MACRO_STATE, "x_a"),
+        ("targets", PLANNER_TARGETS, "xd_eq"),
+        ("targets", PLANNER_TARGETS, "xdd_eq"),
+    ],
+)
+def test_nan_input_is_a_fault_and_brakes(port, layout, field):
     dut = MacroTrajectoryGenerator(np.zeros(3))
     context = dut.CreateDefaultContext()
     v0 = np.array([0.3, -0.001, 0.0])
     _set_desired(dut, context, np.zeros(3), v0)
     _fix(dut, context, [0.01, 0.0, 0.0], np.zeros(3))
     bad = np.array(dut.GetInputPort(port).Eval(context), dtype=float)
-    bad[0] = np.nan
+    bad[0 if layout is None else layout.offset(field)] = np.nan
     dut.GetInputPort(port).FixValue(context, bad)
     update = dut.EvalUniquePeriodicDiscreteUpdate(context)
-    a0 = update.get_vector(2).get_value()
+    a0 = _groups(update)[2]
     # Brake: the largest deceleration allowed, or exactly to rest within one period.
     np.testing.assert_allclose(a0, [-PARAMS.acceleration_limit, 0.001 / H, 0.0])
-    assert update.get_vector(4).get_value()[0] == 1.0
-    for group in range(5):
-        assert np.all(np.isfinite(update.get_vector(group).get_value()))
+    assert _groups(update)[4][0] == 1.0
+    for group in _groups(update):
+        assert np.all(np.isfinite(group))
 
 
-def test_non_rotation_is_a_fault():
+@pytest.mark.parametrize(
+    "matrix",
+    [2.0 * np.eye(3), np.diag([1.0, 1.0, -1.0]), -np.eye(3)],
+    ids=["scaled", "reflection", "inversion"],
+)
+def test_non_rotation_is_a_fault(matrix):
+    """A scaled matrix and the two orthogonal matrices of determinant -1 (a mirror, the point
+    inversion) are refused; only a proper rotation drives the macro."""
     dut = MacroTrajectoryGenerator(np.zeros(3))
     context = dut.CreateDefaultContext()
-    _fix(dut, context, [0.01, 0.0, 0.0], np.zeros(3), R_WM=2 * IDENTITY)
-    assert dut.EvalUniquePeriodicDiscreteUpdate(context).get_vector(4).get_value()[0] == 1.0
+    _fix(dut, context, [0.01, 0.0, 0.0], np.zeros(3), R_WM=matrix.ravel())
+    assert _groups(dut.EvalUniquePeriodicDiscreteUpdate(context))[4][0] == 1.0
 
 
 @pytest.mark.parametrize(
@@ -234,10 +261,9 @@ class _MacroAndMicro(LeafSystem):
         self._xdd_ad = self.DeclareVectorInputPort("xdd_ad", 3)
         self._state = self.DeclareDiscreteState(6)
         self.DeclarePeriodicDiscreteUpdateEvent(self.STEP, 0.0, self._update)
-        self.DeclareVectorOutputPort("x_a", 3, self._calc_x_a)
+        self.DeclareVectorOutputPort("macro_state", MACRO_STATE.size, self._calc_macro_state)
         self.DeclareVectorOutputPort("x_i", 3, self._calc_x_i)
-        self.DeclareVectorOutputPort("xd_eq", 3, lambda c, out: out.SetFromVector(self.x0(c)[1]))
-        self.DeclareVectorOutputPort("xdd_eq", 3, lambda c, out: out.SetFromVector(self.x0(c)[2]))
+        self.DeclareVectorOutputPort("targets", PLANNER_TARGETS.size, self._calc_targets)
 
     def stop_time(self):
         return 0.2 + 0.3 / 0.2 + (0.2 / self.acceleration if np.isfinite(self.acceleration) else 0)
@@ -275,8 +301,13 @@ class _MacroAndMicro(LeafSystem):
             np.concatenate([x_a + self.STEP * v_next, v_next])
         )
 
-    def _calc_x_a(self, context, output: BasicVector):
-        output.SetFromVector(context.get_discrete_state(self._state).get_value()[:3])
+    def _calc_macro_state(self, context, output: BasicVector):
+        x_a = context.get_discrete_state(self._state).get_value()[:3]
+        output.SetFromVector(MACRO_STATE.pack(x_a=x_a, R_WM=IDENTITY))
+
+    def _calc_targets(self, context, output: BasicVector):
+        _, xd_eq, xdd_eq = self.x0(context)
+        output.SetFromVector(PLANNER_TARGETS.pack(xd_eq=xd_eq, xdd_eq=xdd_eq))
 
     def _calc_x_i(self, context, output: BasicVector):
         x_a = context.get_discrete_state(self._state).get_value()[:3]
@@ -290,12 +321,10 @@ def test_closed_loop_centring(acceleration):
     builder = DiagramBuilder()
     dut = builder.AddSystem(MacroTrajectoryGenerator(np.zeros(3)))
     plant = builder.AddSystem(_MacroAndMicro(acceleration))
-    rotation = builder.AddSystem(ConstantVectorSource(IDENTITY))
     for name in ("x_ad", "xd_ad", "xdd_ad"):
         builder.Connect(dut.GetOutputPort(name), plant.GetInputPort(name))
-    for name in ("x_a", "x_i", "xd_eq", "xdd_eq"):
+    for name in ("macro_state", "x_i", "targets"):
         builder.Connect(plant.GetOutputPort(name), dut.GetInputPort(name))
-    builder.Connect(rotation.get_output_port(), dut.GetInputPort("R_WM"))
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
@@ -337,7 +366,7 @@ def test_update_is_a_function_of_inputs_and_state_only():
 
 def _update_values(dut, context):
     update = dut.EvalUniquePeriodicDiscreteUpdate(context)
-    return [update.get_vector(k).get_value().copy() for k in range(5)]
+    return [group.copy() for group in _groups(update)]
 
 
 CONVERGED = MacroTrajectoryGenerator(
