@@ -5,9 +5,10 @@ from __future__ import annotations
 import copy
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from mm_drake.kinematics.macro import MacroKinematics, skew
+from mm_drake.layouts import JOINT_TARGET, MACRO_TARGET, MACRO_TARGET_SIZE
 from mm_drake.params.base import validate
 from mm_drake.params.macro_control import MacroIkParams
 
@@ -30,11 +31,12 @@ class MacroInverseKinematics(LeafSystem):
     its last good value and qd_d = 0: the servos hold the last reachable pose.
 
     Input ports:
-      x_ad (3) desired macro tip (origin of M) in W, m;  xd_ad (3) its velocity, m/s;
+      macro_target (6, MACRO_TARGET): x_ad, the desired macro tip (origin of M) in W, m, and
+        xd_ad, its velocity, m/s;
       o_d (3) desired tool-axis direction in W (any non-zero length).
     Output ports (sampled, from discrete state):
-      q_d (5) rad;  qd_d (5) rad/s;  fault (1).
-    Discrete state groups (one periodic update): q_d (initially q0), qd_d, fault.
+      joint_target (10, JOINT_TARGET): q_d rad, qd_d rad/s;  fault (1).
+    Discrete state groups (one periodic update): joint_target (q_d initially q0), fault.
     """
 
     def __init__(
@@ -62,14 +64,11 @@ class MacroInverseKinematics(LeafSystem):
                 "of mm_drake/models/macro.py; use method 'numeric'"
             )
         self.period = self._params.period
-        self._x_ad = self.DeclareVectorInputPort("x_ad", 3)
-        self._xd_ad = self.DeclareVectorInputPort("xd_ad", 3)
+        self._macro_target = self.DeclareVectorInputPort("macro_target", MACRO_TARGET_SIZE)
         self._o_d = self.DeclareVectorInputPort("o_d", 3)
-        self._q_d_state = self.DeclareDiscreteState(q0)
-        self._qd_d_state = self.DeclareDiscreteState(5)
+        self._target_state = self.DeclareDiscreteState(BasicVector(JOINT_TARGET.pack(q_d=q0)))
         self._fault_state = self.DeclareDiscreteState(1)
-        self.DeclareStateOutputPort("q_d", self._q_d_state)
-        self.DeclareStateOutputPort("qd_d", self._qd_d_state)
+        self.DeclareStateOutputPort("joint_target", self._target_state)
         self.DeclareStateOutputPort("fault", self._fault_state)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
@@ -106,17 +105,21 @@ class MacroInverseKinematics(LeafSystem):
         )
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        q_prev = context.get_discrete_state(self._q_d_state).get_value().copy()
-        x_ad = self._x_ad.Eval(context)
-        xd_ad = self._xd_ad.Eval(context)
+        target = discrete_state.get_mutable_value(self._target_state)
+        q_prev = target[JOINT_TARGET.slice("q_d")].copy()
+        macro_target = self._macro_target.Eval(context)
         o_d = self._o_d.Eval(context)
-        q_d, qd_d, fault = q_prev, np.zeros(5), True
-        if np.all(np.isfinite(np.concatenate([x_ad, xd_ad, o_d]))):
+        fault = True
+        if np.all(np.isfinite(macro_target)) and np.all(np.isfinite(o_d)):
             try:
-                q_d = self.solve(x_ad, o_d, q_prev)
-                qd_d, fault = self.joint_rates(q_d, xd_ad), False
+                q_d = self.solve(macro_target[MACRO_TARGET.slice("x_ad")], o_d, q_prev)
+                qd_d = self.joint_rates(q_d, macro_target[MACRO_TARGET.slice("xd_ad")])
+                fault = False
             except ValueError:
-                q_d = q_prev
-        discrete_state.get_mutable_vector(self._q_d_state).SetFromVector(q_d)
-        discrete_state.get_mutable_vector(self._qd_d_state).SetFromVector(qd_d)
-        discrete_state.get_mutable_vector(self._fault_state).SetFromVector([float(fault)])
+                pass
+        if fault:
+            target[JOINT_TARGET.slice("qd_d")] = 0.0
+        else:
+            target[JOINT_TARGET.slice("q_d")] = q_d
+            target[JOINT_TARGET.slice("qd_d")] = qd_d
+        discrete_state.get_mutable_value(self._fault_state)[0] = float(fault)
