@@ -8,8 +8,11 @@ the tool, W frame) at a surface point c with outward normal n, the tip rests whe
                                         pressed into a surface of contact stiffness k_e)
     X_0 = X_R - K_s^-1 F_des           (the target spring K_s carries F_des at rest),
 
-so the nominal force is the one asked for (§3.0: "by using the spring constant and surface
-location information, it is simple to calculate the equilibrium point's trajectory"). The
+with K_s the target stiffness in force at that instant (``scenario.impedance``, then each
+``scenario.impedance_schedule`` entry from its start: :meth:`EquilibriumPlan.impedance`, the one
+schedule the planner also sends to the impedance law), so the nominal force is the one asked
+for (§3.0: "by using the spring constant and surface location information, it is simple to
+calculate the equilibrium point's trajectory"); where K_s steps, X_0 steps with it. The
 contact stiffness k_e (the pad and the work piece in series, ``surfaces.contact_stiffness``) is
 known to the planner as a calibrated tool property (assumption: without it, the force would be
 short by the factor k_e / (k_e + K_s)).
@@ -102,7 +105,15 @@ class EquilibriumPlan:
         self._surface = Surface(robot.workpiece)
         self._reach = robot.tool.tool_length + robot.tool.pad_radius
         self._k_contact = contact_stiffness(robot)
-        self._K_s = np.asarray(scenario.impedance.stiffness, dtype=float)
+        base = scenario.impedance
+        entries = [(0.0, base.mass, base.damping, base.stiffness)] + [
+            (p.start_s, p.mass, p.damping, p.stiffness)
+            for p in sorted(scenario.impedance_schedule, key=lambda p: p.start_s)
+        ]
+        self._schedule = [
+            (start, *(np.asarray(value, dtype=float) for value in values))
+            for start, *values in entries
+        ]
         self._task = task
         self.duration = scenario.duration_s
         path = [np.asarray(p, dtype=float) for p in task.path_uv]
@@ -113,22 +124,21 @@ class EquilibriumPlan:
         self.start = start
         self.start_axis = -n0
         if task.kind == "hold":
-            self._segments.append(_Segment(0.0, np.inf, HOLD, "hold", dict(x=start, n=n0)))
+            self._segments.append(_Segment(0.0, np.inf, HOLD, "hold", dict(at=dict(x=start), n=n0)))
             return
-        self._add_hold(t, task.start_hold_s, HOLD, start, n0)
+        self._add_hold(t, task.start_hold_s, HOLD, dict(x=start), n0)
         t += task.start_hold_s
         if task.kind == "transfer":
             t = self._add_legs(t, path, TRANSFER)
             c1, n1 = self._surface.point_and_normal(path[-1])
             end = c1 + (self._reach + task.start_height_m) * n1
-            self._segments.append(_Segment(t, np.inf, DONE, "hold", dict(x=end, n=n1)))
+            self._segments.append(_Segment(t, np.inf, DONE, "hold", dict(at=dict(x=end), n=n1)))
             self.task_end = t
             return
-        press0 = self._rest_point(path[0])
-        touch0 = self._rest_point(path[0], edge=False)
-        self._segments.append(
-            _Segment(t, t + task.approach_s, APPROACH, "blend", dict(a=start, b=touch0, n=n0, c=c0))
-        )
+        press0 = dict(c=c0, n=n0, edge=True)
+        touch0 = dict(c=c0, n=n0, edge=False)
+        approach = dict(a=dict(x=start), b=touch0, n=n0, c=c0)
+        self._segments.append(_Segment(t, t + task.approach_s, APPROACH, "blend", approach))
         t += task.approach_s
         if task.kind == "deburr" and task.press_s > 0.0:
             press = dict(a=touch0, b=press0, n=n0, c=c0)
@@ -145,11 +155,11 @@ class EquilibriumPlan:
                 t + task.leave_s,
                 LEAVE,
                 "blend",
-                dict(a=self._rest_point(path[-1]), b=end, n=n1, c=c1),
+                dict(a=dict(c=c1, n=n1, edge=True), b=dict(x=end), n=n1, c=c1),
             )
         )
         t += task.leave_s
-        self._segments.append(_Segment(t, np.inf, DONE, "hold", dict(x=end, n=n1)))
+        self._segments.append(_Segment(t, np.inf, DONE, "hold", dict(at=dict(x=end), n=n1)))
         self.task_end = t
 
     def _add_legs(self, t: float, path: list[np.ndarray], phase: int) -> float:
@@ -165,9 +175,18 @@ class EquilibriumPlan:
             t += duration
         return t
 
-    def _add_hold(self, t: float, duration: float, phase: int, x: np.ndarray, n: np.ndarray):
+    def _add_hold(self, t: float, duration: float, phase: int, at: dict, n: np.ndarray):
         if duration > 0.0:
-            self._segments.append(_Segment(t, t + duration, phase, "hold", dict(x=x, n=n)))
+            self._segments.append(_Segment(t, t + duration, phase, "hold", dict(at=at, n=n)))
+
+    def impedance(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The target impedance (M_s [kg], C_s [N*s/m], K_s [N/m], per world axis) in force at
+        time t: ``scenario.impedance``, then each ``impedance_schedule`` entry from its
+        ``start_s`` on (piecewise constant)."""
+        _, mass, damping, stiffness = next(
+            entry for entry in reversed(self._schedule) if entry[0] <= t
+        )
+        return mass, damping, stiffness
 
     def _force(self, n: np.ndarray, edge: bool = True) -> np.ndarray:
         """F_des: the surface's push F_d n plus, for deburring (and ``edge``), the raised
@@ -178,19 +197,23 @@ class EquilibriumPlan:
             force = force - self._task.edge_force_N * np.array([1.0, 0.0, 0.0])
         return force
 
-    def _offset(self, n: np.ndarray, edge: bool = True) -> np.ndarray:
-        """X_0 - c at rest in contact: l n - F_des / k_e - K_s^-1 F_des."""
+    def _offset(self, n: np.ndarray, stiffness: np.ndarray, edge: bool = True) -> np.ndarray:
+        """X_0 - c at rest in contact: l n - F_des / k_e - K_s^-1 F_des (K_s = ``stiffness``)."""
         force = self._force(n, edge)
-        return self._reach * n - force / self._k_contact - force / self._K_s
+        return self._reach * n - force / self._k_contact - force / stiffness
 
-    def _rest_point(self, uv: np.ndarray, edge: bool = True) -> np.ndarray:
-        c, n = self._surface.point_and_normal(uv)
-        return c + self._offset(n, edge)
+    def _point(self, at: dict, stiffness: np.ndarray) -> np.ndarray:
+        """A fixed point (``x``) or the rest point in contact at surface point ``c``."""
+        if "x" in at:
+            return at["x"]
+        return at["c"] + self._offset(at["n"], stiffness, at["edge"])
 
-    def _nominal_force(self, x: np.ndarray, n: np.ndarray, c: np.ndarray) -> np.ndarray:
+    def _nominal_force(
+        self, x: np.ndarray, n: np.ndarray, c: np.ndarray, stiffness: np.ndarray
+    ) -> np.ndarray:
         """The force implied by X_0's depth below the touch point, F_des at full depth."""
         touch = c + self._reach * n
-        full = float(n @ (touch - (c + self._offset(n, edge=False))))
+        full = float(n @ (touch - (c + self._offset(n, stiffness, edge=False))))
         depth = float(n @ (touch - x))
         fraction = min(max(depth / full, 0.0), 1.0) if full > 0.0 else 0.0
         return fraction * self._force(n, edge=False)
@@ -211,19 +234,22 @@ class EquilibriumPlan:
                 break
         d = segment.data
         zero = np.zeros(3)
+        stiffness = self.impedance(t)[2]
         if segment.kind == "hold":
             n = d["n"]
             force = self._force(n) if segment.phase == PRESS else zero
-            return PlanSample(d["x"].copy(), zero, zero, -n, force, segment.phase)
+            x = np.array(self._point(d["at"], stiffness), copy=True)
+            return PlanSample(x, zero, zero, -n, force, segment.phase)
         if segment.kind == "blend":
             duration = segment.t1 - segment.t0
             s, ds, dds = min_jerk((t - segment.t0) / duration)
-            delta = d["b"] - d["a"]
-            x = d["a"] + s * delta
+            start = self._point(d["a"], stiffness)
+            delta = self._point(d["b"], stiffness) - start
+            x = start + s * delta
             if segment.phase == PRESS:
                 force = self._force(d["n"])
             else:
-                force = self._nominal_force(x, d["n"], d["c"])
+                force = self._nominal_force(x, d["n"], d["c"], stiffness)
             xd, xdd = ds / duration * delta, dds / duration**2 * delta
             return PlanSample(x, xd, xdd, -d["n"], force, segment.phase)
         s, v, a = cruise(t - segment.t0, d["length"], self._task.speed_m_s, self._task.ramp_s)
@@ -232,8 +258,8 @@ class EquilibriumPlan:
             lever = self._reach + self._task.start_height_m
             x, force = sample.c + lever * sample.n, zero
         else:
-            compliance = 1.0 / self._k_contact + 1.0 / self._K_s
-            x, force = sample.c + self._offset(sample.n), self._force(sample.n)
+            compliance = 1.0 / self._k_contact + 1.0 / stiffness
+            x, force = sample.c + self._offset(sample.n, stiffness), self._force(sample.n)
             lever = self._reach - self._task.desired_force_N * compliance
         dx_ds = sample.dc + lever * sample.dn
         ddx_ds = sample.ddc + lever * sample.ddn

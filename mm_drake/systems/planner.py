@@ -1,10 +1,12 @@
-"""The trajectory planner of Figure 9 (compute unit 1)."""
+"""The trajectory planner of Figure 9 (the compute unit of §4.0 "used for a trajectory
+planner")."""
 
 from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from mm_drake.layouts import PLANNER_TARGETS
 from mm_drake.params import validate
 from mm_drake.params.planner import PlannerParams
 from mm_drake.plan import EquilibriumPlan
@@ -19,24 +21,18 @@ class TrajectoryPlanner(LeafSystem):
     planner's unit writes them to global memory once per cycle).
 
     Output ports (all W frame, SI, from discrete state, no feedthrough):
-      x_eq (3) X_0 [m]; xd_eq (3) X_0' [m/s]; xdd_eq (3) X_0'' [m/s^2];
+      targets (18, PLANNER_TARGETS): X_0 [m], X_0' [m/s], X_0'' [m/s^2] and the target
+        impedance M_s [kg], C_s [N*s/m], K_s [N/m] per world axis in force at t_k
+        (``EquilibriumPlan.impedance``: ``scenario.impedance`` then
+        ``scenario.impedance_schedule``, piecewise constant; the same K_s the plan's X_0 is
+        computed with);
       o_d (3) desired tool axis (unit vector); f_desired (3) nominal force of the surface on
-      the tool [N]; phase (1) the plan's phase index (``mm_drake.plan.PHASE_NAMES``);
-      Ms (3) [kg], Cs (3) [N*s/m], Ks (3) [N/m] the target impedance per world axis, from
-      ``scenario.impedance`` then ``scenario.impedance_schedule`` (piecewise constant).
+      the tool [N]; phase (1) the plan's phase index (``mm_drake.plan.PHASE_NAMES``).
+    Computed output ports, the fields of targets for loggers and users: x_eq, xd_eq, xdd_eq,
+      Ms, Cs, Ks (3 each).
     """
 
-    _OUTPUTS = (
-        ("x_eq", 3),
-        ("xd_eq", 3),
-        ("xdd_eq", 3),
-        ("o_d", 3),
-        ("f_desired", 3),
-        ("phase", 1),
-        ("Ms", 3),
-        ("Cs", 3),
-        ("Ks", 3),
-    )
+    _STATES = (("targets", PLANNER_TARGETS.size), ("o_d", 3), ("f_desired", 3), ("phase", 1))
 
     def __init__(self, scenario: Scenario, params: PlannerParams | None = None):
         super().__init__()
@@ -44,39 +40,50 @@ class TrajectoryPlanner(LeafSystem):
         self._params = params or PlannerParams()
         validate(self._params, prefix="planner.")
         self.plan = EquilibriumPlan(scenario)
-        base = scenario.impedance
-        self._schedule = [(0.0, base.mass, base.damping, base.stiffness)] + [
-            (p.start_s, p.mass, p.damping, p.stiffness)
-            for p in sorted(scenario.impedance_schedule, key=lambda p: p.start_s)
-        ]
         initial = self.sample(0.0)
         self._state_index = {}
-        for name, size in self._OUTPUTS:
+        for name, _ in self._STATES:
             index = self.DeclareDiscreteState(BasicVector(initial[name]))
-            assert len(initial[name]) == size
             self._state_index[name] = index
             self.DeclareStateOutputPort(name, index)
+        targets = self._state_index["targets"]
+        for field in PLANNER_TARGETS.names:
+            self.DeclareVectorOutputPort(
+                field,
+                PLANNER_TARGETS.field_size(field),
+                self._target_field(targets, PLANNER_TARGETS.slice(field)),
+                {self.discrete_state_ticket(targets)},
+            )
         self.DeclarePeriodicDiscreteUpdateEvent(self._params.period, 0.0, self._update)
 
+    def _target_field(self, index, field: slice):
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(context.get_discrete_state(index).get_value()[field])
+
+        return calc
+
     def sample(self, t: float) -> dict[str, np.ndarray]:
-        """All outputs at time t, by name."""
+        """The state vectors at time t, by name (targets, o_d, f_desired, phase)."""
         plan = self.plan.evaluate(t)
-        _, mass, damping, stiffness = next(
-            entry for entry in reversed(self._schedule) if entry[0] <= t
-        )
+        mass, damping, stiffness = self.plan.impedance(t)
+        targets = np.empty(PLANNER_TARGETS.size, dtype=np.asarray(plan.x).dtype)
+        for field, value in (
+            ("x_eq", plan.x),
+            ("xd_eq", plan.xd),
+            ("xdd_eq", plan.xdd),
+            ("Ms", mass),
+            ("Cs", damping),
+            ("Ks", stiffness),
+        ):
+            targets[PLANNER_TARGETS.slice(field)] = value
         return dict(
-            x_eq=plan.x,
-            xd_eq=plan.xd,
-            xdd_eq=plan.xdd,
+            targets=targets,
             o_d=plan.o_d,
             f_desired=plan.f_desired,
             phase=np.array([float(plan.phase)]),
-            Ms=np.asarray(mass, float),
-            Cs=np.asarray(damping, float),
-            Ks=np.asarray(stiffness, float),
         )
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         values = self.sample(context.get_time())
         for name, index in self._state_index.items():
-            discrete_state.set_value(index, values[name])
+            discrete_state.get_mutable_value(index)[:] = values[name]

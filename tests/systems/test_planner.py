@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.systems.analysis import Simulator
 
+from mm_drake.layouts import PLANNER_TARGETS
 from mm_drake.params.planner import PlannerParams
 from mm_drake.plan import APPROACH, HOLD, LEAVE, PRESS, SLIDE, cruise, leg_duration, min_jerk
 from mm_drake.scenario import load_scenario
@@ -26,16 +27,22 @@ def test_ports(scenario):
         for i in range(dut.num_output_ports())
     }
     assert sizes == {
-        "x_eq": 3,
-        "xd_eq": 3,
-        "xdd_eq": 3,
+        "targets": 18,
         "o_d": 3,
         "f_desired": 3,
         "phase": 1,
+        "x_eq": 3,
+        "xd_eq": 3,
+        "xdd_eq": 3,
         "Ms": 3,
         "Cs": 3,
         "Ks": 3,
     }
+    assert not dut.HasAnyDirectFeedthrough()
+    context = dut.CreateDefaultContext()
+    targets = PLANNER_TARGETS.unpack(dut.GetOutputPort("targets").Eval(context))
+    for name, value in targets.items():
+        np.testing.assert_array_equal(dut.GetOutputPort(name).Eval(context), value)
 
 
 def test_outputs_are_sampled_and_held(scenario):
@@ -111,17 +118,48 @@ def test_curved_surface_rest_points_lie_on_the_offset_cylinder():
         )
 
 
-def test_impedance_schedule_switches(tmp_path):
-    scenario = load_scenario(
-        "approach_slide_leave",
-        [
-            "impedance_schedule=[{start_s: 2.0, mass: [0.2,0.2,0.2], damping: [20,20,20],"
-            " stiffness: [500,500,500]}]"
-        ],
-    )
+SOFTER = (
+    "impedance_schedule=[{start_s: 2.0, mass: [0.2,0.2,0.2], damping: [20,20,20],"
+    " stiffness: [500,500,500]}]"
+)
+
+
+def test_impedance_schedule_switches():
+    scenario = load_scenario("approach_slide_leave", [SOFTER])
     dut = TrajectoryPlanner(scenario)
-    np.testing.assert_array_equal(dut.sample(1.99)["Ks"], scenario.impedance.stiffness)
-    np.testing.assert_array_equal(dut.sample(2.0)["Ks"], [500.0] * 3)
+    stiffness = PLANNER_TARGETS.slice("Ks")
+    np.testing.assert_array_equal(
+        dut.sample(1.99)["targets"][stiffness], scenario.impedance.stiffness
+    )
+    np.testing.assert_array_equal(dut.sample(2.0)["targets"][stiffness], [500.0] * 3)
+
+
+@pytest.mark.parametrize("start", [1.2, 2.0])
+def test_force_stays_at_f_d_when_the_stiffness_changes_in_contact(start):
+    """K_s drops from 1000 to 500 N/m during the press (1.2 s) or the slide (2.0 s). The tool
+    at rest between the target spring K_s (from X_0) and the contact k_e (from the surface) is
+    two springs in series along the normal: with h the height of X_0 above the surface point
+    and l the pad's reach, k_e (l - y) = K_s (y - h) gives the tip height y and the contact
+    force k_e (l - y). That force is F_d before and after the change, with the K_s the
+    planner sends at each instant."""
+    schedule = SOFTER.replace("start_s: 2.0", f"start_s: {start}")
+    scenario = load_scenario("approach_slide_leave", [schedule])
+    dut = TrajectoryPlanner(scenario)
+    plan = dut.plan
+    robot = scenario.robot
+    k_e = contact_stiffness(robot)
+    reach = robot.tool.tool_length + robot.tool.pad_radius
+    top = robot.workpiece.position[2]
+    assert plan.phase_times(PRESS)[0] < start < plan.phase_times(SLIDE)[1]
+    t0, t1 = plan.phase_times(PRESS)[0], plan.phase_times(SLIDE)[1]
+    forces = []
+    for t in np.linspace(t0, t1, 41)[:-1]:
+        targets = PLANNER_TARGETS.unpack(dut.sample(t)["targets"])
+        k_s = targets["Ks"][2]
+        h = targets["x_eq"][2] - top
+        y = (k_e * reach + k_s * h) / (k_e + k_s)
+        forces.append(k_e * (reach - y))
+    np.testing.assert_allclose(forces, scenario.task.desired_force_N, rtol=1e-9)
 
 
 @settings(max_examples=50, deadline=None)
