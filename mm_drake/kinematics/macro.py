@@ -1,12 +1,12 @@
 """Macro arm kinematics on the controller side, with Pinocchio (paper §1, Figure 9).
 
-The controller keeps its own model of the macro, built from the same URDF the plant loads
-(DESIGN §2): forward kinematics of the micro frame M, its velocity and acceleration, the
+The controller keeps its own model of the macro, built from the same URDF the plant loads:
+forward kinematics of the micro frame M, its velocity and acceleration, the
 Jacobian, and inverse kinematics for a position plus a tool-axis direction (5 DOF).
 
 Frames: W world; F the macro flange (``flange`` in the URDF, z_F the approach axis); M the micro
 frame, origin at the micro's workspace centre, rigidly at ``flange_to_centre`` along +z_F with
-the axes of F (R_FM = I, MicroParams). Symbols (DESIGN.md): x_a = p_WM (the macro tip),
+the axes of F (R_FM = I, MicroParams). Symbols: x_a = p_WM (the macro tip),
 R = R_WM, the tool axis z_M = R_WM[:, 2].
 """
 

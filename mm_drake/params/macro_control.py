@@ -1,8 +1,10 @@
-"""Parameters of the macro arm's controllers (paper Figure 9, unit 4): the macro trajectory
-generator, the macro inverse kinematics and the independent-joint servos.
+"""Parameters of the macro arm's controllers (the macro-side blocks of the paper's Figure 9):
+the macro trajectory generator, the macro inverse kinematics and the independent-joint servos.
 
-The paper gives no numbers for these blocks beyond "a simple position controller" per joint
-(§3.0) and "within the macro's limits"; every value below is an assumption with its reason.
+The paper gives no numbers for these blocks: it says only that the macro servo is "a simple
+position controller without feedback from the micro robot" (§3.0) and that the trajectory
+generator keeps the micro "centered in its workspace" (§3.0); every value below is an
+assumption with its reason.
 Joint order: waist, shoulder, elbow, wrist roll, wrist pitch (as ``MacroParams``).
 """
 
@@ -67,8 +69,10 @@ class JointServoParams:
         unit="N*m",
         size=5,
         check=NONNEGATIVE,
-        source="derived: 2/3 of MacroParams.effort_limit, i.e. the worst-case gravity torque "
-        "(effort_limit is 1.5 x gravity); anti-windup clamp of the integral torque",
+        source=_ASSUMED + "anti-windup bound on the integral torque K_i z, set by hand near "
+        "the static gravity torque the integral supplies: 0.57, 0.44, 0.48, 0.31, 0.31 x "
+        "MacroParams.effort_limit (which is the gravity torque at 2 g, so 1 g is 0.5 x); "
+        "not derived from a formula",
     )
 
 
@@ -93,7 +97,8 @@ class MacroTrajectoryParams:
         unit="s",
         upper=0.1,
         source=_ASSUMED + "200 Hz: the macro's tool motion has a bandwidth of a few Hz, the "
-        "micro reacts within its own workspace in between (§3.0)",
+        "micro takes the faster motion in between (§3.0: 'the quick reaction of the micro "
+        "robot'); the paper gives no rate for this block",
     )
     horizon: int = param(
         5,
@@ -109,9 +114,9 @@ class MacroTrajectoryParams:
     velocity_limit: float = param(
         0.5,
         unit="m/s",
-        source=_ASSUMED + "per-axis tool-space speed limit of the macro; §3.0 only says "
-        "'within the macro's limits'; 0.5 m/s keeps every joint below its velocity_limit "
-        "(1.25 rad/s x 1 m reach) with a margin for the Jacobian's spread",
+        source=_ASSUMED + "per-axis tool-space speed limit of the macro; the paper gives no "
+        "macro speed; 0.5 m/s keeps every joint below its velocity_limit "
+        "(1.25 rad/s x 1 m reach, §1) with a margin for the Jacobian's spread",
     )
     acceleration_limit: float = param(
         2.0,
@@ -151,10 +156,11 @@ class MacroTrajectoryParams:
         "termination with warm start, Wang & Boyd 2010), equal to OSQP's default termination "
         "check interval so that one residual check is paid: with no limit active the warm "
         "start is exact; with limits active the projected first move is within 3.2e-3 m/s^2 "
-        "of the converged one on 300 random saturated cases and within 0.014 m/s^2 (0.7 % of "
-        "the acceleration limit) in the worst case found (tests/systems/"
-        "test_macro_trajectory.py); 10 iterations gave 0.09 m/s^2 and missed an active "
-        "velocity limit by 0.01 m/s^2",
+        "of the converged one in a one-off study of 300 random saturated cases and within "
+        "0.014 m/s^2 (0.7 % of the acceleration limit) in the worst case found; "
+        "tests/systems/test_macro_trajectory.py checks 40 random cases against a 0.02 m/s^2 "
+        "bound; 10 iterations gave 0.09 m/s^2 and missed an active velocity limit by "
+        "0.01 m/s^2 in that study",
     )
 
     def _validate_extra(self, prefix: str) -> None:
@@ -180,20 +186,22 @@ class MacroIkParams:
         5.0e-3,
         unit="s",
         upper=0.1,
-        source=_ASSUMED + "same rate as the trajectory generator that feeds it (unit 4)",
+        source=_ASSUMED + "same rate as the trajectory generator that feeds it",
     )
     position_tolerance: float = param(
         1.0e-7,
         unit="m",
         upper=1.0e-3,
-        source=_ASSUMED + "a tenth of the 1e-6 m the kinematics issue asks of IK then FK; "
-        "for the closed form, how far outside the arm's reach a target is still accepted",
+        source=_ASSUMED + "a tenth of the 1e-6 m that tests/kinematics/test_macro.py asks of "
+        "IK then FK; for the closed form, how far outside the arm's reach a target is still "
+        "accepted",
     )
     angle_tolerance: float = param(
         1.0e-7,
         unit="rad",
         upper=1.0e-2,
-        source=_ASSUMED + "a tenth of the 1e-6 rad the kinematics issue asks of IK then FK",
+        source=_ASSUMED + "a tenth of the 1e-6 rad that tests/kinematics/test_macro.py asks of "
+        "IK then FK",
     )
     max_restarts: int = param(
         8,
@@ -217,7 +225,7 @@ class MacroIkParams:
 
 @dataclasses.dataclass
 class MacroControlParams:
-    """Everything the macro's controllers need (Figure 9, unit 4)."""
+    """Everything the macro's controllers need (the macro-side blocks of Figure 9)."""
 
     servo: JointServoParams = dataclasses.field(default_factory=JointServoParams)
     trajectory: MacroTrajectoryParams = dataclasses.field(default_factory=MacroTrajectoryParams)

@@ -1,4 +1,5 @@
-"""Parameters of the trajectory planner (paper Figure 9, compute unit 1)."""
+"""Parameters of the trajectory planner (paper Figure 9; §4.0: "One of the compute units is
+used for a trajectory planner")."""
 
 import dataclasses
 
@@ -7,13 +8,15 @@ from mm_drake.params.base import param
 
 @dataclasses.dataclass
 class PlannerParams:
-    """The planner's sample period: the slowest level of Figure 11's update hierarchy."""
+    """The planner's sample period."""
 
     period: float = param(
         2.0e-3,
         unit="s",
         upper=0.1,
-        source="assumption: 500 Hz, slower than the impedance law's position group (Figure 11 "
-        "puts the planner at the top of the hierarchy); X_0 moves at most 0.1 m/s, so a 2 ms "
-        "step is 0.2 mm, and the velocity feed-forward bridges the samples",
+        source="assumption: 500 Hz, the rate of the impedance law's position group "
+        "(ImpedanceParams.position_rate); the paper gives the planner its own compute unit "
+        "(§4.0) but no rate; at the bundled scenarios' speeds (0.04-0.06 m/s sliding, "
+        "0.2 m/s in the transfer) a 2 ms step is 0.08-0.4 mm, and the velocity feed-forward "
+        "bridges the samples",
     )

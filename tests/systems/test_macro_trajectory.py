@@ -316,7 +316,7 @@ class _MacroAndMicro(LeafSystem):
 
 @pytest.mark.parametrize("acceleration", [1.0, np.inf])
 def test_closed_loop_centring(acceleration):
-    """Issue 5, 'centring works': the offset stays inside half the micro workspace and returns
+    """Centring works: the offset stays inside half the micro workspace and returns
     within 1 mm of the centre in under 1 s after X_0 stops; the limits are never violated."""
     builder = DiagramBuilder()
     dut = builder.AddSystem(MacroTrajectoryGenerator(np.zeros(3)))
