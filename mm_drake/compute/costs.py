@@ -353,6 +353,7 @@ def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
     wrap/limit check and nearest-branch choice, the joint rates; plus o_d's normalisation
     (norm: 3 mul, 2 add, 1 sqrt; 1 reciprocal and 3 mul) and the 9 finiteness compares
     (formula). The work does not depend on the pose except at the singularities (cheaper)."""
+    from mm_drake.jit import interpreted
     from mm_drake.kinematics.macro import (
         closed_form_branches,
         closed_form_rates,
@@ -360,13 +361,16 @@ def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
     )
 
     x_a, rotation = kinematics.fk(q)
-    geometry = kinematics.puma
+    geometry = kinematics.puma.vector()
 
     def update():
         target, axis, near = counted(x_a), counted(rotation[:, 2]), counted(q)
-        branches, _ = closed_form_branches(geometry, target, axis, near)
-        q_d, _ = nearest_branch(branches, near, kinematics.lower, kinematics.upper)
-        return closed_form_rates(geometry, np.array(q_d, dtype=object), counted([0.1, 0.0, 0.0]))
+        branches, q_d = np.empty(40, dtype=object), np.empty(5, dtype=object)
+        interpreted(closed_form_branches)(geometry, target, axis, near, branches)
+        interpreted(nearest_branch)(branches, near, kinematics.lower, kinematics.upper, q_d)
+        rates = np.empty(5, dtype=object)
+        interpreted(closed_form_rates)(geometry, q_d, counted([0.1, 0.0, 0.0]), rates)
+        return rates
 
     ops, _ = count(update)
     ops = ops + OpCounts(mul=6.0, add=2.0, sqrt=1.0, div=1.0) + _validation(9)

@@ -13,7 +13,6 @@ R = R_WM, the tool axis z_M = R_WM[:, 2].
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +20,7 @@ import pinocchio as pin
 import scipy.optimize
 
 from mm_drake import URDF_DIR
+from mm_drake.jit import kernel
 from mm_drake.params.robot import MicroParams, RobotParams
 
 MACRO_URDF = URDF_DIR / "macro" / "macro.urdf"
@@ -78,6 +78,10 @@ class PumaGeometry:
     l2: float
     reach: float
 
+    def vector(self) -> np.ndarray:
+        """(h, l_1, l_2, reach) as the closed-form kernels take it (PUMA_H, ... offsets)."""
+        return np.array([self.h, self.l1, self.l2, self.reach])
+
 
 def _puma_geometry(model: pin.Model, frame_id: int) -> PumaGeometry | None:
     """The lengths if the model has the PUMA-like layout of models/macro.py (joint axes z, y, y,
@@ -109,28 +113,15 @@ def _puma_geometry(model: pin.Model, frame_id: int) -> PumaGeometry | None:
     )
 
 
-def _sqrt(x):
-    """sqrt of a float (math, fast) or of a counting scalar (numpy dispatches to its method)."""
-    return math.sqrt(x) if isinstance(x, float) else np.sqrt(x)
+PUMA_H, PUMA_L1, PUMA_L2, PUMA_REACH = range(4)
+"""Offsets of h, l_1, l_2, reach in the geometry vector the closed-form kernels take
+(:meth:`PumaGeometry.vector`)."""
+NUM_BRANCHES = 8
+NUM_JOINTS = 5
 
 
-def _cos(x):
-    return math.cos(x) if isinstance(x, float) else np.cos(x)
-
-
-def _sin(x):
-    return math.sin(x) if isinstance(x, float) else np.sin(x)
-
-
-def _atan2(y, x):
-    if isinstance(y, float) and isinstance(x, float):
-        return math.atan2(y, x)
-    if not hasattr(y, "arctan2"):
-        y = type(x)(y, known=True)
-    return np.arctan2(y, x)
-
-
-def _wrap(angle, lower: float):
+@kernel
+def wrap_angle(angle, lower):
     """angle + 2 pi k in [lower, lower + 2 pi)."""
     while angle < lower:
         angle = angle + 2.0 * np.pi
@@ -139,10 +130,14 @@ def _wrap(angle, lower: float):
     return angle
 
 
-def closed_form_branches(geometry: PumaGeometry, x_a, o_d, q_near) -> tuple[list, float]:
+@kernel
+def closed_form_branches(geometry, x_a, o_d, q_near, branches):
     """The eight IK branches (waist front/back x elbow up/down x wrist flip) of the PUMA-like
-    macro for the origin x_a of M and its z axis o_d (unit), and how far (m) the wrist centre is
-    outside the arm's reach (0 when reachable; the branches then stretch or fold the arm fully).
+    macro for the origin x_a of M and its z axis o_d (unit), written into ``branches`` (40: 8
+    rows of 5 joint angles, rad); returns how far (m) the wrist centre is outside the arm's
+    reach (0 when reachable; the branches then stretch or fold the arm fully).
+
+    ``geometry`` is :meth:`PumaGeometry.vector` (h, l_1, l_2, reach; m).
 
     Equations (models/macro.py's frames; c, s = cos, sin; q_23 = q_2 + q_3):
       wrist centre    p = x_a - reach o_d
@@ -154,86 +149,105 @@ def closed_form_branches(geometry: PumaGeometry, x_a, o_d, q_near) -> tuple[list
       wrist           u = R_y(q_23)^T R_z(q_1)^T o_d = (c_5, s_4 s_5, -c_4 s_5):
                       q_5 = +/- atan2(|u_yz|, u_x),  q_4 = atan2(+/-u_y, -/+u_z)
                       (at |u_yz| = 0 the roll keeps q_near_4)
-    Angles are wrapped into [lower, lower + 2 pi) by the caller. Written with scalar
-    operations only so that ``mm_drake.compute.flops`` can count them.
+    Rows in the order back (no, yes) x elbow sign (-1, +1) x wrist flip (no, yes). Angles are
+    wrapped into the joint limits by :func:`nearest_branch`.
     """
-    h, l1, l2, reach = geometry.h, geometry.l1, geometry.l2, geometry.reach
+    h, l1, l2, reach = geometry[PUMA_H], geometry[PUMA_L1], geometry[PUMA_L2], geometry[PUMA_REACH]
     px = x_a[0] - reach * o_d[0]
     py = x_a[1] - reach * o_d[1]
     pz = x_a[2] - reach * o_d[2]
-    rho = _sqrt(px * px + py * py)
+    rho = np.sqrt(px * px + py * py)
     if rho > SINGULAR_RADIUS:
-        waist = _atan2(py, px)
+        waist = np.arctan2(py, px)
         c1, s1 = px / rho, py / rho
     else:
         waist = q_near[0]
-        c1, s1 = _cos(waist), _sin(waist)
+        c1, s1 = np.cos(waist), np.sin(waist)
     z = pz - h
-    distance = _sqrt(rho * rho + z * z)
-    outside = max(distance - (l1 + l2), abs(l1 - l2) - distance, 0.0)
+    distance = np.sqrt(rho * rho + z * z)
+    outside = max(max(distance - (l1 + l2), abs(l1 - l2) - distance), 0.0)
     c_g = (rho * rho + z * z - (l1 * l1 + l2 * l2)) / (2.0 * l1 * l2)
     c_g = min(max(c_g, -1.0), 1.0)
-    s_g = _sqrt(1.0 - c_g * c_g)
+    s_g = np.sqrt(1.0 - c_g * c_g)
     # Waist-frame direction of o_d (front branch); the back branch negates its x and y.
     a_front = c1 * o_d[0] + s1 * o_d[1]
     b_front = c1 * o_d[1] - s1 * o_d[0]
-    elevation = _atan2(z, rho)
-    gamma = _atan2(s_g, c_g)
-    lean = _atan2(l2 * s_g, l1 + l2 * c_g)
-    branches = []
-    for back in (False, True):
-        q1 = waist + np.pi if back else waist
-        a, b = (-a_front, -b_front) if back else (a_front, b_front)
-        # atan2(z, -rho) = pi - atan2(z, rho).
-        plane = np.pi - elevation if back else elevation
-        for sign in (-1.0, 1.0):
+    elevation = np.arctan2(z, rho)
+    gamma = np.arctan2(s_g, c_g)
+    lean = np.arctan2(l2 * s_g, l1 + l2 * c_g)
+    row = 0
+    for back in range(2):
+        if back:
+            q1, a, b = waist + np.pi, -a_front, -b_front
+            # atan2(z, -rho) = pi - atan2(z, rho).
+            plane = np.pi - elevation
+        else:
+            q1, a, b = waist, a_front, b_front
+            plane = elevation
+        for elbow in range(2):
+            sign = 2.0 * elbow - 1.0
             q3 = sign * -gamma - 0.5 * np.pi
             q2 = 0.5 * np.pi - plane + sign * lean
             q23 = q2 + q3
-            c23, s23 = _cos(q23), _sin(q23)
+            c23, s23 = np.cos(q23), np.sin(q23)
             ux = c23 * a - s23 * o_d[2]
             uy = b
             uz = s23 * a + c23 * o_d[2]
-            s5 = _sqrt(uy * uy + uz * uz)
-            pitch = _atan2(s5, ux)
-            roll = _atan2(uy, -uz) if s5 > SINGULAR_RADIUS else q_near[3]
-            for flip in (False, True):
-                if flip:
-                    branches.append([q1, q2, q3, roll + np.pi, -pitch])
-                else:
-                    branches.append([q1, q2, q3, roll, pitch])
-    return branches, outside
+            s5 = np.sqrt(uy * uy + uz * uz)
+            pitch = np.arctan2(s5, ux)
+            roll = np.arctan2(uy, -uz) if s5 > SINGULAR_RADIUS else q_near[3]
+            for flip in range(2):
+                branches[row * NUM_JOINTS + 0] = q1
+                branches[row * NUM_JOINTS + 1] = q2
+                branches[row * NUM_JOINTS + 2] = q3
+                branches[row * NUM_JOINTS + 3] = roll + np.pi if flip else roll
+                branches[row * NUM_JOINTS + 4] = -pitch if flip else pitch
+                row += 1
+    return outside
 
 
-def nearest_branch(branches: list, q_near, lower, upper) -> tuple[list | None, float]:
-    """The branch inside [lower, upper] (each angle wrapped into [lower, lower + 2 pi)) nearest
-    to q_near in the sum of squared joint differences, or None; and the smallest amount (rad)
-    by which a branch exceeds the limits (0 if one fits)."""
-    best, best_distance, least_excess = None, np.inf, np.inf
-    for branch in branches:
-        q = [_wrap(angle, lower[k]) for k, angle in enumerate(branch)]
+@kernel
+def nearest_branch(branches, q_near, lower, upper, q):
+    """Wraps every angle of ``branches`` (40, from :func:`closed_form_branches`) into
+    [lower, lower + 2 pi) in place and writes into ``q`` (5) the branch inside [lower, upper]
+    nearest to q_near in the sum of squared joint differences.
+
+    Returns:
+      (row of that branch, or -1 when none fits; the smallest amount, rad, by which a branch
+      exceeds the limits, 0 if one fits).
+    """
+    best, best_distance, least_excess = -1, np.inf, np.inf
+    for row in range(NUM_BRANCHES):
         excess = 0.0
-        for k in range(5):
-            excess = max(excess, q[k] - upper[k])
+        for k in range(NUM_JOINTS):
+            angle = wrap_angle(branches[row * NUM_JOINTS + k], lower[k])
+            branches[row * NUM_JOINTS + k] = angle
+            excess = max(excess, angle - upper[k])
         least_excess = min(least_excess, excess)
         if excess > 0.0:
             continue
         distance = 0.0
-        for k in range(5):
-            delta = q[k] - q_near[k]
+        for k in range(NUM_JOINTS):
+            delta = branches[row * NUM_JOINTS + k] - q_near[k]
             distance = distance + delta * delta
         if distance < best_distance:
-            best, best_distance = q, distance
-    return best, float(least_excess)
+            best, best_distance = row, distance
+    if best >= 0:
+        for k in range(NUM_JOINTS):
+            q[k] = branches[best * NUM_JOINTS + k]
+    return best, least_excess
 
 
-def _damped_inverse(x, scale: float):
+@kernel
+def damped_inverse(x, scale):
     """1 / x, damped near 0: x / (x^2 + (RATE_DAMPING scale)^2)."""
-    return x / (x * x + (RATE_DAMPING * scale) ** 2)
+    return x / (x * x + (RATE_DAMPING * scale) * (RATE_DAMPING * scale))
 
 
-def closed_form_rates(geometry: PumaGeometry, q, xd_a) -> list:
-    """Joint rates (5) that move the origin of M at xd_a with z_M held fixed (5 DOF, exact).
+@kernel
+def closed_form_rates(geometry, q, xd_a, rates):
+    """Joint rates (5, written into ``rates``, rad/s) that move the origin of M at xd_a
+    (3, m/s) with z_M held fixed (5 DOF, exact); ``geometry`` as :func:`closed_form_branches`.
 
     With z_M fixed the wrist centre moves with M: R_z(q_1)^T xd_a = (v_x, v_y, v_z) with
       v_y = r q1',  [v_x; v_z] = [[l_1 c_2 - l_2 s_23, -l_2 s_23], [-l_1 s_2 - l_2 c_23,
@@ -244,19 +258,19 @@ def closed_form_rates(geometry: PumaGeometry, q, xd_a) -> list:
     The three divisions (by r, c_3, s_5: the waist, elbow and wrist singularities) are damped
     (RATE_DAMPING).
     """
-    l1, l2 = geometry.l1, geometry.l2
-    c1, s1 = _cos(q[0]), _sin(q[0])
-    c2, s2 = _cos(q[1]), _sin(q[1])
+    l1, l2 = geometry[PUMA_L1], geometry[PUMA_L2]
+    c1, s1 = np.cos(q[0]), np.sin(q[0])
+    c2, s2 = np.cos(q[1]), np.sin(q[1])
     q23 = q[1] + q[2]
-    c23, s23 = _cos(q23), _sin(q23)
-    c4, s4 = _cos(q[3]), _sin(q[3])
-    c5, s5 = _cos(q[4]), _sin(q[4])
+    c23, s23 = np.cos(q23), np.sin(q23)
+    c4, s4 = np.cos(q[3]), np.sin(q[3])
+    c5, s5 = np.cos(q[4]), np.sin(q[4])
     vx = c1 * xd_a[0] + s1 * xd_a[1]
     vy = c1 * xd_a[1] - s1 * xd_a[0]
     vz = xd_a[2]
     r = l1 * s2 + l2 * c23
-    q1d = vy * _damped_inverse(r, l1 + l2)
-    inverse_det = -_damped_inverse(l1 * l2 * (c2 * c23 + s2 * s23), l1 * l2)
+    q1d = vy * damped_inverse(r, l1 + l2)
+    inverse_det = -damped_inverse(l1 * l2 * (c2 * c23 + s2 * s23), l1 * l2)
     q2d = inverse_det * (-l2 * c23 * vx + l2 * s23 * vz)
     q3d = inverse_det * ((l1 * s2 + l2 * c23) * vx + (l1 * c2 - l2 * s23) * vz)
     w0, w1, w2 = -q1d * s23, q2d + q3d, q1d * c23
@@ -264,10 +278,12 @@ def closed_form_rates(geometry: PumaGeometry, q, xd_a) -> list:
     ux_dot = uy * w2 - uz * w1
     uy_dot = uz * w0 - ux * w2
     uz_dot = ux * w1 - uy * w0
-    inverse_s5 = _damped_inverse(s5, 1.0)
-    q4d = (c4 * uy_dot + s4 * uz_dot) * inverse_s5
-    q5d = -ux_dot * inverse_s5
-    return [q1d, q2d, q3d, q4d, q5d]
+    inverse_s5 = damped_inverse(s5, 1.0)
+    rates[0] = q1d
+    rates[1] = q2d
+    rates[2] = q3d
+    rates[3] = (c4 * uy_dot + s4 * uz_dot) * inverse_s5
+    rates[4] = -ux_dot * inverse_s5
 
 
 class MacroKinematics:
@@ -454,16 +470,18 @@ class MacroKinematics:
         geometry = self._require_puma()
         x_a_target, o_d = self._check_target(x_a_target, o_d)
         q_near = self._check_q(q_near, "q_near")
-        branches, outside = closed_form_branches(geometry, x_a_target, o_d, q_near)
-        q, excess = nearest_branch(branches, q_near, self.lower, self.upper)
-        if q is None or outside > reach_tolerance:
+        branches = np.empty(NUM_BRANCHES * NUM_JOINTS)
+        q = np.empty(NUM_JOINTS)
+        outside = closed_form_branches(geometry.vector(), x_a_target, o_d, q_near, branches)
+        row, excess = nearest_branch(branches, q_near, self.lower, self.upper, q)
+        if row < 0 or outside > reach_tolerance:
             raise ValueError(
                 f"macro closed-form IK: target x_a = {x_a_target.tolist()} m, o_d = "
                 f"{o_d.tolist()} is unreachable: {outside:.3g} m and {excess:.3g} rad away "
                 f"(wrist centre outside the reach by {outside:.3g} m; the nearest branch "
                 f"beyond the joint limits by {excess:.3g} rad)"
             )
-        return np.clip(np.array(q, dtype=float), self.lower, self.upper)
+        return np.clip(q, self.lower, self.upper)
 
     def joint_rates_closed_form(self, q: np.ndarray, xd_a: np.ndarray) -> np.ndarray:
         """q_dot (5) rad/s that moves the origin of M at xd_a (3, m/s) with z_M held
@@ -474,7 +492,9 @@ class MacroKinematics:
         xd_a = np.asarray(xd_a, dtype=float)
         if xd_a.shape != (3,) or not np.all(np.isfinite(xd_a)):
             raise ValueError(f"xd_a = {xd_a!r}: must be 3 finite numbers, m/s")
-        return np.array(closed_form_rates(geometry, q, xd_a), dtype=float)
+        rates = np.empty(NUM_JOINTS)
+        closed_form_rates(geometry.vector(), q, xd_a, rates)
+        return rates
 
     def ik(
         self,

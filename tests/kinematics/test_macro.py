@@ -189,8 +189,7 @@ def test_closed_form_round_trip_through_pinocchio_fk(seed):
     assert position < 1e-9 and angle < 1e-9
     nearby = KIN.ik_closed_form(x_target, o_d, q_true + rng.uniform(-0.05, 0.05, 5))
     np.testing.assert_allclose(nearby, q_true, atol=1e-9)
-    branches, outside = closed_form_branches(KIN.puma, x_target, o_d, q_true)
-    assert outside == 0.0 and len(branches) == 8
+    branches = _branches(x_target, o_d, q_true)
     for branch in branches:
         position, angle = KIN.pose_error(np.asarray(branch), x_target, o_d)
         assert position < 1e-9 and angle < 1e-9
@@ -202,7 +201,7 @@ def test_closed_form_picks_the_branch_nearest_the_reference():
     home = home_configuration(RobotParams())
     q_true = home + np.array([1.0, -0.8, 1.5, 0.5, -0.5])
     x_target, R_target = KIN.fk(q_true)
-    branches, _ = closed_form_branches(KIN.puma, x_target, R_target[:, 2], q_true)
+    branches = _branches(x_target, R_target[:, 2], q_true)
     found = 0
     for branch in branches:
         q_branch = np.array([_wrap_into_limits(a, k) for k, a in enumerate(branch)])
@@ -212,6 +211,14 @@ def test_closed_form_picks_the_branch_nearest_the_reference():
         q = KIN.ik_closed_form(x_target, R_target[:, 2], q_branch + 0.02)
         np.testing.assert_allclose(q, q_branch, atol=1e-9)
     assert found == 4
+
+
+def _branches(x_target, o_d, q_near):
+    """The eight closed-form branches (8 x 5) of a reachable target."""
+    branches = np.empty(40)
+    outside = closed_form_branches(KIN.puma.vector(), x_target, o_d, q_near, branches)
+    assert outside == 0.0
+    return branches.reshape(8, 5)
 
 
 def _wrap_into_limits(angle, k):
