@@ -217,9 +217,9 @@ def _servo_step_response(step):
 
 
 def test_closed_loop_step_on_the_drake_plant():
-    """The servo tracks a q_d step (5 mrad, inside the torque limits) with an
-    overshoot below 25 % and a 2 % settling time below 1 s on every joint; the values
-    measured with the default gains are 12-22 % and 0.70 s."""
+    """The servo tracks a q_d step (5 mrad, inside the torque limits) with an overshoot below
+    25 % and a 2 % settling time below 1 s on every joint; the values measured with the
+    default gains are 11-21 % and 0.69-0.72 s."""
     t, response = _servo_step_response(np.full(5, 0.005))
     overshoot = response.max(axis=0) - 1.0
     outside = np.abs(response - 1.0) > 0.02
