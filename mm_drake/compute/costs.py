@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import scipy.optimize
 
-from mm_drake.compute.flops import OpCounts, count, counted
+from mm_drake.compute.flops import Counted, OpCounts, count, counted
 
 SE3_PRODUCT = OpCounts(add=27.0, mul=36.0)
 """X_AC = X_AB X_BC: R_AB R_BC (27 mul + 18 add) and R_AB p_BC + p_AB (9 mul + 9 add)."""
@@ -173,17 +173,38 @@ def impedance_force_cost(controller) -> TaskCost:
 
 
 def joint_servo_cost(servo) -> TaskCost:
-    """``JointServos.control_law`` instrumented (PID, clip, anti-windup)."""
+    """``joint_servo.servo_tick`` instrumented (interpreted on counting scalars): the input
+    checks, the velocity filter, the setpoint extrapolation, PID, clip and anti-windup, on a
+    tick that keeps the last setpoint (the filter and the extrapolation both run)."""
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import JOINT_TARGET, MACRO_SENSORS, SERVO_MEMORY
+    from mm_drake.systems.joint_servo import servo_tick
+
     q = np.array([0.1, -0.4, 0.8, 0.0, 0.3])
-    ops, _ = count(
-        servo.control_law,
-        counted(q + 1e-3),
-        counted(np.full(5, 0.01)),
-        counted(q),
-        counted(np.full(5, 0.02)),
-        counted(np.full(5, 1e-4)),
+    q_d = q + 1e-3
+    memory = SERVO_MEMORY.pack(
+        integral=np.full(5, 1e-4),
+        velocity=np.full(5, 0.015),
+        velocity_ready=1.0,
+        setpoint=q_d,
+        setpoint_time=0.0,
     )
-    return TaskCost(ops, 0.0, "instrumented JointServos.control_law")
+    ops, _ = count(
+        interpreted(servo_tick),
+        counted(JOINT_TARGET.pack(q_d=q_d, qd_d=np.full(5, 0.01))),
+        counted(MACRO_SENSORS.pack(q=q, q_dot=np.full(5, 0.02))),
+        Counted(servo.period),
+        servo.kp,
+        servo.kd,
+        servo.ki,
+        servo.tau_max,
+        servo.z_max,
+        servo.period,
+        servo.velocity_gain,
+        counted(memory),
+        np.empty(5, dtype=object),
+    )
+    return TaskCost(ops, 0.0, "instrumented joint_servo.servo_tick")
 
 
 _CACHE: dict[tuple[str, str], tuple] = {}
@@ -234,13 +255,19 @@ def osqp_check_flops(n: int, m: int, nnz_p: int, nnz_a: int) -> OpCounts:
 
 
 def macro_trajectory_cost(generator) -> TaskCost:
-    """``MacroTrajectoryGenerator._update``: input checks (formula), X_R = x_a + R x_i, the QP
+    """``MacroTrajectoryGenerator._update``: input checks (formula), the rotation check
+    ``is_rotation`` (instrumented kernel), X_R = x_a + R x_i, the QP
     vectors ``qp_vectors`` and the warm start ``warm_start`` (instrumented), OSQP at its
     iteration cap ``max_iterations`` (:func:`osqp_iteration_flops` each, plus
     :func:`osqp_check_flops` every ``CHECK_TERMINATION`` iterations and at the last; adaptive
     rho is off, so no refactorisation), the move projection ``_project`` and the state update
     (instrumented)."""
-    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION
+    from mm_drake.jit import interpreted
+    from mm_drake.systems.macro_trajectory import (
+        CHECK_TERMINATION,
+        ROTATION_TOLERANCE,
+        is_rotation,
+    )
 
     n_axis = generator.horizon
     n, m = 3 * n_axis, 6 * n_axis
@@ -254,7 +281,7 @@ def macro_trajectory_cost(generator) -> TaskCost:
     ).scaled(checks)
 
     x_i, x_a = counted([1e-3, -2e-3, 5e-4]), counted([0.6, 0.0, 0.4])
-    rotation = counted(np.eye(3))
+    rotation = counted([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     p0, v0 = counted([0.6, 0.0, 0.4]), counted([0.01, 0.0, 0.0])
     xd_eq, xdd_eq = counted([0.05, 0.0, 0.0]), counted([0.1, 0.0, 0.0])
 
@@ -266,9 +293,11 @@ def macro_trajectory_cost(generator) -> TaskCost:
         return p0 + generator.period * v0 + 0.5 * generator.period**2 * a0, v1
 
     around, _ = count(vectors_and_move)
-    ops = around + solver + ROTATION_CHECK + _validation(21)
+    check, _ = count(interpreted(is_rotation), rotation.reshape(-1), ROTATION_TOLERANCE)
+    ops = around + check + solver + _validation(21)
     method = (
-        f"instrumented qp_vectors/warm_start/_project + OSQP formula x {iterations} iterations "
+        f"instrumented is_rotation/qp_vectors/warm_start/_project + OSQP formula x {iterations} "
+        "iterations "
         f"(the cap) and {checks} termination check(s), nnz(L) = {3 * nnz_l_axis}"
     )
     return TaskCost(ops, 0.0, method)
@@ -324,6 +353,7 @@ def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
     wrap/limit check and nearest-branch choice, the joint rates; plus o_d's normalisation
     (norm: 3 mul, 2 add, 1 sqrt; 1 reciprocal and 3 mul) and the 9 finiteness compares
     (formula). The work does not depend on the pose except at the singularities (cheaper)."""
+    from mm_drake.jit import interpreted
     from mm_drake.kinematics.macro import (
         closed_form_branches,
         closed_form_rates,
@@ -331,13 +361,16 @@ def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
     )
 
     x_a, rotation = kinematics.fk(q)
-    geometry = kinematics.puma
+    geometry = kinematics.puma.vector()
 
     def update():
         target, axis, near = counted(x_a), counted(rotation[:, 2]), counted(q)
-        branches, _ = closed_form_branches(geometry, target, axis, near)
-        q_d, _ = nearest_branch(branches, near, kinematics.lower, kinematics.upper)
-        return closed_form_rates(geometry, np.array(q_d, dtype=object), counted([0.1, 0.0, 0.0]))
+        branches, q_d = np.empty(40, dtype=object), np.empty(5, dtype=object)
+        interpreted(closed_form_branches)(geometry, target, axis, near, branches)
+        interpreted(nearest_branch)(branches, near, kinematics.lower, kinematics.upper, q_d)
+        rates = np.empty(5, dtype=object)
+        interpreted(closed_form_rates)(geometry, q_d, counted([0.1, 0.0, 0.0]), rates)
+        return rates
 
     ops, _ = count(update)
     ops = ops + OpCounts(mul=6.0, add=2.0, sqrt=1.0, div=1.0) + _validation(9)
@@ -384,26 +417,47 @@ def macro_ik_cost(ik_params, trajectory_period: float, kinematics=None, q=None) 
     return TaskCost(ops, 0.0, method)
 
 
+def pinocchio_joint_jacobian_flops(joints: int) -> OpCounts:
+    """``pin.computeJointJacobians`` after a forward pass, then ``pin.getFrameJacobian``
+    (LOCAL_WORLD_ALIGNED): per column the joint axis in W (a column of oMi, free) and its
+    linear part p_i x axis (6 mul + 3 add), shifted to the frame's origin by
+    (p_frame - p_i) x axis (3 add + 6 mul + 3 add)."""
+    return OpCounts(add=9.0, mul=12.0).scaled(joints)
+
+
 def macro_state_cost() -> TaskCost:
-    """``MacroKinematics.motion``: Pinocchio's position, velocity and acceleration passes
-    (formula) and the R', R'' products with ``skew`` (instrumented)."""
-    from mm_drake.kinematics.macro import skew
+    """``MacroStateEstimator.estimate``: Pinocchio's position, velocity and acceleration passes
+    and the joint Jacobians from the same placements (formulas), then the base acceleration
+    ``macro_state_estimator.base_acceleration`` instrumented (the task matrix, the 5x5 normal
+    equations, their Cholesky solution, J q'' + J' q')."""
+    from mm_drake.jit import interpreted
+    from mm_drake.kinematics.macro import MacroKinematics
+    from mm_drake.layouts import MACRO_STATE_SIZE
+    from mm_drake.models import home_configuration
+    from mm_drake.params import RobotParams
+    from mm_drake.systems.macro_state_estimator import base_acceleration
 
-    omega, omega_dot = counted([0.1, 0.2, 0.3]), counted([0.3, 0.2, 0.1])
-    rotation = counted(np.eye(3) * 0.5 + 0.1)
-
-    def products():
-        return skew(omega) @ rotation, (skew(omega_dot) + skew(omega) @ skew(omega)) @ rotation
-
-    skews, _ = count(products)
-    return TaskCost(pinocchio_motion_flops(5) + skews, 0.0, "formula (Pinocchio) + instrumented")
+    kinematics = MacroKinematics()
+    q = home_configuration(RobotParams())
+    placement, _, bias, jacobian = kinematics.velocity_terms(q, np.full(5, 0.1))
+    kernel_ops, _ = count(
+        interpreted(base_acceleration),
+        counted(np.ascontiguousarray(jacobian).reshape(-1)),
+        counted(bias.vector),
+        counted(placement.rotation[:, 2]),
+        counted([0.1, -0.1, 0.05]),
+        np.empty(30, dtype=object),
+        np.empty(25, dtype=object),
+        np.empty(5, dtype=object),
+        np.empty(MACRO_STATE_SIZE, dtype=object),
+    )
+    ops = pinocchio_motion_flops(5) + pinocchio_joint_jacobian_flops(5) + kernel_ops
+    return TaskCost(ops, 0.0, "formula (Pinocchio) + instrumented base_acceleration")
 
 
 def planner_cost(planner, period: float) -> TaskCost:
     """``TrajectoryPlanner.sample`` instrumented at every planner instant of its scenario; the
     worst instant is used."""
-    from mm_drake.compute.flops import Counted
-
     worst = OpCounts()
     duration = planner.plan.duration
     for t in np.arange(0.0, duration, max(period, duration / 400.0)):
