@@ -152,3 +152,40 @@ MICRO_GEOMETRY_R = MICRO_GEOMETRY.offset("r")
 MICRO_GEOMETRY_AXIS = MICRO_GEOMETRY.offset("axis")
 MICRO_GEOMETRY_PIVOT = MICRO_GEOMETRY.offset("pivot")
 MICRO_GEOMETRY_SIZE = MICRO_GEOMETRY.size
+
+# --- the impedance control law -----------------------------------------------------------------
+
+MICRO_MODEL = Layout(
+    "micro_model",
+    tip_mass=3,
+    stage_masses=4,
+    arm_inertia=3,
+    arm_axes=9,
+    stiffness=3,
+    damping=3,
+    gravity_W=3,
+)
+"""The controller's model of the micro (``mm_drake.dynamics.micro_dynamics``) as its kernels
+take it: the diagonal of M_T [kg], the x stage, y stage, tip carriage and spindle masses [kg],
+the arm inertias I_k [kg*m^2], the arm axes a_k as rows of a 3x3 row-major block [-], the flex
+bearings' K_F [N*m/rad] and D_F [N*m*s/rad], and gravity in W [m/s^2]."""
+MICRO_MODEL_TIP_MASS = MICRO_MODEL.offset("tip_mass")
+MICRO_MODEL_STAGE_MASSES = MICRO_MODEL.offset("stage_masses")
+MICRO_MODEL_ARM_INERTIA = MICRO_MODEL.offset("arm_inertia")
+MICRO_MODEL_ARM_AXES = MICRO_MODEL.offset("arm_axes")
+MICRO_MODEL_STIFFNESS = MICRO_MODEL.offset("stiffness")
+MICRO_MODEL_DAMPING = MICRO_MODEL.offset("damping")
+MICRO_MODEL_GRAVITY_W = MICRO_MODEL.offset("gravity_W")
+MICRO_MODEL_SIZE = MICRO_MODEL.size
+
+IMPEDANCE_FAULT = Layout("impedance_fault", gains=1, force=1, sensor=1, model=1)
+"""The impedance force group's fault flags (1.0 = active): gains (invalid M_s, C_s or K_s on
+the input; the last valid gains held), force (f_x, f_y, f_z not finite or flagged invalid),
+sensor (theta, theta_dot, macro_state or X_0, X_0', X_0'' not finite, or R_WM not a rotation),
+model (the Jacobian singular, the kinematics unsolvable, the position group refused, or the law
+not finite). Under any but the gains fault the torque is the safe torque."""
+IMPEDANCE_FAULT_GAINS = IMPEDANCE_FAULT.offset("gains")
+IMPEDANCE_FAULT_FORCE = IMPEDANCE_FAULT.offset("force")
+IMPEDANCE_FAULT_SENSOR = IMPEDANCE_FAULT.offset("sensor")
+IMPEDANCE_FAULT_MODEL = IMPEDANCE_FAULT.offset("model")
+IMPEDANCE_FAULT_SIZE = IMPEDANCE_FAULT.size

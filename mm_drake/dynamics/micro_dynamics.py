@@ -39,9 +39,11 @@ paper's equation in keeping each stage's own rotation terms (2 omega x S_i X_dot
 omega_dot x S_i X and omega x (omega x S_i X) with the stage's own selection S_i), the arms'
 coupling to the base rotation (I A omega_dot) and the bearing damping D_F.
 
-Each piece is a separate method so a controller can update them at different rates (paper
-Figure 11): the Jacobian-dependent mass matrices and gravity/spring torques at the position
-rate, the velocity and base-motion terms and the force term at the faster rates.
+Each equation is one kernel (``mm_drake.jit``) on the flat MICRO_MODEL vector of
+``mm_drake.layouts``, so that the impedance groups can evaluate them at different rates (paper
+Figure 11: the Jacobian-dependent mass matrix and static torque at the position rate, the
+velocity, base-motion and force terms at the force rate); :class:`MicroDynamics` is the model's
+object form, its methods thin wrappers on the same kernels.
 """
 
 from __future__ import annotations
@@ -51,15 +53,165 @@ import functools
 
 import numpy as np
 
+from mm_drake.dynamics.linalg3 import cross3, mat_t_vec3, mat_vec3
+from mm_drake.jit import kernel
 from mm_drake.kinematics.micro_exact import MicroKinematicState
 from mm_drake.kinematics.micro_geometry import MicroGeometry
+from mm_drake.layouts import (
+    MACRO_STATE,
+    MICRO_MODEL,
+    MICRO_MODEL_ARM_AXES,
+    MICRO_MODEL_ARM_INERTIA,
+    MICRO_MODEL_DAMPING,
+    MICRO_MODEL_GRAVITY_W,
+    MICRO_MODEL_STAGE_MASSES,
+    MICRO_MODEL_STIFFNESS,
+    MICRO_MODEL_TIP_MASS,
+    PLANNER_TARGETS,
+    POSITION_GROUP,
+)
 from mm_drake.params import RobotParams, validate
-from mm_drake.vec import cross3_floats, mat_t_vec3
 
 STANDARD_GRAVITY_W = np.array([0.0, 0.0, -9.81])
-_SELECTIONS = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]])
-_EYE3 = np.eye(3)
+STAGE_SELECTIONS = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0], [1.0, 1.0, 1.0]])
+"""Rows S_i: the axes of M along which stage i (x stage, y stage, tip carriage, spindle) moves
+with the tip."""
 _BASE_VECTORS = ("w_WM_W", "alpha_WM_W", "a_WMo_W")
+
+
+# ---------------------------------------------------------------------------------------------
+# The kernels (model = the MICRO_MODEL vector; J, R row-major; vectors in M unless named _W).
+
+
+@kernel
+def mass_matrix(model, J, out) -> None:
+    """out = M(theta) = J^T M_T J + I [kg*m^2], row-major."""
+    weighted = np.empty_like(out)  # M_T J
+    for k in range(3):
+        for m in range(3):
+            weighted[3 * k + m] = model[MICRO_MODEL_TIP_MASS + k] * J[3 * k + m]
+    for n in range(3):
+        for m in range(3):
+            out[3 * n + m] = (
+                J[n] * weighted[m] + J[3 + n] * weighted[3 + m] + J[6 + n] * weighted[6 + m]
+            )
+        out[4 * n] = out[4 * n] + model[MICRO_MODEL_ARM_INERTIA + n]
+
+
+@kernel
+def gravity_torque(model, J, R, out) -> None:
+    """out = -J^T M_T R^T g_W [N*m], the torque the motors supply against gravity."""
+    load = np.empty_like(out)
+    mat_t_vec3(R, model[MICRO_MODEL_GRAVITY_W : MICRO_MODEL_GRAVITY_W + 3], load)
+    for k in range(3):
+        load[k] = model[MICRO_MODEL_TIP_MASS + k] * load[k]
+    mat_t_vec3(J, load, out)
+    for k in range(3):
+        out[k] = -out[k]
+
+
+@kernel
+def static_torque(model, theta, J, R, out) -> None:
+    """out = K_F theta - J^T M_T R^T g_W [N*m]: the flex springs' and gravity's torque, the
+    position-only part of the dynamics (and the safe torque of the impedance law)."""
+    gravity_torque(model, J, R, out)
+    for k in range(3):
+        out[k] = model[MICRO_MODEL_STIFFNESS + k] * theta[k] + out[k]
+
+
+@kernel
+def joint_torque(model, mass, J, theta_dot, theta_ddot, jdot_theta_dot, static, f_tip, out):
+    """out = M theta_ddot + J^T (M_T J_dot theta_dot - F_tip) + D_F theta_dot + static [N*m]:
+    the dynamics of a base at rest given M(theta) (``mass``) and the static torque."""
+    inertial = np.empty_like(out)
+    mat_vec3(mass, theta_ddot, inertial)
+    lever = np.empty_like(out)
+    for k in range(3):
+        lever[k] = model[MICRO_MODEL_TIP_MASS + k] * jdot_theta_dot[k] - f_tip[k]
+    mat_t_vec3(J, lever, out)
+    for k in range(3):
+        out[k] = inertial[k] + out[k] + model[MICRO_MODEL_DAMPING + k] * theta_dot[k] + static[k]
+
+
+@kernel
+def base_motion_torque(model, tip, tip_dot, J, R, w_WM_W, alpha_WM_W, a_WMo_W, out) -> None:
+    """out = J^T sum_i m_i S_i A_i + I A omega_dot [N*m], the torque due to the base's motion
+    (zero for a base at rest), with per stage i the acceleration in M
+
+        A_i = R^T a_o + 2 omega x (S_i X_dot) + omega_dot x (S_i X) + omega x (omega x S_i X)
+
+    (omega = R^T w_WM_W, omega_dot = R^T alpha_WM_W; see the module docstring)."""
+    omega = np.empty_like(out)
+    omega_dot = np.empty_like(out)
+    a_o = np.empty_like(out)
+    mat_t_vec3(R, w_WM_W, omega)
+    mat_t_vec3(R, alpha_WM_W, omega_dot)
+    mat_t_vec3(R, a_WMo_W, a_o)
+    p = np.empty_like(out)
+    v = np.empty_like(out)
+    coriolis = np.empty_like(out)
+    tangential = np.empty_like(out)
+    whirl = np.empty_like(out)
+    centripetal = np.empty_like(out)
+    force = np.empty_like(out)
+    for k in range(3):
+        force[k] = 0.0
+    for i in range(4):
+        mass = model[MICRO_MODEL_STAGE_MASSES + i]
+        for k in range(3):
+            p[k] = STAGE_SELECTIONS[i, k] * tip[k]
+            v[k] = STAGE_SELECTIONS[i, k] * tip_dot[k]
+        cross3(omega, v, coriolis)
+        cross3(omega_dot, p, tangential)
+        cross3(omega, p, whirl)
+        cross3(omega, whirl, centripetal)
+        for k in range(3):
+            if STAGE_SELECTIONS[i, k] != 0.0:
+                force[k] = force[k] + mass * (
+                    a_o[k] + 2.0 * coriolis[k] + tangential[k] + centripetal[k]
+                )
+    mat_t_vec3(J, force, out)
+    for k in range(3):
+        axis = MICRO_MODEL_ARM_AXES + 3 * k
+        out[k] = out[k] + model[MICRO_MODEL_ARM_INERTIA + k] * (
+            model[axis] * omega_dot[0]
+            + model[axis + 1] * omega_dot[1]
+            + model[axis + 2] * omega_dot[2]
+        )
+
+
+@kernel
+def inverse_dynamics(
+    model,
+    theta,
+    theta_dot,
+    theta_ddot,
+    tip,
+    tip_dot,
+    J,
+    jdot_theta_dot,
+    R,
+    w_WM_W,
+    alpha_WM_W,
+    a_WMo_W,
+    f_tip,
+    out,
+) -> None:
+    """out = tau [N*m] of the module docstring's equation of motion, from the kinematic state
+    (tip, tip_dot = J theta_dot, J, J_dot theta_dot), the base motion and the tip force."""
+    mass = np.empty_like(J)
+    mass_matrix(model, J, mass)
+    static = np.empty_like(out)
+    static_torque(model, theta, J, R, static)
+    joint_torque(model, mass, J, theta_dot, theta_ddot, jdot_theta_dot, static, f_tip, out)
+    base = np.empty_like(out)
+    base_motion_torque(model, tip, tip_dot, J, R, w_WM_W, alpha_WM_W, a_WMo_W, base)
+    for k in range(3):
+        out[k] = out[k] + base[k]
+
+
+# ---------------------------------------------------------------------------------------------
+# The model as an object.
 
 
 def _vector3(value: np.ndarray, name: str) -> np.ndarray:
@@ -71,23 +223,6 @@ def _vector3(value: np.ndarray, name: str) -> np.ndarray:
     return array
 
 
-def _determinant3(R: np.ndarray) -> float:
-    """det(R) of a 3x3 matrix by cofactors (np.linalg.det costs ~3 us a call here)."""
-    return float(
-        R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
-        - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
-        + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
-    )
-
-
-_SELECTION_ROWS = tuple(tuple(row) for row in _SELECTIONS.tolist())
-
-
-def _skew_transpose(w: np.ndarray) -> np.ndarray:
-    """[w]x^T, so that P @ [w]x^T has the rows w x p_i for the rows p_i of P."""
-    return np.array([[0.0, w[2], -w[1]], [-w[2], 0.0, w[0]], [w[1], -w[0], 0.0]])
-
-
 @dataclasses.dataclass(frozen=True)
 class BaseMotion:
     """Motion of the micro frame M in the world W at one instant.
@@ -96,6 +231,10 @@ class BaseMotion:
     acceleration [rad/s^2] of M in W, expressed in W; a_WMo_W: acceleration of M's origin in W
     [m/s^2] (the macro's tip acceleration X_A'' of §1.2). The default is a base at rest with
     M aligned with W.
+
+    Raises:
+      ValueError: naming the field, for a non-finite value, a wrong shape or an R_WM that is
+        not a rotation (max |R^T R - I| > 1e-9 or det < 0).
     """
 
     R_WM: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(3))
@@ -105,14 +244,10 @@ class BaseMotion:
 
     def __post_init__(self) -> None:
         R = np.asarray(self.R_WM, dtype=float)
-        vectors = [np.asarray(getattr(self, name), dtype=float) for name in _BASE_VECTORS]
-        shapes_ok = R.shape == (3, 3) and all(v.shape == (3,) for v in vectors)
-        if not (shapes_ok and np.isfinite(np.concatenate([R.reshape(-1), *vectors])).all()):
-            if R.shape != (3, 3) or not np.isfinite(R).all():
-                raise ValueError(f"R_WM: expected a finite (3, 3) rotation, got {R!r}")
-            for name in _BASE_VECTORS:
-                _vector3(getattr(self, name), name)
-        if np.abs(R.T @ R - _EYE3).max() > 1e-9 or _determinant3(R) < 0.0:
+        if R.shape != (3, 3) or not np.isfinite(R).all():
+            raise ValueError(f"R_WM: expected a finite (3, 3) rotation, got {R!r}")
+        vectors = [_vector3(getattr(self, name), name) for name in _BASE_VECTORS]
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-9 or np.linalg.det(R) < 0.0:
             raise ValueError(f"R_WM = {R.tolist()}: must be a rotation matrix")
         object.__setattr__(self, "R_WM", R)
         for name, value in zip(_BASE_VECTORS, vectors, strict=True):
@@ -134,8 +269,8 @@ class MicroDynamics:
     """The micro's closed-form equations of motion (see the module docstring).
 
     stage_masses (4,) kg: x stage, y stage, tip carriage, spindle; arm_inertia (3,) kg*m^2;
-    arm_axes (3, 3) rows a_k;
-    stiffness (3,) N*m/rad; damping (3,) N*m*s/rad; gravity_W (3,) m/s^2.
+    arm_axes (3, 3) rows a_k; stiffness (3,) N*m/rad; damping (3,) N*m*s/rad; gravity_W (3,)
+    m/s^2. The methods wrap the module's kernels (``vector`` is their MICRO_MODEL argument).
     """
 
     stage_masses: np.ndarray
@@ -163,116 +298,70 @@ class MicroDynamics:
 
     @functools.cached_property
     def tip_mass_diagonal(self) -> np.ndarray:
-        """The diagonal of M_T, kg (computed once: the per-tick terms multiply by it)."""
-        return self.stage_masses @ _SELECTIONS
+        """The diagonal of M_T = sum_i m_i S_i, kg."""
+        return self.stage_masses @ STAGE_SELECTIONS
 
     @property
     def tip_mass(self) -> np.ndarray:
         """M_T, the diagonal translational mass matrix of the tip in M, kg."""
         return np.diag(self.tip_mass_diagonal)
 
+    @functools.cached_property
+    def vector(self) -> np.ndarray:
+        """The model as the kernels' MICRO_MODEL vector (read-only)."""
+        vector = MICRO_MODEL.pack(
+            tip_mass=self.tip_mass_diagonal,
+            stage_masses=self.stage_masses,
+            arm_inertia=self.arm_inertia,
+            arm_axes=self.arm_axes,
+            stiffness=self.stiffness,
+            damping=self.damping,
+            gravity_W=self.gravity_W,
+        )
+        vector.flags.writeable = False
+        return vector
+
     def mass_matrix(self, J: np.ndarray) -> np.ndarray:
-        """M(theta) = J^T M_T J + I, kg*m^2."""
-        return J.T @ self.tip_mass @ J + np.diag(self.arm_inertia)
+        """M(theta) = J^T M_T J + I, kg*m^2 (kernel ``mass_matrix``)."""
+        out = np.empty(9)
+        mass_matrix(self.vector, _flat(J), out)
+        return out.reshape(3, 3)
 
     def task_space_mass_matrix(self, J: np.ndarray) -> np.ndarray:
-        """Lambda(theta) = M_T + J^-T I J^-1, the tip mass matrix in M, kg."""
+        """Lambda(theta) = J^-T M(theta) J^-1 = M_T + J^-T I J^-1, the tip mass matrix in M, kg."""
         J_inv = np.linalg.inv(J)
-        return self.tip_mass + J_inv.T @ np.diag(self.arm_inertia) @ J_inv
-
-    def velocity_torque(
-        self, J: np.ndarray, J_dot: np.ndarray, theta_dot: np.ndarray
-    ) -> np.ndarray:
-        """J^T M_T J_dot theta_dot, N*m."""
-        return J.T @ (self.tip_mass_diagonal * (J_dot @ theta_dot))
-
-    def spring_torque(self, theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
-        """K_F theta + D_F theta_dot, the torque the motors must supply against the flex
-        bearings, N*m."""
-        return self.stiffness * theta + self.damping * theta_dot
+        return J_inv.T @ self.mass_matrix(J) @ J_inv
 
     def gravity_torque(self, J: np.ndarray, R_WM: np.ndarray) -> np.ndarray:
         """-J^T M_T R^T g_W, the torque the motors must supply against gravity, N*m."""
-        return -J.T @ (self.tip_mass_diagonal * (R_WM.T @ self.gravity_W))
+        out = np.empty(3)
+        gravity_torque(self.vector, _flat(J), _flat(R_WM), out)
+        return out
+
+    def static_torque(self, theta: np.ndarray, J: np.ndarray, R_WM: np.ndarray) -> np.ndarray:
+        """K_F theta - J^T M_T R^T g_W, the torque against the flex springs and gravity, N*m."""
+        out = np.empty(3)
+        static_torque(self.vector, _vector3(theta, "theta"), _flat(J), _flat(R_WM), out)
+        return out
 
     def base_motion_torque(
         self, tip: np.ndarray, tip_dot: np.ndarray, J: np.ndarray, base: BaseMotion
     ) -> np.ndarray:
-        """Torque due to the base's acceleration and rotation (zero for a base at rest), N*m.
-
-        All four stages at once: with P and V the (4, 3) arrays of rows S_i X and S_i X_dot,
-        the rows of A = a_o + 2 V [omega]x^T + P [omega_dot]x^T + P [omega]x^T [omega]x^T are
-        the stages' accelerations in M, and the force is sum_i m_i S_i A_i.
-        """
-        omega, omega_dot = base.omega_M, base.omega_dot_M
-        a_o = base.R_WM.T @ base.a_WMo_W
-        W_t = _skew_transpose(omega)
-        positions = _SELECTIONS * tip
-        accelerations = (
-            a_o
-            + 2.0 * ((_SELECTIONS * tip_dot) @ W_t)
-            + positions @ _skew_transpose(omega_dot)
-            + (positions @ W_t) @ W_t
+        """Torque due to the base's acceleration and rotation (zero for a base at rest), N*m
+        (kernel ``base_motion_torque``)."""
+        out = np.empty(3)
+        base_motion_torque(
+            self.vector,
+            _vector3(tip, "tip"),
+            _vector3(tip_dot, "tip_dot"),
+            _flat(J),
+            _flat(base.R_WM),
+            base.w_WM_W,
+            base.alpha_WM_W,
+            base.a_WMo_W,
+            out,
         )
-        force = self.stage_masses @ (_SELECTIONS * accelerations)
-        return J.T @ force + self.arm_inertia * (self.arm_axes @ omega_dot)
-
-    def base_motion_torque_floats(
-        self, tip, tip_dot, J_rows, R_rows, w_WM_W, alpha_WM_W, a_WMo_W
-    ) -> list[float]:
-        """``base_motion_torque`` in Python floats for one instant: tip, tip_dot (3 floats, M),
-        J and R_WM as 3 rows of 3 floats, and the base motion's three 3-vectors in W (no
-        validation: for per-tick callers that check finiteness themselves), N*m.
-
-        Per stage i: A_i = a_o + 2 omega x (S_i X_dot) + omega_dot x (S_i X)
-        + omega x (omega x S_i X), force = sum_i m_i S_i A_i (the docstring's form)."""
-        constants = self._float_constants
-        masses, axes, inertia = constants
-        omega = mat_t_vec3(R_rows, w_WM_W)
-        omega_dot = mat_t_vec3(R_rows, alpha_WM_W)
-        a_o = mat_t_vec3(R_rows, a_WMo_W)
-        force = [0.0, 0.0, 0.0]
-        for mass, selection in zip(masses, _SELECTION_ROWS, strict=True):
-            p = [selection[k] * tip[k] for k in range(3)]
-            v = [selection[k] * tip_dot[k] for k in range(3)]
-            coriolis = cross3_floats(omega, v)
-            tangential = cross3_floats(omega_dot, p)
-            centripetal = cross3_floats(omega, cross3_floats(omega, p))
-            for k in range(3):
-                if selection[k]:
-                    force[k] += mass * (a_o[k] + 2.0 * coriolis[k] + tangential[k] + centripetal[k])
-        J_t_force = mat_t_vec3(J_rows, force)
-        return [
-            J_t_force[k]
-            + inertia[k]
-            * (axes[k][0] * omega_dot[0] + axes[k][1] * omega_dot[1] + axes[k][2] * omega_dot[2])
-            for k in range(3)
-        ]
-
-    @functools.cached_property
-    def _float_constants(self) -> tuple:
-        """(stage masses, arm axes as rows, arm inertia) as Python floats."""
-        return (
-            self.stage_masses.tolist(),
-            self.arm_axes.tolist(),
-            self.arm_inertia.tolist(),
-        )
-
-    def bias_torque(
-        self,
-        theta: np.ndarray,
-        theta_dot: np.ndarray,
-        kinematics: MicroKinematicState,
-        base: BaseMotion,
-    ) -> np.ndarray:
-        """All terms but M theta_ddot and the tip force: velocity, springs, gravity, base, N*m."""
-        J = kinematics.J
-        return (
-            self.velocity_torque(J, kinematics.J_dot, theta_dot)
-            + self.spring_torque(theta, theta_dot)
-            + self.gravity_torque(J, base.R_WM)
-            + self.base_motion_torque(kinematics.tip, kinematics.tip_dot, J, base)
-        )
+        return out
 
     def inverse_dynamics(
         self,
@@ -283,7 +372,7 @@ class MicroDynamics:
         f_tip: np.ndarray | None = None,
         base: BaseMotion | None = None,
     ) -> np.ndarray:
-        """tau = M theta_ddot + bias - J^T F_tip, N*m.
+        """tau = M theta_ddot + bias - J^T F_tip, N*m (kernel ``inverse_dynamics``).
 
         ``kinematics`` is the (exact or approximate) kinematic state at (theta, theta_dot);
         ``f_tip`` the force ON the tip in M (default zero); ``base`` the base motion (default
@@ -293,12 +382,24 @@ class MicroDynamics:
         theta_ddot = _vector3(theta_ddot, "theta_ddot")
         f_tip = np.zeros(3) if f_tip is None else _vector3(f_tip, "f_tip")
         base = BaseMotion() if base is None else base
-        J = kinematics.J
-        return (
-            self.mass_matrix(J) @ theta_ddot
-            + self.bias_torque(theta, theta_dot, kinematics, base)
-            - J.T @ f_tip
+        out = np.empty(3)
+        inverse_dynamics(
+            self.vector,
+            theta,
+            theta_dot,
+            theta_ddot,
+            np.asarray(kinematics.tip, dtype=float),
+            np.asarray(kinematics.tip_dot, dtype=float),
+            _flat(kinematics.J),
+            np.asarray(kinematics.J_dot @ theta_dot, dtype=float),
+            _flat(base.R_WM),
+            base.w_WM_W,
+            base.alpha_WM_W,
+            base.a_WMo_W,
+            f_tip,
+            out,
         )
+        return out
 
     def forward_dynamics(
         self,
@@ -309,14 +410,21 @@ class MicroDynamics:
         f_tip: np.ndarray | None = None,
         base: BaseMotion | None = None,
     ) -> np.ndarray:
-        """theta_ddot = M^-1 (tau + J^T F_tip - bias), rad/s^2."""
-        theta, theta_dot = _vector3(theta, "theta"), _vector3(theta_dot, "theta_dot")
+        """theta_ddot = M^-1 (tau + J^T F_tip - bias), rad/s^2, with the bias (every term but
+        M theta_ddot and the tip force) from ``inverse_dynamics`` at theta_ddot = 0."""
         tau = _vector3(tau, "tau")
         f_tip = np.zeros(3) if f_tip is None else _vector3(f_tip, "f_tip")
-        base = BaseMotion() if base is None else base
-        J = kinematics.J
-        rhs = tau + J.T @ f_tip - self.bias_torque(theta, theta_dot, kinematics, base)
-        return np.linalg.solve(self.mass_matrix(J), rhs)
+        bias = self.inverse_dynamics(theta, theta_dot, np.zeros(3), kinematics, None, base)
+        J = np.asarray(kinematics.J, dtype=float)
+        return np.linalg.solve(self.mass_matrix(J), tau + J.T @ f_tip - bias)
+
+
+def _flat(matrix: np.ndarray) -> np.ndarray:
+    """A 3x3 matrix as the kernels' 9 row-major float64 entries."""
+    array = np.ascontiguousarray(matrix, dtype=float)
+    if array.size != 9:
+        raise ValueError(f"expected a 3x3 matrix, got shape {array.shape}")
+    return array.reshape(9)
 
 
 def impedance_torque(
@@ -333,39 +441,58 @@ def impedance_torque(
     stiffness: np.ndarray,
     base: BaseMotion | None = None,
 ) -> np.ndarray:
-    """The impedance control law of §3.0 in the micro frame M, N*m.
+    """The impedance force group's law (``mm_drake.dynamics.impedance_law.impedance_law``) for
+    one kinematic state, N*m.
 
-    Target: F_tip = M_s (X'' - X_eq'') + C_s (X' - X_eq') + K_s (X - X_eq) with diagonal
-    M_s [kg], C_s [N*s/m], K_s [N/m] (given as 3-vectors). The desired tip acceleration
-    X''_d = X_eq'' + M_s^-1 (F_tip - C_s (X' - X_eq') - K_s (X - X_eq)) is turned into torque
-    with the micro's equations of motion:
+    The micro frame M is at W's origin at this instant, at rest (x_a = x_a' = 0), turned by
+    ``base.R_WM`` and accelerating and rotating as ``base`` says (default: at rest, M = W).
+    Target of the tool tip X_R = R x_i in W, with diagonal (per world axis) M_s = ``mass`` [kg],
+    C_s = ``damping`` [N*s/m], K_s = ``stiffness`` [N/m] and X_0 = ``x_eq`` (W, m):
 
-        tau = J^T Lambda (X''_d - J_dot theta_dot) + bias(theta, theta_dot, base) - J^T F_tip.
+        F_ext = M_s (X_R'' - X_0'') + C_s (X_R' - X_0') + K_s (X_R - X_0),   F_ext = R F_tip.
 
-    Everything kinematic (X, X' = J theta_dot, J, J_dot) comes from ``kinematics``, so the
-    same law runs with the exact or with the paper's approximate kinematics.
+    Everything kinematic (x_i, J, J_dot theta_dot) comes from ``kinematics`` (exact or the
+    paper's approximation), the position group's terms from J by its own kernel
+    (``position_terms``). F_tip is the force ON the tip in M [N]; base-motion terms included.
+
+    Raises:
+      ValueError: for gains that are not finite and > 0, non-finite vectors or a singular J.
     """
-    mass = _vector3(mass, "mass")
-    damping = _vector3(damping, "damping")
-    stiffness = _vector3(stiffness, "stiffness")
+    from mm_drake.dynamics.impedance_law import impedance_law, position_terms
+
+    gains = {}
     for name, value in (("mass", mass), ("damping", damping), ("stiffness", stiffness)):
-        if np.any(value <= 0.0):
-            raise ValueError(f"{name} = {value.tolist()}: must be > 0")
-    f_tip = _vector3(f_tip, "f_tip")
+        gains[name] = _vector3(value, name)
+        if np.any(gains[name] <= 0.0):
+            raise ValueError(f"{name} = {gains[name].tolist()}: must be > 0")
     base = BaseMotion() if base is None else base
-    X, X_dot, J = kinematics.tip, kinematics.tip_dot, kinematics.J
-    x_ddot_desired = (
-        _vector3(x_eq_ddot, "x_eq_ddot")
-        + (
-            f_tip
-            - damping * (X_dot - _vector3(x_eq_dot, "x_eq_dot"))
-            - stiffness * (X - _vector3(x_eq, "x_eq"))
-        )
-        / mass
+    theta, theta_dot = _vector3(theta, "theta"), _vector3(theta_dot, "theta_dot")
+    R = _flat(base.R_WM)
+    position = np.empty(POSITION_GROUP.size)
+    if not position_terms(dynamics.vector, theta, _flat(kinematics.J), R, position):
+        raise ValueError(f"theta = {theta.tolist()}: the Jacobian is singular")
+    targets = PLANNER_TARGETS.pack(
+        x_eq=_vector3(x_eq, "x_eq"),
+        xd_eq=_vector3(x_eq_dot, "x_eq_dot"),
+        xdd_eq=_vector3(x_eq_ddot, "x_eq_ddot"),
     )
-    Lambda = dynamics.task_space_mass_matrix(J)
-    return (
-        J.T @ (Lambda @ (x_ddot_desired - kinematics.J_dot @ theta_dot))
-        + dynamics.bias_torque(theta, theta_dot, kinematics, base)
-        - J.T @ f_tip
+    macro_state = MACRO_STATE.pack(
+        xdd_a=base.a_WMo_W, R_WM=base.R_WM, omega_WM=base.w_WM_W, omegadot_WM=base.alpha_WM_W
     )
+    tau, X_R = np.empty(3), np.empty(3)
+    impedance_law(
+        dynamics.vector,
+        True,
+        targets,
+        np.concatenate([gains["mass"], gains["damping"], gains["stiffness"]]),
+        macro_state,
+        R,
+        _vector3(f_tip, "f_tip"),
+        np.asarray(kinematics.tip, dtype=float),
+        np.asarray(kinematics.J_dot @ theta_dot, dtype=float),
+        theta_dot,
+        position,
+        tau,
+        X_R,
+    )
+    return tau
