@@ -28,11 +28,6 @@ SE3_PRODUCT = OpCounts(add=27.0, mul=36.0)
 MOTION_TRANSFORM = OpCounts(add=21.0, mul=24.0)
 """A spatial motion (w, v) seen in another frame, X (w, v) = (R w, R v + p x R w):
 two 3x3 mat-vecs (18 mul + 12 add), a cross product (6 mul + 3 add), an add (3)."""
-ROTATION_PROJECTION = OpCounts(add=27.0 * 9.0 + 18.0, mul=27.0 * 12.0 + 27.0, cmp=9.0, sqrt=3.0)
-"""``impedance._rotation_or_none``'s SVD of a 3x3 R and U V^T: Golub-Reinsch SVD with U and V,
-4 m^2 n + 8 m n^2 + 9 n^3 = 21 n^3 = 567 flops for m = n = 3 (Golub & Van Loan, Matrix
-Computations, 4th ed., Fig. 8.6.1), split here into 324 mul + 243 add, 3 square roots for the
-rotations' norms and 9 compares for the convergence tests; then U V^T (27 mul + 18 add)."""
 ROTATION_CHECK = OpCounts(add=18.0 + 3.0 + 9.0 + 5.0, mul=27.0 + 9.0, cmp=8.0 + 1.0 + 9.0)
 """``|R^T R - I|.max() <= tol`` and ``det(R) > 0`` on 9 inputs: R^T R (27 mul + 18 add), minus
 the diagonal (3), abs (9), max (8 cmp), compare (1); det by cofactors (9 mul + 5 add), its sign
@@ -90,83 +85,95 @@ def _validation(n_values: int) -> OpCounts:
     return OpCounts(cmp=float(n_values))
 
 
-# --- the impedance law (mm_drake.systems.impedance) --------------------------------------------
+# --- the impedance law (mm_drake.dynamics.impedance_law) --------------------------------------
+
+REPRESENTATIVE_DRIFT = 1e-9
+"""Drift added to R_WM of the representative inputs (entry 0, 1), so that the rotation check
+takes its projection branch: the worst case a response-time analysis needs."""
 
 
-def _representative_impedance_inputs():
-    from mm_drake.systems.impedance import macro_state_vector
+def _representative_impedance_inputs() -> dict[str, np.ndarray]:
+    """The message vectors of one impedance update at a moving base: targets, micro_sensors,
+    force_reading and macro_state (R_WM slightly off a rotation, see REPRESENTATIVE_DRIFT)."""
+    from mm_drake.layouts import FORCE_READING, MACRO_STATE, MICRO_SENSORS, PLANNER_TARGETS
 
-    theta = np.array([0.02, -0.03, 0.01])
-    macro = macro_state_vector(
-        x_a=[0.6, 0.0, 0.4],
-        xd_a=[0.02, 0.01, -0.01],
-        xdd_a=[0.1, -0.1, 0.05],
-        omega_WM=[0.01, 0.02, 0.03],
-        omegadot_WM=[0.1, 0.2, -0.1],
+    R_WM = np.eye(3)
+    R_WM[0, 1] += REPRESENTATIVE_DRIFT
+    return dict(
+        targets=PLANNER_TARGETS.pack(
+            x_eq=[0.6, 0.0, 0.39],
+            xd_eq=[0.05, 0.0, 0.0],
+            xdd_eq=[0.1, 0.0, 0.0],
+            Ms=[0.505, 0.505, 0.505],
+            Cs=[44.44, 44.44, 44.44],
+            Ks=[2020.0, 2020.0, 2020.0],
+        ),
+        micro_sensors=MICRO_SENSORS.pack(theta=[0.02, -0.03, 0.01], theta_dot=[0.1, -0.2, 0.05]),
+        force_reading=FORCE_READING.pack(f=[1.0, -2.0, 10.0, 0.0, 0.0], f_valid=np.ones(5)),
+        macro_state=MACRO_STATE.pack(
+            x_a=[0.6, 0.0, 0.4],
+            xd_a=[0.02, 0.01, -0.01],
+            xdd_a=[0.1, -0.1, 0.05],
+            R_WM=R_WM,
+            omega_WM=[0.01, 0.02, 0.03],
+            omegadot_WM=[0.1, 0.2, -0.1],
+        ),
     )
-    signals = dict(
-        x_eq=np.array([0.6, 0.0, 0.39]),
-        xd_eq=np.array([0.05, 0.0, 0.0]),
-        xdd_eq=np.array([0.1, 0.0, 0.0]),
-        theta=theta,
-        theta_dot=np.array([0.1, -0.2, 0.05]),
-        macro_state=macro,
+
+
+def _objects(n: int) -> np.ndarray:
+    return np.empty(n, dtype=object)
+
+
+def impedance_position_cost(position) -> TaskCost:
+    """One update of the position group (``ImpedancePositionGroup``): its kernel
+    ``impedance_law.position_group`` interpreted on counting inputs (theta check, R_WM check
+    and projection, the kinematics' J, J^-1 by cofactors, M(theta), the static torque)."""
+    from mm_drake.dynamics.impedance_law import position_group
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import POSITION_GROUP
+
+    inputs = _representative_impedance_inputs()
+    ops, _ = count(
+        interpreted(position_group),
+        *position.kernel_arguments(),
+        counted(inputs["micro_sensors"]),
+        counted(inputs["macro_state"]),
+        _objects(POSITION_GROUP.size),
     )
-    return signals, np.eye(3), np.array([1.0, -2.0, 10.0])
+    return TaskCost(ops, 0.0, "instrumented kernel position_group")
 
 
-def impedance_position_cost(controller) -> TaskCost:
-    """The position group (``ImpedanceController.position_update``): the R_WM check and
-    projection (formulas), then ``_position_terms`` instrumented (J, det, J^-1, M(theta),
-    K_F theta - J^T M_T R^T g)."""
-    signals, R_WM, _ = _representative_impedance_inputs()
-    ops, _ = count(controller._position_terms, counted(signals["theta"]), counted(R_WM))
-    ops = ops + ROTATION_CHECK + ROTATION_PROJECTION + _validation(3 + 9)
-    return TaskCost(ops, 0.0, "instrumented _position_terms + formulas (R check, SVD)")
+def impedance_force_cost(force) -> TaskCost:
+    """One update of the force group (``ImpedanceForceGroup``): its kernel
+    ``impedance_law.force_group`` interpreted on counting inputs (gain checks and filter,
+    validity checks, R_WM's check and projection, the kinematics' tip and J' theta', the law,
+    the base-motion torque). The R_WM check and projection are charged to every update: on its
+    own unit the force group cannot reuse the position group's check."""
+    from mm_drake.dynamics.impedance_law import force_group
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import IMPEDANCE_FAULT
 
-
-def impedance_force_cost(controller) -> TaskCost:
-    """The force group (``ImpedanceController.force_update``): the gain filter g + a (g_in - g)
-    and the gain checks (instrumented), ``_impedance_torque`` instrumented, and R_WM's check
-    and projection (formulas) charged to every update: the code checks R_WM once per estimator
-    sample (``_rotation`` remembers the last input) and the tick that meets a new sample is the
-    worst case, which response-time analysis needs; on its own unit the force group cannot
-    reuse the position group's check. Amortised over the 4 force ticks of an estimator sample
-    the load would be lower by 3/4 of this check."""
-    from mm_drake.systems.impedance import MACRO_STATE_SIZE
-
-    signals, R_WM, f_tip = _representative_impedance_inputs()
-    gains = np.concatenate(
-        [controller.params.mass, controller.params.damping, controller.params.stiffness]
-    )
-    position = controller._position_terms(signals["theta"], R_WM)
-    law, _ = count(
-        controller._impedance_torque,
-        {name: counted(value) for name, value in signals.items()},
-        counted(R_WM),
-        counted(f_tip),
-        counted(gains),
+    inputs = _representative_impedance_inputs()
+    position = force.position_group_system.terms(inputs["micro_sensors"], inputs["macro_state"])
+    params = force.params
+    gains = np.concatenate([params.mass, params.damping, params.stiffness])
+    ops, _ = count(
+        interpreted(force_group),
+        *force.kernel_arguments(),
+        counted(inputs["targets"]),
+        counted(inputs["micro_sensors"]),
+        counted(inputs["force_reading"]),
+        counted(inputs["macro_state"]),
         counted(position),
+        _objects(3),
+        _objects(3),
+        _objects(3),
+        counted(gains),
+        counted(gains),
+        _objects(IMPEDANCE_FAULT.size),
     )
-    alpha = controller._gain_alpha
-    requested = counted(gains * 1.01)
-    held = counted(gains)
-
-    def gain_filter():
-        valid = bool(np.all(np.isfinite(requested))) and all(g > 0.0 for g in requested)
-        return valid, held + alpha * (requested - held)
-
-    gain_ops, _ = count(gain_filter)
-    inputs = 9 + 3 + 3 + MACRO_STATE_SIZE + 10
-    ops = (
-        law
-        + gain_ops
-        + ROTATION_CHECK
-        + ROTATION_PROJECTION
-        + _validation(inputs)
-        + OpCounts(cmp=3.0 + 3.0)
-    )
-    return TaskCost(ops, 0.0, "instrumented _impedance_torque and gain filter + formulas")
+    return TaskCost(ops, 0.0, "instrumented kernel force_group")
 
 
 # --- the macro side ---------------------------------------------------------------------------

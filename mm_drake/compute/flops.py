@@ -17,9 +17,9 @@ Inside :func:`counting` numpy functions that cannot take object arrays are repla
 equivalents (``np.linalg.inv``/``solve`` by Gauss-Jordan / Gaussian elimination with partial
 pivoting, ``np.linalg.det`` by the cofactor rule for 3x3 and elimination otherwise,
 ``np.isfinite`` by one compare per element, ``np.zeros`` by known zeros), and the input
-validators that convert to float (``micro_exact._as_joint_array``,
-``micro_dynamics._vector3``, ``impedance.BaseMotion``) by shape-only versions: validation is not
-part of the per-update work counted here (its compares are added by the callers as formulas).
+validators that convert to float (``micro_exact._as_joint_array``, ``micro_approx``'s) by
+shape-only versions: validation is not part of the per-update work counted here (its compares
+are added by the callers as formulas).
 """
 
 import contextlib
@@ -333,27 +333,6 @@ def _unchecked_joint_array(theta, name: str = "theta") -> np.ndarray:
     return array
 
 
-def _unchecked_vector3(value, name: str) -> np.ndarray:
-    array = np.asarray(value)
-    if array.shape != (3,):
-        raise ValueError(f"{name}: expected 3 values, got shape {array.shape}")
-    return array
-
-
-def _unchecked_base_motion(R_WM, w_WM_W, alpha_WM_W, a_WMo_W):
-    from mm_drake.dynamics.micro_dynamics import BaseMotion
-
-    base = object.__new__(BaseMotion)
-    for name, value in (
-        ("R_WM", R_WM),
-        ("w_WM_W", w_WM_W),
-        ("alpha_WM_W", alpha_WM_W),
-        ("a_WMo_W", a_WMo_W),
-    ):
-        object.__setattr__(base, name, np.asarray(value))
-    return base
-
-
 def _object_aware(original: Callable, replacement: Callable) -> Callable:
     def dispatch(*args, **kwargs):
         if any(isinstance(a, np.ndarray) and a.dtype == object for a in args):
@@ -390,10 +369,8 @@ def counting() -> Iterator[OpCounts]:
     Yields the :class:`OpCounts` being filled. Not thread-safe (it patches numpy functions and
     the project's input validators for the duration of the block).
     """
-    import mm_drake.dynamics.micro_dynamics as micro_dynamics
     import mm_drake.kinematics.micro_approx as micro_approx
     import mm_drake.kinematics.micro_exact as micro_exact
-    import mm_drake.systems.impedance as impedance
 
     patches = [
         (np.linalg, "inv", _object_aware(np.linalg.inv, _counted_inv)),
@@ -403,8 +380,6 @@ def counting() -> Iterator[OpCounts]:
         (np, "zeros", _known_zeros),
         (micro_exact, "_as_joint_array", _unchecked_joint_array),
         (micro_approx, "_as_joint_array", _unchecked_joint_array),
-        (micro_dynamics, "_vector3", _unchecked_vector3),
-        (impedance, "BaseMotion", _unchecked_base_motion),
     ]
     saved = [(owner, name, getattr(owner, name)) for owner, name, _ in patches]
     counts = OpCounts()

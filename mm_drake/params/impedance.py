@@ -21,7 +21,7 @@ KINEMATICS_CHOICES = ("approx", "exact")
 @dataclasses.dataclass
 class ImpedanceParams:
     """Nominal target impedance, the two update rates of Figure 11, the gain-smoothing filter and
-    the kinematics the law uses (see ``mm_drake.systems.impedance.ImpedanceController``)."""
+    the kinematics the law uses (see ``mm_drake.dynamics.impedance_law``)."""
 
     mass: list[float] = param(
         [0.5, 0.5, 0.5],

@@ -49,24 +49,28 @@ def test_counted_inverse_and_det_agree_with_numpy(entries):
     np.testing.assert_allclose(det.value, np.linalg.det(a), rtol=1e-9)
 
 
-def test_counting_runs_the_impedance_law_unchanged():
+def test_counting_runs_the_impedance_kernels_unchanged():
+    """The interpreted force kernel on counting scalars computes the compiled kernel's tau, and
+    counts at least the 3x3 products the law writes out."""
+    from mm_drake.dynamics.impedance_law import force_group
+    from mm_drake.jit import interpreted
     from mm_drake.params import RobotParams
-    from mm_drake.systems.impedance import ImpedanceController
+    from mm_drake.systems.impedance_force import ImpedanceForceGroup
 
-    controller = ImpedanceController(RobotParams())
-    signals, R_WM, f_tip = costs._representative_impedance_inputs()
+    force = ImpedanceForceGroup(RobotParams())
+    inputs = costs._representative_impedance_inputs()
+    position = force.position_group_system.terms(inputs["micro_sensors"], inputs["macro_state"])
     gains = np.concatenate([[0.5] * 3, [44.0] * 3, [2000.0] * 3])
-    position = controller._position_terms(signals["theta"], R_WM)
-    expected, _ = controller._impedance_torque(signals, R_WM, f_tip, gains, position)
-    ops, (tau, _) = count(
-        controller._impedance_torque,
-        {k: counted(v) for k, v in signals.items()},
-        counted(R_WM),
-        counted(f_tip),
-        counted(gains),
-        counted(position),
-    )
+    names = ("targets", "micro_sensors", "force_reading", "macro_state")
+
+    def run(law, wrap, state):
+        tau = state(3)
+        law(*force.kernel_arguments(), *(wrap(inputs[n]) for n in names), wrap(position), tau,
+            state(3), state(3), wrap(gains), wrap(gains), state(4))  # fmt: skip
+        return tau
+
+    expected = run(force_group, np.array, np.zeros)
+    ops, tau = count(run, interpreted(force_group), counted, lambda n: np.empty(n, dtype=object))
     np.testing.assert_allclose(values(tau), expected, rtol=1e-12, atol=1e-15)
-    # At least the 3x3 products the law writes out: J^-1 (.), M (.), J^T f, R x_i, R^T (.).
     assert ops.mul >= 5 * 9 and ops.add >= 5 * 6
     assert np.linalg.inv is not None and not isinstance(np.zeros(2)[0], Counted)

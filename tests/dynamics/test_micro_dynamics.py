@@ -152,12 +152,19 @@ def test_inverse_dynamics_matches_lagrange_equations(case):
 
 
 def test_impedance_law_produces_the_target_acceleration():
+    """The law of the impedance force group (impedance_torque), driven through this module's
+    forward dynamics: with M at W's origin at this instant (x_a = x_a' = 0) but accelerating and
+    rotating, the world tip X_R = R x_i has X_R' = w x R x_i + R x_i' and
+    X_R'' = a_o + (alpha x + w x w x) R x_i + 2 w x R x_i' + R x_i'', and
+    M_s X_R'' + C_s X_R' + K_s X_R = R F_tip (X_0 = 0)."""
     theta = np.array([0.1, -0.05, 0.08])
     theta_dot = np.array([0.5, 0.2, -0.4])
     kin = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
-    base = BaseMotion(w_WM_W=np.array([0.2, 0.1, 0.3]), a_WMo_W=np.array([0.0, 1.0, 2.0]))
-    x_eq, mass, damping, stiffness = np.zeros(3), np.full(3, 0.5), np.full(3, 44.0), 2e3
-    force = np.array([17.79, 17.79, 17.79])
+    R = Rotation.from_rotvec([0.3, -0.5, 2.0]).as_matrix()
+    w, alpha, a_o = np.array([0.2, 0.1, 0.3]), np.array([1.0, -2.0, 0.5]), np.array([0, 1.0, 2])
+    base = BaseMotion(R_WM=R, w_WM_W=w, alpha_WM_W=alpha, a_WMo_W=a_o)
+    x_eq, mass, damping, stiffness = np.zeros(3), np.array([0.5, 0.3, 0.8]), np.full(3, 44.0), 2e3
+    force = np.array([17.79, -10.0, 5.0])
     tau = impedance_torque(
         DYNAMICS,
         theta,
@@ -174,8 +181,28 @@ def test_impedance_law_produces_the_target_acceleration():
     )
     theta_ddot = DYNAMICS.forward_dynamics(theta, theta_dot, tau, kin, force, base)
     tip_ddot = kin.J @ theta_ddot + kin.J_dot @ theta_dot
-    expected = (force - damping * kin.tip_dot - stiffness * kin.tip) / mass
-    np.testing.assert_allclose(tip_ddot, expected, rtol=1e-9, atol=1e-9)
+    p, v = R @ kin.tip, R @ kin.tip_dot
+    X_R_dot = np.cross(w, p) + v
+    X_R_ddot = a_o + np.cross(alpha, p) + np.cross(w, np.cross(w, p)) + 2 * np.cross(w, v)
+    X_R_ddot = X_R_ddot + R @ tip_ddot
+    lhs = mass * X_R_ddot + damping * X_R_dot + stiffness * p
+    np.testing.assert_allclose(lhs, R @ force, rtol=1e-9, atol=1e-9)
+
+
+def test_mass_matrix_and_static_torque_by_hand():
+    """At theta = 0, J = diag(A): M = diag(A^2 M_T + I) and the static torque with M aligned
+    with W is -A M_T g (springs relaxed); K_F theta adds for theta != 0."""
+    J = np.diag(GEOMETRY.A)
+    m_t = np.array(ROBOT.micro.tip_mass_per_axis(ROBOT.tool.spindle_mass))
+    np.testing.assert_allclose(
+        DYNAMICS.mass_matrix(J), np.diag(GEOMETRY.A**2 * m_t + DYNAMICS.arm_inertia), atol=1e-15
+    )
+    theta = np.array([0.01, -0.02, 0.03])
+    expected = DYNAMICS.stiffness * theta - GEOMETRY.A * m_t * DYNAMICS.gravity_W
+    np.testing.assert_allclose(DYNAMICS.static_torque(theta, J, np.eye(3)), expected, atol=1e-15)
+    np.testing.assert_allclose(
+        DYNAMICS.gravity_torque(J, np.eye(3)), -GEOMETRY.A * m_t * DYNAMICS.gravity_W, atol=1e-15
+    )
 
 
 @pytest.mark.parametrize(
@@ -309,7 +336,7 @@ def test_inverse_dynamics_matches_the_drake_micro_on_a_moving_base(case, joint_s
     )
     kin = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
     tau = DYNAMICS.inverse_dynamics(theta, theta_dot, theta_ddot, kin, force, base_motion)
-    # the issue asks for 1 % of the largest term; the two models are the same mechanics, so
-    # they agree to round-off
+    # the two models are the same mechanics, so they agree to round-off (far inside 1 % of the
+    # largest term)
     largest = max(np.abs(expected).max(), np.abs(tau_tree[6:]).max())
     np.testing.assert_allclose(tau, expected, atol=1e-8 * largest)

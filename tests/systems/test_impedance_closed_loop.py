@@ -1,4 +1,4 @@
-"""Closed-loop checks of the impedance law with the Drake plant (issue 5, "What must hold").
+"""Closed-loop checks of the impedance law with the Drake plant.
 
 The micro is mounted with ``plant.add_micro`` on a base (the macro is replaced by a welded or a
 prescribed-motion base: the macro "held still" is the micro welded to the world at the macro's
@@ -26,6 +26,7 @@ from pydrake.systems.primitives import (
     ConstantValueSource,
     ConstantVectorSource,
     MatrixGain,
+    Multiplexer,
     VectorLogSink,
 )
 from scipy.optimize import least_squares
@@ -35,10 +36,11 @@ from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
 from mm_drake.hardware.velocity_estimator import VelocityEstimator
 from mm_drake.kinematics.micro_ik import MicroWorkspace
+from mm_drake.layouts import MACRO_STATE, PLANNER_TARGETS
 from mm_drake.params import ImpedanceParams, RobotParams
 from mm_drake.params.hardware import HardwareParams
 from mm_drake.plant import add_micro, plant_config
-from mm_drake.systems.impedance import ImpedanceController, macro_state_vector
+from mm_drake.systems.impedance_force import ImpedanceForceGroup, add_impedance_controller
 
 R_WM_HOME = RotationMatrix.MakeXRotation(np.pi)
 p_WM_HOME = np.array([0.6, 0.0, 0.5])
@@ -89,7 +91,7 @@ class CarrierDriver(LeafSystem):
         x = self._state.Eval(context)
         u = self._profile.direction
         output.SetFromVector(
-            macro_state_vector(
+            MACRO_STATE.pack(
                 x_a=self._p_WM0 + u * x[self._q],
                 xd_a=u * x[self._v],
                 xdd_a=self._profile.accel_W(context.get_time()),
@@ -101,7 +103,7 @@ class CarrierDriver(LeafSystem):
 @dataclasses.dataclass
 class Loop:
     simulator: Simulator
-    controller: ImpedanceController
+    controller: ImpedanceForceGroup
     state_log: VectorLogSink
     stage_q: np.ndarray
     carrier_q: int | None
@@ -205,25 +207,22 @@ def build_loop(
     gauges = builder.AddSystem(StrainGaugeADC(hardware.gauges))
     builder.Connect(wrench_M.get_output_port(), gauges.GetInputPort("wrench"))
 
-    controller = builder.AddSystem(
-        ImpedanceController(robot, gains, base_motion_terms=base_motion_terms)
+    position, controller = add_impedance_controller(
+        builder, robot, gains, base_motion_terms=base_motion_terms
     )
     X_0 = p_WM_HOME + R_WM @ x_i0
-    sources = dict(
-        x_eq=X_0,
-        xd_eq=np.zeros(3),
-        xdd_eq=np.zeros(3),
-        Ms=gains.mass,
-        Cs=gains.damping,
-        Ks=gains.stiffness,
-    )
-    for name, value in sources.items():
-        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
-        builder.Connect(source.get_output_port(), controller.GetInputPort(name))
-    builder.Connect(theta_meas.get_output_port(), controller.GetInputPort("theta"))
-    builder.Connect(theta_dot_meas.get_output_port(), controller.GetInputPort("theta_dot"))
-    builder.Connect(gauges.GetOutputPort("f"), controller.GetInputPort("f"))
-    builder.Connect(gauges.GetOutputPort("valid"), controller.GetInputPort("f_valid"))
+    targets = PLANNER_TARGETS.pack(x_eq=X_0, Ms=gains.mass, Cs=gains.damping, Ks=gains.stiffness)
+    targets_source = builder.AddSystem(ConstantVectorSource(targets))
+    builder.Connect(targets_source.get_output_port(), controller.GetInputPort("targets"))
+    micro_sensors = builder.AddSystem(Multiplexer([3, 3]))
+    builder.Connect(theta_meas.get_output_port(), micro_sensors.get_input_port(0))
+    builder.Connect(theta_dot_meas.get_output_port(), micro_sensors.get_input_port(1))
+    force_reading = builder.AddSystem(Multiplexer([5, 5]))
+    builder.Connect(gauges.GetOutputPort("f"), force_reading.get_input_port(0))
+    builder.Connect(gauges.GetOutputPort("valid"), force_reading.get_input_port(1))
+    for group in (position, controller):
+        builder.Connect(micro_sensors.get_output_port(), group.GetInputPort("micro_sensors"))
+    builder.Connect(force_reading.get_output_port(), controller.GetInputPort("force_reading"))
 
     # tau (3) -> DAC channels 5..7 -> the plant's actuators.
     dac_rows = np.zeros((9, 3))
@@ -241,10 +240,9 @@ def build_loop(
 
     carrier_q = None
     if profile is None:
-        macro = builder.AddSystem(
-            ConstantVectorSource(macro_state_vector(x_a=p_WM_HOME, R_WM=R_WM))
-        )
-        builder.Connect(macro.get_output_port(), controller.GetInputPort("macro_state"))
+        macro = builder.AddSystem(ConstantVectorSource(MACRO_STATE.pack(x_a=p_WM_HOME, R_WM=R_WM)))
+        for group in (position, controller):
+            builder.Connect(macro.get_output_port(), group.GetInputPort("macro_state"))
         builder.Connect(actuation.get_output_port(), plant.get_actuation_input_port())
     else:
         carrier_q = slide.position_start()
@@ -252,7 +250,8 @@ def build_loop(
             CarrierDriver(profile, 1.0, p_WM_HOME, R_WM, nx, carrier_q, nq + slide.velocity_start())
         )
         builder.Connect(plant.get_state_output_port(), driver.GetInputPort("plant_state"))
-        builder.Connect(driver.GetOutputPort("macro_state"), controller.GetInputPort("macro_state"))
+        for group in (position, controller):
+            builder.Connect(driver.GetOutputPort("macro_state"), group.GetInputPort("macro_state"))
         carrier_row = np.zeros((nu, 1))
         carrier_row[plant.GetJointActuatorByName("carrier_motor").input_start(), 0] = 1.0
         carrier_force = builder.AddSystem(MatrixGain(carrier_row))
