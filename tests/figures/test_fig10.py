@@ -19,10 +19,12 @@ from mm_drake.figures.fig10 import (
     ForceErrorStudy,
     write_fig10,
 )
-from mm_drake.kinematics import micro_approx
+from mm_drake.kinematics import micro_approx, micro_exact
+from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.kinematics.micro_ik import MicroWorkspace
+from mm_drake.layouts import FORCE_READING, MACRO_STATE, MICRO_SENSORS, PLANNER_TARGETS
 from mm_drake.params import ImpedanceParams, RobotParams
-from mm_drake.systems.impedance import ImpedanceController, macro_state_vector
+from mm_drake.systems.impedance_force import ImpedanceForceGroup
 
 SMALL = Figure10Params(offsets=21, grid=9)
 
@@ -136,44 +138,47 @@ def test_bad_sampling_is_rejected(tmp_path):
 
 @pytest.mark.parametrize("kinematics", ["approx", "exact"])
 def test_figure_10_law_is_the_law_the_controller_runs(kinematics):
-    # ImpedanceController (world frame, two rate groups) and micro_dynamics.impedance_torque
-    # (frame M, used by Figure 10) give the same torque for the same inputs: base at rest at the
-    # Figure 10 pose, X_0 = 0, nominal gains (diagonal, so the same in W and in M)
+    # The impedance force group (world frame, its own kinematics at the force rate, the position
+    # group's terms) and micro_dynamics.impedance_torque (Figure 10, a given kinematic state)
+    # give the same torque for the same inputs: base at rest at the Figure 10 pose, X_0 = 0,
+    # nominal gains
     robot, params = RobotParams(), ImpedanceParams(kinematics=kinematics)
-    controller = ImpedanceController(robot, params)
+    controller = ImpedanceForceGroup(robot, params)
+    module = {"approx": micro_approx, "exact": micro_exact}[kinematics]
+    geometry = MicroGeometry.from_params(robot.micro)
     workspace = MicroWorkspace.from_params(robot.micro)
     f_tip = np.array([17.8, -9.0, 12.5])
     rng = np.random.default_rng(10)
     tips = [np.zeros(3), np.array([0.024, 0.0, 0.0]), np.array([-0.012, 0.015, 0.009])]
     tips += list(rng.uniform(-0.014, 0.014, (3, 3)))
-    gains = np.concatenate([params.mass, params.damping, params.stiffness])
+    macro_state = MACRO_STATE.pack(R_WM=FIGURE10_R_WM)
+    targets = PLANNER_TARGETS.pack(Ms=params.mass, Cs=params.damping, Ks=params.stiffness)
     for tip in tips:
         theta = workspace.inverse_kinematics(tip)
         theta_dot = rng.uniform(-2.0, 2.0, 3)
+        sensors = MICRO_SENSORS.pack(theta=theta, theta_dot=theta_dot)
         context = controller.CreateDefaultContext()
-        inputs = dict(
-            x_eq=np.zeros(3),
-            xd_eq=np.zeros(3),
-            xdd_eq=np.zeros(3),
-            Ms=params.mass,
-            Cs=params.damping,
-            Ks=params.stiffness,
-            theta=theta,
-            theta_dot=theta_dot,
-            f=np.concatenate([f_tip, [0.0, 0.0]]),
-            f_valid=np.ones(5),
-            macro_state=macro_state_vector(R_WM=FIGURE10_R_WM),
+        ports = dict(
+            targets=targets,
+            micro_sensors=sensors,
+            force_reading=FORCE_READING.pack(f=np.concatenate([f_tip, [0.0, 0.0]]), f_valid=1),
+            macro_state=macro_state,
+            position_group=controller.position_group_system.terms(sensors, macro_state),
         )
-        for name, value in inputs.items():
-            controller.GetInputPort(name).FixValue(context, np.asarray(value, dtype=float))
-        position = controller.position_update(context)
-        update = controller.force_update(context, position, gains_before=gains)
-        assert not np.any(update.fault)
+        for name, value in ports.items():
+            controller.GetInputPort(name).FixValue(context, value)
+        update = controller.EvalUniquePeriodicDiscreteUpdate(context)
+        assert not np.any(update.get_vector(5).CopyToVector())
+        kinematic_state = (
+            module.evaluate(geometry, theta, theta_dot, controller.passes)
+            if kinematics == "approx"
+            else module.evaluate(geometry, theta, theta_dot)
+        )
         expected = impedance_torque(
             controller.dynamics,
             theta,
             theta_dot,
-            controller.kinematics.evaluate(theta, theta_dot),
+            kinematic_state,
             np.zeros(3),
             np.zeros(3),
             np.zeros(3),
@@ -183,9 +188,7 @@ def test_figure_10_law_is_the_law_the_controller_runs(kinematics):
             np.asarray(params.stiffness),
             BaseMotion(R_WM=FIGURE10_R_WM),
         )
-        np.testing.assert_allclose(update.tau, expected, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(update.get_vector(0).CopyToVector(), expected, rtol=1e-10,
+                                   atol=1e-12)  # fmt: skip
     if kinematics == "approx":
-        assert controller.kinematics == micro_approx.ApproxMicroKinematics(
-            controller.kinematics.geometry
-        )
-        assert controller.kinematics.passes == Figure10Params().approximation_passes
+        assert controller.passes == Figure10Params().approximation_passes
