@@ -80,7 +80,7 @@ class Figure10Params:
         micro_approx.APPROXIMATION_PASSES,
         unit="-",
         source="micro_approx.APPROXIMATION_PASSES: passes of the link-angle recipe, the default "
-        "the controller (ImpedanceController) runs",
+        "the controller (ImpedanceForceGroup) runs",
     )
 
     def _validate_extra(self, prefix: str) -> None:
