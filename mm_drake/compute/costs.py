@@ -21,18 +21,13 @@ import dataclasses
 import numpy as np
 import scipy.optimize
 
-from mm_drake.compute.flops import OpCounts, count, counted
+from mm_drake.compute.flops import Counted, OpCounts, count, counted
 
 SE3_PRODUCT = OpCounts(add=27.0, mul=36.0)
 """X_AC = X_AB X_BC: R_AB R_BC (27 mul + 18 add) and R_AB p_BC + p_AB (9 mul + 9 add)."""
 MOTION_TRANSFORM = OpCounts(add=21.0, mul=24.0)
 """A spatial motion (w, v) seen in another frame, X (w, v) = (R w, R v + p x R w):
 two 3x3 mat-vecs (18 mul + 12 add), a cross product (6 mul + 3 add), an add (3)."""
-ROTATION_PROJECTION = OpCounts(add=27.0 * 9.0 + 18.0, mul=27.0 * 12.0 + 27.0, cmp=9.0, sqrt=3.0)
-"""``impedance._rotation_or_none``'s SVD of a 3x3 R and U V^T: Golub-Reinsch SVD with U and V,
-4 m^2 n + 8 m n^2 + 9 n^3 = 21 n^3 = 567 flops for m = n = 3 (Golub & Van Loan, Matrix
-Computations, 4th ed., Fig. 8.6.1), split here into 324 mul + 243 add, 3 square roots for the
-rotations' norms and 9 compares for the convergence tests; then U V^T (27 mul + 18 add)."""
 ROTATION_CHECK = OpCounts(add=18.0 + 3.0 + 9.0 + 5.0, mul=27.0 + 9.0, cmp=8.0 + 1.0 + 9.0)
 """``|R^T R - I|.max() <= tol`` and ``det(R) > 0`` on 9 inputs: R^T R (27 mul + 18 add), minus
 the diagonal (3), abs (9), max (8 cmp), compare (1); det by cofactors (9 mul + 5 add), its sign
@@ -90,100 +85,133 @@ def _validation(n_values: int) -> OpCounts:
     return OpCounts(cmp=float(n_values))
 
 
-# --- the impedance law (mm_drake.systems.impedance) --------------------------------------------
+# --- the impedance law (mm_drake.dynamics.impedance_law) --------------------------------------
+
+REPRESENTATIVE_DRIFT = 1e-9
+"""Drift added to R_WM of the representative inputs (entry 0, 1), so that the rotation check
+takes its projection branch: the worst case a response-time analysis needs."""
 
 
-def _representative_impedance_inputs():
-    from mm_drake.systems.impedance import macro_state_vector
+def _representative_impedance_inputs() -> dict[str, np.ndarray]:
+    """The message vectors of one impedance update at a moving base: targets, micro_sensors,
+    force_reading and macro_state (R_WM slightly off a rotation, see REPRESENTATIVE_DRIFT)."""
+    from mm_drake.layouts import FORCE_READING, MACRO_STATE, MICRO_SENSORS, PLANNER_TARGETS
 
-    theta = np.array([0.02, -0.03, 0.01])
-    macro = macro_state_vector(
-        x_a=[0.6, 0.0, 0.4],
-        xd_a=[0.02, 0.01, -0.01],
-        xdd_a=[0.1, -0.1, 0.05],
-        omega_WM=[0.01, 0.02, 0.03],
-        omegadot_WM=[0.1, 0.2, -0.1],
+    R_WM = np.eye(3)
+    R_WM[0, 1] += REPRESENTATIVE_DRIFT
+    return dict(
+        targets=PLANNER_TARGETS.pack(
+            x_eq=[0.6, 0.0, 0.39],
+            xd_eq=[0.05, 0.0, 0.0],
+            xdd_eq=[0.1, 0.0, 0.0],
+            Ms=[0.505, 0.505, 0.505],
+            Cs=[44.44, 44.44, 44.44],
+            Ks=[2020.0, 2020.0, 2020.0],
+        ),
+        micro_sensors=MICRO_SENSORS.pack(theta=[0.02, -0.03, 0.01], theta_dot=[0.1, -0.2, 0.05]),
+        force_reading=FORCE_READING.pack(f=[1.0, -2.0, 10.0, 0.0, 0.0], f_valid=np.ones(5)),
+        macro_state=MACRO_STATE.pack(
+            x_a=[0.6, 0.0, 0.4],
+            xd_a=[0.02, 0.01, -0.01],
+            xdd_a=[0.1, -0.1, 0.05],
+            R_WM=R_WM,
+            omega_WM=[0.01, 0.02, 0.03],
+            omegadot_WM=[0.1, 0.2, -0.1],
+        ),
     )
-    signals = dict(
-        x_eq=np.array([0.6, 0.0, 0.39]),
-        xd_eq=np.array([0.05, 0.0, 0.0]),
-        xdd_eq=np.array([0.1, 0.0, 0.0]),
-        theta=theta,
-        theta_dot=np.array([0.1, -0.2, 0.05]),
-        macro_state=macro,
+
+
+def _objects(n: int) -> np.ndarray:
+    return np.empty(n, dtype=object)
+
+
+def impedance_position_cost(position) -> TaskCost:
+    """One update of the position group (``ImpedancePositionGroup``): its kernel
+    ``impedance_law.position_group`` interpreted on counting inputs (theta check, R_WM check
+    and projection, the kinematics' J, J^-1 by cofactors, M(theta), the static torque)."""
+    from mm_drake.dynamics.impedance_law import position_group
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import POSITION_GROUP
+
+    inputs = _representative_impedance_inputs()
+    ops, _ = count(
+        interpreted(position_group),
+        *position.kernel_arguments(),
+        counted(inputs["micro_sensors"]),
+        counted(inputs["macro_state"]),
+        _objects(POSITION_GROUP.size),
     )
-    return signals, np.eye(3), np.array([1.0, -2.0, 10.0])
+    return TaskCost(ops, 0.0, "instrumented kernel position_group")
 
 
-def impedance_position_cost(controller) -> TaskCost:
-    """The position group (``ImpedanceController.position_update``): the R_WM check and
-    projection (formulas), then ``_position_terms`` instrumented (J, det, J^-1, M(theta),
-    K_F theta - J^T M_T R^T g)."""
-    signals, R_WM, _ = _representative_impedance_inputs()
-    ops, _ = count(controller._position_terms, counted(signals["theta"]), counted(R_WM))
-    ops = ops + ROTATION_CHECK + ROTATION_PROJECTION + _validation(3 + 9)
-    return TaskCost(ops, 0.0, "instrumented _position_terms + formulas (R check, SVD)")
+def impedance_force_cost(force) -> TaskCost:
+    """One update of the force group (``ImpedanceForceGroup``): its kernel
+    ``impedance_law.force_group`` interpreted on counting inputs (gain checks and filter,
+    validity checks, R_WM's check and projection, the kinematics' tip and J' theta', the law,
+    the base-motion torque). The R_WM check and projection are charged to every update: on its
+    own unit the force group cannot reuse the position group's check."""
+    from mm_drake.dynamics.impedance_law import force_group
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import IMPEDANCE_FAULT
 
-
-def impedance_force_cost(controller) -> TaskCost:
-    """The force group (``ImpedanceController.force_update``): the gain filter g + a (g_in - g)
-    and the gain checks (instrumented), ``_impedance_torque`` instrumented, and R_WM's check
-    and projection (formulas) charged to every update: the code checks R_WM once per estimator
-    sample (``_rotation`` remembers the last input) and the tick that meets a new sample is the
-    worst case, which response-time analysis needs; on its own unit the force group cannot
-    reuse the position group's check. Amortised over the 4 force ticks of an estimator sample
-    the load would be lower by 3/4 of this check."""
-    from mm_drake.systems.impedance import MACRO_STATE_SIZE
-
-    signals, R_WM, f_tip = _representative_impedance_inputs()
-    gains = np.concatenate(
-        [controller.params.mass, controller.params.damping, controller.params.stiffness]
-    )
-    position = controller._position_terms(signals["theta"], R_WM)
-    law, _ = count(
-        controller._impedance_torque,
-        {name: counted(value) for name, value in signals.items()},
-        counted(R_WM),
-        counted(f_tip),
-        counted(gains),
+    inputs = _representative_impedance_inputs()
+    position = force.position_group_system.terms(inputs["micro_sensors"], inputs["macro_state"])
+    params = force.params
+    gains = np.concatenate([params.mass, params.damping, params.stiffness])
+    ops, _ = count(
+        interpreted(force_group),
+        *force.kernel_arguments(),
+        counted(inputs["targets"]),
+        counted(inputs["micro_sensors"]),
+        counted(inputs["force_reading"]),
+        counted(inputs["macro_state"]),
         counted(position),
+        _objects(3),
+        _objects(3),
+        _objects(3),
+        counted(gains),
+        counted(gains),
+        _objects(IMPEDANCE_FAULT.size),
     )
-    alpha = controller._gain_alpha
-    requested = counted(gains * 1.01)
-    held = counted(gains)
-
-    def gain_filter():
-        valid = bool(np.all(np.isfinite(requested))) and all(g > 0.0 for g in requested)
-        return valid, held + alpha * (requested - held)
-
-    gain_ops, _ = count(gain_filter)
-    inputs = 9 + 3 + 3 + MACRO_STATE_SIZE + 10
-    ops = (
-        law
-        + gain_ops
-        + ROTATION_CHECK
-        + ROTATION_PROJECTION
-        + _validation(inputs)
-        + OpCounts(cmp=3.0 + 3.0)
-    )
-    return TaskCost(ops, 0.0, "instrumented _impedance_torque and gain filter + formulas")
+    return TaskCost(ops, 0.0, "instrumented kernel force_group")
 
 
 # --- the macro side ---------------------------------------------------------------------------
 
 
 def joint_servo_cost(servo) -> TaskCost:
-    """``JointServos.control_law`` instrumented (PID, clip, anti-windup)."""
+    """``joint_servo.servo_tick`` instrumented (interpreted on counting scalars): the input
+    checks, the velocity filter, the setpoint extrapolation, PID, clip and anti-windup, on a
+    tick that keeps the last setpoint (the filter and the extrapolation both run)."""
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import JOINT_TARGET, MACRO_SENSORS, SERVO_MEMORY
+    from mm_drake.systems.joint_servo import servo_tick
+
     q = np.array([0.1, -0.4, 0.8, 0.0, 0.3])
-    ops, _ = count(
-        servo.control_law,
-        counted(q + 1e-3),
-        counted(np.full(5, 0.01)),
-        counted(q),
-        counted(np.full(5, 0.02)),
-        counted(np.full(5, 1e-4)),
+    q_d = q + 1e-3
+    memory = SERVO_MEMORY.pack(
+        integral=np.full(5, 1e-4),
+        velocity=np.full(5, 0.015),
+        velocity_ready=1.0,
+        setpoint=q_d,
+        setpoint_time=0.0,
     )
-    return TaskCost(ops, 0.0, "instrumented JointServos.control_law")
+    ops, _ = count(
+        interpreted(servo_tick),
+        counted(JOINT_TARGET.pack(q_d=q_d, qd_d=np.full(5, 0.01))),
+        counted(MACRO_SENSORS.pack(q=q, q_dot=np.full(5, 0.02))),
+        Counted(servo.period),
+        servo.kp,
+        servo.kd,
+        servo.ki,
+        servo.tau_max,
+        servo.z_max,
+        servo.period,
+        servo.velocity_gain,
+        counted(memory),
+        np.empty(5, dtype=object),
+    )
+    return TaskCost(ops, 0.0, "instrumented joint_servo.servo_tick")
 
 
 _CACHE: dict[tuple[str, str], tuple] = {}
@@ -234,13 +262,19 @@ def osqp_check_flops(n: int, m: int, nnz_p: int, nnz_a: int) -> OpCounts:
 
 
 def macro_trajectory_cost(generator) -> TaskCost:
-    """``MacroTrajectoryGenerator._update``: input checks (formula), X_R = x_a + R x_i, the QP
+    """``MacroTrajectoryGenerator._update``: input checks (formula), the rotation check
+    ``is_rotation`` (instrumented kernel), X_R = x_a + R x_i, the QP
     vectors ``qp_vectors`` and the warm start ``warm_start`` (instrumented), OSQP at its
     iteration cap ``max_iterations`` (:func:`osqp_iteration_flops` each, plus
     :func:`osqp_check_flops` every ``CHECK_TERMINATION`` iterations and at the last; adaptive
     rho is off, so no refactorisation), the move projection ``_project`` and the state update
     (instrumented)."""
-    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION
+    from mm_drake.jit import interpreted
+    from mm_drake.systems.macro_trajectory import (
+        CHECK_TERMINATION,
+        ROTATION_TOLERANCE,
+        is_rotation,
+    )
 
     n_axis = generator.horizon
     n, m = 3 * n_axis, 6 * n_axis
@@ -254,7 +288,7 @@ def macro_trajectory_cost(generator) -> TaskCost:
     ).scaled(checks)
 
     x_i, x_a = counted([1e-3, -2e-3, 5e-4]), counted([0.6, 0.0, 0.4])
-    rotation = counted(np.eye(3))
+    rotation = counted([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     p0, v0 = counted([0.6, 0.0, 0.4]), counted([0.01, 0.0, 0.0])
     xd_eq, xdd_eq = counted([0.05, 0.0, 0.0]), counted([0.1, 0.0, 0.0])
 
@@ -266,9 +300,11 @@ def macro_trajectory_cost(generator) -> TaskCost:
         return p0 + generator.period * v0 + 0.5 * generator.period**2 * a0, v1
 
     around, _ = count(vectors_and_move)
-    ops = around + solver + ROTATION_CHECK + _validation(21)
+    check, _ = count(interpreted(is_rotation), rotation.reshape(-1), ROTATION_TOLERANCE)
+    ops = around + check + solver + _validation(21)
     method = (
-        f"instrumented qp_vectors/warm_start/_project + OSQP formula x {iterations} iterations "
+        f"instrumented is_rotation/qp_vectors/warm_start/_project + OSQP formula x {iterations} "
+        "iterations "
         f"(the cap) and {checks} termination check(s), nnz(L) = {3 * nnz_l_axis}"
     )
     return TaskCost(ops, 0.0, method)
@@ -324,6 +360,7 @@ def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
     wrap/limit check and nearest-branch choice, the joint rates; plus o_d's normalisation
     (norm: 3 mul, 2 add, 1 sqrt; 1 reciprocal and 3 mul) and the 9 finiteness compares
     (formula). The work does not depend on the pose except at the singularities (cheaper)."""
+    from mm_drake.jit import interpreted
     from mm_drake.kinematics.macro import (
         closed_form_branches,
         closed_form_rates,
@@ -331,13 +368,16 @@ def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
     )
 
     x_a, rotation = kinematics.fk(q)
-    geometry = kinematics.puma
+    geometry = kinematics.puma.vector()
 
     def update():
         target, axis, near = counted(x_a), counted(rotation[:, 2]), counted(q)
-        branches, _ = closed_form_branches(geometry, target, axis, near)
-        q_d, _ = nearest_branch(branches, near, kinematics.lower, kinematics.upper)
-        return closed_form_rates(geometry, np.array(q_d, dtype=object), counted([0.1, 0.0, 0.0]))
+        branches, q_d = np.empty(40, dtype=object), np.empty(5, dtype=object)
+        interpreted(closed_form_branches)(geometry, target, axis, near, branches)
+        interpreted(nearest_branch)(branches, near, kinematics.lower, kinematics.upper, q_d)
+        rates = np.empty(5, dtype=object)
+        interpreted(closed_form_rates)(geometry, q_d, counted([0.1, 0.0, 0.0]), rates)
+        return rates
 
     ops, _ = count(update)
     ops = ops + OpCounts(mul=6.0, add=2.0, sqrt=1.0, div=1.0) + _validation(9)
@@ -384,26 +424,47 @@ def macro_ik_cost(ik_params, trajectory_period: float, kinematics=None, q=None) 
     return TaskCost(ops, 0.0, method)
 
 
+def pinocchio_joint_jacobian_flops(joints: int) -> OpCounts:
+    """``pin.computeJointJacobians`` after a forward pass, then ``pin.getFrameJacobian``
+    (LOCAL_WORLD_ALIGNED): per column the joint axis in W (a column of oMi, free) and its
+    linear part p_i x axis (6 mul + 3 add), shifted to the frame's origin by
+    (p_frame - p_i) x axis (3 add + 6 mul + 3 add)."""
+    return OpCounts(add=9.0, mul=12.0).scaled(joints)
+
+
 def macro_state_cost() -> TaskCost:
-    """``MacroKinematics.motion``: Pinocchio's position, velocity and acceleration passes
-    (formula) and the R', R'' products with ``skew`` (instrumented)."""
-    from mm_drake.kinematics.macro import skew
+    """``MacroStateEstimator.estimate``: Pinocchio's position, velocity and acceleration passes
+    and the joint Jacobians from the same placements (formulas), then the base acceleration
+    ``macro_state_estimator.base_acceleration`` instrumented (the task matrix, the 5x5 normal
+    equations, their Cholesky solution, J q'' + J' q')."""
+    from mm_drake.jit import interpreted
+    from mm_drake.kinematics.macro import MacroKinematics
+    from mm_drake.layouts import MACRO_STATE_SIZE
+    from mm_drake.models import home_configuration
+    from mm_drake.params import RobotParams
+    from mm_drake.systems.macro_state_estimator import base_acceleration
 
-    omega, omega_dot = counted([0.1, 0.2, 0.3]), counted([0.3, 0.2, 0.1])
-    rotation = counted(np.eye(3) * 0.5 + 0.1)
-
-    def products():
-        return skew(omega) @ rotation, (skew(omega_dot) + skew(omega) @ skew(omega)) @ rotation
-
-    skews, _ = count(products)
-    return TaskCost(pinocchio_motion_flops(5) + skews, 0.0, "formula (Pinocchio) + instrumented")
+    kinematics = MacroKinematics()
+    q = home_configuration(RobotParams())
+    placement, _, bias, jacobian = kinematics.velocity_terms(q, np.full(5, 0.1))
+    kernel_ops, _ = count(
+        interpreted(base_acceleration),
+        counted(np.ascontiguousarray(jacobian).reshape(-1)),
+        counted(bias.vector),
+        counted(placement.rotation[:, 2]),
+        counted([0.1, -0.1, 0.05]),
+        np.empty(30, dtype=object),
+        np.empty(25, dtype=object),
+        np.empty(5, dtype=object),
+        np.empty(MACRO_STATE_SIZE, dtype=object),
+    )
+    ops = pinocchio_motion_flops(5) + pinocchio_joint_jacobian_flops(5) + kernel_ops
+    return TaskCost(ops, 0.0, "formula (Pinocchio) + instrumented base_acceleration")
 
 
 def planner_cost(planner, period: float) -> TaskCost:
     """``TrajectoryPlanner.sample`` instrumented at every planner instant of its scenario; the
     worst instant is used."""
-    from mm_drake.compute.flops import Counted
-
     worst = OpCounts()
     duration = planner.plan.duration
     for t in np.arange(0.0, duration, max(period, duration / 400.0)):

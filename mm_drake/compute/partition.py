@@ -69,7 +69,8 @@ def tasks_from_scenario(scenario) -> list[Task]:
     from mm_drake.kinematics.macro import MacroKinematics
     from mm_drake.models import home_configuration
     from mm_drake.params.hardware import GAUGE_CHANNELS
-    from mm_drake.systems.impedance import ImpedanceController
+    from mm_drake.systems.impedance_force import ImpedanceForceGroup
+    from mm_drake.systems.impedance_position import ImpedancePositionGroup
     from mm_drake.systems.joint_servo import JointServos
     from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
     from mm_drake.systems.planner import TrajectoryPlanner
@@ -78,21 +79,22 @@ def tasks_from_scenario(scenario) -> list[Task]:
     period = periods(scenario)
     robot, control = scenario.robot, scenario.macro_control
     io_word = scenario.compute.io_word_time
-    controller = ImpedanceController(robot, scenario.impedance)
+    position = ImpedancePositionGroup(robot, scenario.impedance)
+    force = ImpedanceForceGroup(robot, scenario.impedance)
     planner = TrajectoryPlanner(scenario, scenario.planner)
     generator = MacroTrajectoryGenerator(planner.plan.evaluate(0.0).x, control.trajectory)
     gauges = scenario.hardware.gauges
     entries = {
         "micro_sensor_read": (costs.encoder_read_cost(3, io_word), 0.0),
         "adc_read": (
-            costs.adc_read_cost(GAUGE_CHANNELS, 0.0, io_word),
+            costs.adc_read_cost(GAUGE_CHANNELS, io_word),
             GAUGE_CHANNELS * gauges.conversion_time,
         ),
         "macro_sensor_read": (costs.encoder_read_cost(5, io_word), 0.0),
         "planner": (costs.planner_cost(planner, period["planner"]), 0.0),
         "macro_state": (costs.macro_state_cost(), 0.0),
-        "impedance_force": (costs.impedance_force_cost(controller), 0.0),
-        "impedance_position": (costs.impedance_position_cost(controller), 0.0),
+        "impedance_force": (costs.impedance_force_cost(force), 0.0),
+        "impedance_position": (costs.impedance_position_cost(position), 0.0),
         "macro_trajectory": (costs.macro_trajectory_cost(generator), 0.0),
         "macro_ik": (
             costs.macro_ik_cost(
