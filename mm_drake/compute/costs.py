@@ -263,18 +263,15 @@ def osqp_check_flops(n: int, m: int, nnz_p: int, nnz_a: int) -> OpCounts:
 
 def macro_trajectory_cost(generator) -> TaskCost:
     """``MacroTrajectoryGenerator._update``: input checks (formula), the rotation check
-    ``is_rotation`` (instrumented kernel), X_R = x_a + R x_i, the QP
+    ``rotation_check`` (instrumented kernel), X_R = x_a + R x_i, the QP
     vectors ``qp_vectors`` and the warm start ``warm_start`` (instrumented), OSQP at its
     iteration cap ``max_iterations`` (:func:`osqp_iteration_flops` each, plus
     :func:`osqp_check_flops` every ``CHECK_TERMINATION`` iterations and at the last; adaptive
     rho is off, so no refactorisation), the move projection ``_project`` and the state update
     (instrumented)."""
+    from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
     from mm_drake.jit import interpreted
-    from mm_drake.systems.macro_trajectory import (
-        CHECK_TERMINATION,
-        ROTATION_TOLERANCE,
-        is_rotation,
-    )
+    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION
 
     n_axis = generator.horizon
     n, m = 3 * n_axis, 6 * n_axis
@@ -300,10 +297,15 @@ def macro_trajectory_cost(generator) -> TaskCost:
         return p0 + generator.period * v0 + 0.5 * generator.period**2 * a0, v1
 
     around, _ = count(vectors_and_move)
-    check, _ = count(interpreted(is_rotation), rotation.reshape(-1), ROTATION_TOLERANCE)
+    check, _ = count(
+        interpreted(rotation_check),
+        rotation.reshape(-1),
+        ROTATION_TOLERANCE,
+        np.empty(9, dtype=object),
+    )
     ops = around + check + solver + _validation(21)
     method = (
-        f"instrumented is_rotation/qp_vectors/warm_start/_project + OSQP formula x {iterations} "
+        f"instrumented rotation_check/qp_vectors/warm_start/_project + OSQP formula x {iterations} "
         "iterations "
         f"(the cap) and {checks} termination check(s), nnz(L) = {3 * nnz_l_axis}"
     )

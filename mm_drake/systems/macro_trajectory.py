@@ -10,7 +10,7 @@ import scipy.linalg
 import scipy.sparse as sparse
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mm_drake.jit import kernel
+from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
 from mm_drake.layouts import (
     MACRO_STATE,
     MACRO_STATE_SIZE,
@@ -21,7 +21,6 @@ from mm_drake.layouts import (
 from mm_drake.params.base import validate
 from mm_drake.params.macro_control import MacroTrajectoryParams
 
-ROTATION_TOLERANCE = 1e-6  # |R^T R - I| above which R_WM is not a rotation (a fault)
 ACTIVE_FRACTION = 1.0 - 1e-6  # a move within this fraction of a limit is put on the limit
 CHECK_TERMINATION = 25  # OSQP checks its residuals every 25 iterations (its default)
 _ACCEPTED = (
@@ -29,29 +28,6 @@ _ACCEPTED = (
     osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
     osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
 )
-
-
-@kernel
-def is_rotation(rotation, tolerance):
-    """Whether the 3x3 row-major ``rotation`` (9) is a proper rotation: every entry of
-    R^T R - I within ``tolerance`` and det R > 0 (a reflection, det R = -1, is refused)."""
-    for i in range(3):
-        for j in range(3):
-            dot = (
-                rotation[i] * rotation[j]
-                + rotation[3 + i] * rotation[3 + j]
-                + rotation[6 + i] * rotation[6 + j]
-            )
-            if i == j:
-                dot = dot - 1.0
-            if not abs(dot) <= tolerance:
-                return False
-    det = (
-        rotation[0] * (rotation[4] * rotation[8] - rotation[5] * rotation[7])
-        - rotation[1] * (rotation[3] * rotation[8] - rotation[5] * rotation[6])
-        + rotation[2] * (rotation[3] * rotation[7] - rotation[4] * rotation[6])
-    )
-    return det > 0.0
 
 
 def double_integrator(step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -132,8 +108,9 @@ class MacroTrajectoryGenerator(LeafSystem):
     move within a fraction 1e-6 of a limit is put on it (changes of the order of the solver
     tolerance), so that the limits hold exactly and an active limit is met exactly.
 
-    A non-finite input, or an R_WM that is not a proper rotation (:func:`is_rotation`: R^T R = I
-    to ROTATION_TOLERANCE and det R > 0, so a reflection is refused), sets fault = 1 and the
+    A non-finite input, or an R_WM that is not a proper rotation (``rotation_check`` of
+    ``mm_drake.dynamics.rotation``: R^T R = I to ROTATION_TOLERANCE and det R > 0, so a
+    reflection is refused; an accepted R is projected onto SO(3)), sets fault = 1 and the
     desired trajectory brakes to rest at the acceleration limit without using the bad data.
 
     The OSQP workspace is a solver cache, not state: every update sets all of its data (q, l,
@@ -334,12 +311,15 @@ class MacroTrajectoryGenerator(LeafSystem):
         x_a = macro[MACRO_STATE.slice("x_a")]
         xd_eq = targets[PLANNER_TARGETS.slice("xd_eq")]
         xdd_eq = targets[PLANNER_TARGETS.slice("xdd_eq")]
-        values = np.concatenate([x_i, rotation, x_a, xd_eq, xdd_eq])
-        fault = not np.all(np.isfinite(values)) or not is_rotation(rotation, ROTATION_TOLERANCE)
+        values = np.concatenate([x_i, x_a, xd_eq, xdd_eq])
+        R_WM = np.empty(9)
+        fault = not np.all(np.isfinite(values)) or not rotation_check(
+            rotation, ROTATION_TOLERANCE, R_WM
+        )
         if fault:
             a0 = np.clip(-v0 / self.period, -self.a_max, self.a_max)
         else:
-            x_r = x_a + rotation.reshape(3, 3) @ x_i
+            x_r = x_a + R_WM.reshape(3, 3) @ x_i
             a0 = self.solve(p0, v0, x_r, xd_eq, xdd_eq)[:, 0]
         a0, v1, limits = self._project(a0, v0)
         target[MACRO_TARGET.slice("x_ad")] = p0 + self.period * v0 + 0.5 * self.period**2 * a0
