@@ -17,9 +17,13 @@ Inside :func:`counting` numpy functions that cannot take object arrays are repla
 equivalents (``np.linalg.inv``/``solve`` by Gauss-Jordan / Gaussian elimination with partial
 pivoting, ``np.linalg.det`` by the cofactor rule for 3x3 and elimination otherwise,
 ``np.isfinite`` by one compare per element, ``np.zeros`` by known zeros), and the input
-validators that convert to float (``micro_exact._as_joint_array``,
-``micro_dynamics._vector3``, ``impedance.BaseMotion``) by shape-only versions: validation is not
-part of the per-update work counted here (its compares are added by the callers as formulas).
+validators that convert to float (``micro_dynamics._vector3``, ``impedance.BaseMotion``) by
+shape-only versions: validation is not part of the per-update work counted here (its compares
+are added by the callers as formulas).
+
+Kernels (``mm_drake.jit``) are counted as ``count(interpreted(kernel), ...)`` with inputs from
+:func:`counted` and outputs as object arrays (``np.empty(n, dtype=object)``): the kernel's own
+code runs on the counting scalars.
 """
 
 import contextlib
@@ -326,13 +330,6 @@ def _counted_det(a: np.ndarray):
     raise ValueError(f"counted det: only 3x3 is implemented, got {a.shape}")
 
 
-def _unchecked_joint_array(theta, name: str = "theta") -> np.ndarray:
-    array = np.asarray(theta)
-    if array.ndim == 0 or array.shape[-1] != 3:
-        raise ValueError(f"{name}: expected shape (..., 3), got {array.shape}")
-    return array
-
-
 def _unchecked_vector3(value, name: str) -> np.ndarray:
     array = np.asarray(value)
     if array.shape != (3,):
@@ -391,8 +388,6 @@ def counting() -> Iterator[OpCounts]:
     the project's input validators for the duration of the block).
     """
     import mm_drake.dynamics.micro_dynamics as micro_dynamics
-    import mm_drake.kinematics.micro_approx as micro_approx
-    import mm_drake.kinematics.micro_exact as micro_exact
     import mm_drake.systems.impedance as impedance
 
     patches = [
@@ -401,8 +396,6 @@ def counting() -> Iterator[OpCounts]:
         (np.linalg, "det", _object_aware(np.linalg.det, _counted_det)),
         (np, "isfinite", _counted_isfinite),
         (np, "zeros", _known_zeros),
-        (micro_exact, "_as_joint_array", _unchecked_joint_array),
-        (micro_approx, "_as_joint_array", _unchecked_joint_array),
         (micro_dynamics, "_vector3", _unchecked_vector3),
         (impedance, "BaseMotion", _unchecked_base_motion),
     ]

@@ -9,7 +9,8 @@ prints L1 in all three lines; that is a typo, each branch uses its own link leng
 The paper says only that alpha and beta "can be used to approximate the manipulator's tip
 position", not how they are obtained. Here they come from the joint angles alone, by a fixed
 number of passes n >= 1 of a cheap recipe, the way a 1990s DSP servo loop could (per pass: one
-square root per link angle, no division, no test, no iteration to convergence):
+square root per link angle, no division, no iteration to convergence; one compare per square
+root guards its domain):
 
   1. s_k = sin(theta_k), c_k = cos(theta_k) (once);
   2. tip estimate before the first pass: T^0_j = A_j s_j (the paper's equation without the
@@ -51,23 +52,35 @@ q_dot^i_kj = sigma_dot^i_kj / (1 - sigma^i_kj^2)^(3/2):
                 - A_k s_k sum_j q_dot^i_kj r_kj,
     J_dot^i   = diag(D_dot^i) - Q_dot^i J^(i-1) - Q^i J_dot^(i-1)                   [m/(rad*s)]
 
-All functions broadcast over leading dimensions like ``micro_exact``. One configuration (theta
-of shape (3,), float) takes a scalar path (``_evaluate_one``: Python floats and the math module,
-no numpy call per operation) that does the same operations in the same order as the batched
-one, so the results agree to the last bit in practice (tested to 1e-12); object arrays (the
-operation counter of ``mm_drake.compute.flops``) and batches take the batched numpy path.
+The recursions apply to any set of columns X: J^i X = D^i * X - Q^i (J^(i-1) X) and likewise
+J_dot^i X (row k of D^i * X is D^i_k times row k of X). With X = theta_dot they give the tip
+velocity and J_dot theta_dot without forming J or J_dot (``approx_tip_rates``, a third of the
+work, what the impedance law needs at its force rate); with X = I, J and J_dot
+(``approx_jacobian``, ``approx_evaluate``). One kernel, ``approx_passes``, runs the recipe for
+all of them.
+
+The kernels take the MICRO_GEOMETRY vector and one configuration, write their results into the
+arrays passed in (3x3 matrices row-major, 9 entries) and return False where theta is outside
+the recipe's domain (a link sine of magnitude 1 or more, or theta not finite). The functions
+below them validate their arguments, accept one configuration (..., 3) or a batch, and loop
+over the kernels.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import math
 
 import numpy as np
 
-from mm_drake.kinematics.micro_exact import MicroKinematicState, _as_joint_array
-from mm_drake.kinematics.micro_geometry import MicroGeometry
+from mm_drake.jit import kernel
+from mm_drake.kinematics.micro_exact import MicroKinematicState
+from mm_drake.kinematics.micro_geometry import (
+    MicroGeometry,
+    joint_states,
+    joint_vectors,
+    one_configuration,
+)
+from mm_drake.layouts import MICRO_GEOMETRY_A, MICRO_GEOMETRY_L, MICRO_GEOMETRY_R
 
 APPROXIMATION_PASSES = 4
 """Default number of passes of the link-angle recipe. Provenance: a design choice of this
@@ -81,10 +94,6 @@ three reach 3.0 % / 1.05 deg at 0.5 m/s; four give 1.35 % / 0.59 deg. Cost per p
 roots and 39 flops for the tip, 6 square roots, 6 divides and about 210 flops for tip, J and
 J_dot (benchmarks/kinematics_cost.py)."""
 
-_OFF_DIAGONAL = 1.0 - np.eye(3)
-_OTHERS = ((1, 2), (0, 2), (0, 1))  # the axes j != k of link k
-_EYE = np.eye(3)
-
 
 def check_passes(passes: int, name: str = "passes") -> int:
     """``passes`` as an int.
@@ -97,38 +106,163 @@ def check_passes(passes: int, name: str = "passes") -> int:
     return int(passes)
 
 
-def _link_sines(geometry: MicroGeometry, tip: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """sigma_kj from a tip estimate (..., 3) and cos(theta), shape (..., 3, 3), zero on the
-    diagonal."""
-    arm_drop = (geometry.A * (1.0 - c))[..., :, None] * geometry.r
-    return _OFF_DIAGONAL * (tip[..., None, :] + arm_drop) * (1.0 / geometry.L[:, None])
+@kernel
+def approx_passes(geometry, theta, theta_dot, passes, X, n, rate, tip, JX, JdX):
+    """The recipe of the module docstring at theta (3) [rad]: the tip (3) [m] after ``passes``
+    passes and, for the n columns of X (3 x n, row-major), JX = J X and, if rate >= 0, also
+    JdX = J_dot X, where column ``rate`` of X is theta_dot [rad/s] (the tip velocity J theta_dot
+    feeds the link-sine rates). n = 0 gives the tip alone, rate < 0 no rates (theta_dot unused).
+    Returns False if passes < 1 or a link sine reaches magnitude 1 (or theta is not finite)."""
+    if passes < 1:
+        return False
+    As, Ac, drop = np.empty(3, theta.dtype), np.empty(3, theta.dtype), np.empty(3, theta.dtype)
+    As_rate, Ac_rate = np.empty(3, theta.dtype), np.empty(3, theta.dtype)
+    for k in range(3):
+        A = geometry[MICRO_GEOMETRY_A + k]
+        s, c = np.sin(theta[k]), np.cos(theta[k])
+        As[k], Ac[k] = A * s, A * c
+        drop[k] = A * (1.0 - c)
+        tip[k] = As[k]
+        for m in range(n):
+            JX[k * n + m] = Ac[k] * X[k * n + m]
+        if rate >= 0:
+            As_rate[k], Ac_rate[k] = As[k] * theta_dot[k], Ac[k] * theta_dot[k]
+            for m in range(n):
+                JdX[k * n + m] = -As_rate[k] * X[k * n + m]
+    last_tip, last_JX, last_JdX = np.empty_like(tip), np.empty_like(JX), np.empty_like(JdX)
+    for _ in range(passes):
+        last_tip[:] = tip
+        last_JX[:] = JX
+        if rate >= 0:
+            last_JdX[:] = JdX
+        for k in range(3):
+            a = 1 if k == 0 else 0  # the axes j != k of link k, in increasing order
+            b = 1 if k == 2 else 2
+            L = geometry[MICRO_GEOMETRY_L + k]
+            inverse_L = 1.0 / L
+            r_a = geometry[MICRO_GEOMETRY_R + 3 * k + a]
+            r_b = geometry[MICRO_GEOMETRY_R + 3 * k + b]
+            sigma_a = (last_tip[a] + drop[k] * r_a) * inverse_L
+            sigma_b = (last_tip[b] + drop[k] * r_b) * inverse_L
+            cos_squared_a = 1.0 - sigma_a * sigma_a
+            cos_squared_b = 1.0 - sigma_b * sigma_b
+            if not (cos_squared_a > 0.0 and cos_squared_b > 0.0):
+                return False
+            root_a, root_b = np.sqrt(cos_squared_a), np.sqrt(cos_squared_b)
+            tip[k] = As[k] - L * ((1.0 - root_a) + (1.0 - root_b))
+            if n == 0:
+                continue
+            inverse_a, inverse_b = 1.0 / root_a, 1.0 / root_b
+            q_a, q_b = sigma_a * inverse_a, sigma_b * inverse_b
+            qr = q_a * r_a + q_b * r_b
+            D = Ac[k] - As[k] * qr
+            q_dot_a = q_dot_b = D_dot = 0.0
+            if rate >= 0:
+                v_a, v_b = last_JX[a * n + rate], last_JX[b * n + rate]
+                q_dot_a = (v_a + As_rate[k] * r_a) * inverse_L * (inverse_a * inverse_a * inverse_a)
+                q_dot_b = (v_b + As_rate[k] * r_b) * inverse_L * (inverse_b * inverse_b * inverse_b)
+                D_dot = -As_rate[k] - Ac_rate[k] * qr - As[k] * (q_dot_a * r_a + q_dot_b * r_b)
+            for m in range(n):
+                x, J_a, J_b = X[k * n + m], last_JX[a * n + m], last_JX[b * n + m]
+                JX[k * n + m] = D * x - (q_a * J_a + q_b * J_b)
+                if rate >= 0:
+                    JdX[k * n + m] = (
+                        D_dot * x
+                        - (q_dot_a * J_a + q_dot_b * J_b)
+                        - (q_a * last_JdX[a * n + m] + q_b * last_JdX[b * n + m])
+                    )
+    return True
 
 
-def _paper_tip(geometry: MicroGeometry, As: np.ndarray, root: np.ndarray) -> np.ndarray:
-    """The paper's Tip_k = A_k s_k - L_k sum_j (1 - cos(link angle)), with cos = root."""
-    return As - geometry.L * (1.0 - root).sum(axis=-1)
+@kernel
+def approx_tip(geometry, theta, passes, tip):
+    """Approximate tip (3) [m] after ``passes`` passes; returns False outside the domain."""
+    none = tip[:0]
+    return approx_passes(geometry, theta, theta, passes, none, 0, -1, tip, none, none)
+
+
+@kernel
+def approx_tip_rates(geometry, theta, theta_dot, passes, tip, tip_dot, jdot_theta_dot):
+    """Approximate tip [m], tip_dot = J theta_dot [m/s] and J_dot theta_dot [m/s^2] (3 each),
+    without forming J or J_dot (the recursions with X = theta_dot); returns False outside the
+    domain."""
+    return approx_passes(
+        geometry, theta, theta_dot, passes, theta_dot, 1, 0, tip, tip_dot, jdot_theta_dot
+    )
+
+
+@kernel
+def approx_jacobian(geometry, theta, passes, tip, J):
+    """Approximate tip (3) [m] and J (9, row-major) [m/rad] (the recursion with X = I);
+    returns False outside the domain."""
+    identity = np.zeros(9, theta.dtype)
+    identity[0] = identity[4] = identity[8] = 1.0
+    return approx_passes(geometry, theta, theta, passes, identity, 3, -1, tip, J, J[:0])
+
+
+@kernel
+def approx_evaluate(geometry, theta, theta_dot, passes, tip, tip_dot, J, J_dot):
+    """Approximate tip [m], tip_dot = J theta_dot [m/s] (3 each), J [m/rad] and
+    J_dot [m/(rad*s)] (9 each, row-major): the recursions on the columns X = [I | theta_dot];
+    returns False outside the domain."""
+    X = np.zeros(12, theta.dtype)
+    for k in range(3):
+        X[4 * k + k] = 1.0
+        X[4 * k + 3] = theta_dot[k]
+    JX, JdX = np.empty(12, theta.dtype), np.empty(12, theta.dtype)
+    if not approx_passes(geometry, theta, theta_dot, passes, X, 4, 3, tip, JX, JdX):
+        return False
+    for k in range(3):
+        tip_dot[k] = JX[4 * k + 3]
+        for m in range(3):
+            J[3 * k + m] = JX[4 * k + m]
+            J_dot[3 * k + m] = JdX[4 * k + m]
+    return True
+
+
+def _outside(theta: np.ndarray, passes: int) -> ValueError:
+    return ValueError(
+        f"theta = {theta.tolist()}: outside the domain of the approximation with {passes} "
+        "pass(es) (a link sine reaches magnitude 1)"
+    )
 
 
 def forward_kinematics(
     geometry: MicroGeometry, theta: np.ndarray, passes: int = APPROXIMATION_PASSES
 ) -> np.ndarray:
-    """Approximate tip position in M after ``passes`` passes, shape (..., 3), m."""
+    """Approximate tip position in M after ``passes`` passes, shape (..., 3), m
+    (:func:`approx_tip`).
+
+    Raises:
+      ValueError: if passes is not an integer >= 1, theta is not finite of shape (..., 3), or
+        theta is outside the domain.
+    """
     passes = check_passes(passes)
-    theta = _as_joint_array(theta)
-    if _is_one_float_configuration(theta):
-        return np.array(_evaluate_one(_constants(geometry), theta.tolist(), None, passes)[0])
-    c = np.cos(theta)
-    As = geometry.A * np.sin(theta)
-    tip = As
-    for _ in range(passes):
-        sigma = _link_sines(geometry, tip, c)
-        tip = _paper_tip(geometry, As, np.sqrt(1.0 - sigma**2))
+    theta = joint_vectors(theta, "theta")
+    tip = np.empty(theta.shape)
+    vector = geometry.vector
+    for index in np.ndindex(theta.shape[:-1]):
+        if not approx_tip(vector, theta[index], passes, tip[index]):
+            raise _outside(theta[index], passes)
     return tip
 
 
-def _times(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Batched 3x3 matrix product a @ b over leading dimensions."""
-    return np.einsum("...kj,...jm->...km", a, b)
+def jacobian(
+    geometry: MicroGeometry, theta: np.ndarray, passes: int = APPROXIMATION_PASSES
+) -> np.ndarray:
+    """Approximate J = d(Tip)/d(theta), shape (..., 3, 3), m/rad (:func:`approx_jacobian`).
+
+    Raises:
+      ValueError: as :func:`forward_kinematics`.
+    """
+    passes = check_passes(passes)
+    theta = joint_vectors(theta, "theta")
+    tip, J = np.empty(theta.shape), np.empty(theta.shape[:-1] + (9,))
+    vector = geometry.vector
+    for index in np.ndindex(theta.shape[:-1]):
+        if not approx_jacobian(vector, theta[index], passes, tip[index], J[index]):
+            raise _outside(theta[index], passes)
+    return J.reshape(theta.shape + (3,))
 
 
 def evaluate(
@@ -137,228 +271,27 @@ def evaluate(
     theta_dot: np.ndarray | None = None,
     passes: int = APPROXIMATION_PASSES,
 ) -> MicroKinematicState:
-    """Approximate tip, tip velocity (J theta_dot), Jacobian and its time derivative."""
+    """Approximate tip, tip velocity (J theta_dot), Jacobian and its time derivative
+    (:func:`approx_evaluate`); theta_dot defaults to zero.
+
+    Raises:
+      ValueError: if passes is not an integer >= 1, theta or theta_dot is not finite of shape
+        (..., 3), or theta is outside the domain.
+    """
     passes = check_passes(passes)
-    theta = _as_joint_array(theta)
-    theta_dot = (
-        np.zeros_like(theta) if theta_dot is None else _as_joint_array(theta_dot, "theta_dot")
+    theta, theta_dot = joint_states(theta, theta_dot)
+    shape = theta.shape[:-1]
+    tip, tip_dot = np.empty(theta.shape), np.empty(theta.shape)
+    J, J_dot = np.empty(shape + (9,)), np.empty(shape + (9,))
+    vector = geometry.vector
+    for i in np.ndindex(shape):
+        if not approx_evaluate(
+            vector, theta[i], theta_dot[i], passes, tip[i], tip_dot[i], J[i], J_dot[i]
+        ):
+            raise _outside(theta[i], passes)
+    return MicroKinematicState(
+        tip=tip, tip_dot=tip_dot, J=J.reshape(shape + (3, 3)), J_dot=J_dot.reshape(shape + (3, 3))
     )
-    if _is_one_float_configuration(theta) and _is_one_float_configuration(theta_dot):
-        tip, tip_dot, J, J_dot = _evaluate_one(
-            _constants(geometry), theta.tolist(), theta_dot.tolist(), passes
-        )
-        return MicroKinematicState(
-            tip=np.array(tip), tip_dot=np.array(tip_dot), J=np.array(J), J_dot=np.array(J_dot)
-        )
-    theta, theta_dot = np.broadcast_arrays(theta, theta_dot)
-    r, inverse_L = geometry.r, 1.0 / geometry.L[:, None]
-    s, c = np.sin(theta), np.cos(theta)
-    Ac, As = geometry.A * c, geometry.A * s
-    Ac_rate, As_rate = Ac * theta_dot, As * theta_dot
-    tip = As
-    J = _EYE * Ac[..., None]
-    J_dot = -_EYE * As_rate[..., None]
-    for _ in range(passes):
-        tip_dot = np.einsum("...ij,...j->...i", J, theta_dot)
-        sigma = _link_sines(geometry, tip, c)
-        root = np.sqrt(1.0 - sigma**2)
-        inverse_root = 1.0 / root
-        q = sigma * inverse_root
-        sigma_dot = _OFF_DIAGONAL * (tip_dot[..., None, :] + As_rate[..., :, None] * r) * inverse_L
-        q_dot = sigma_dot * inverse_root**3
-        qr = np.einsum("...kj,kj->...k", q, r)
-        q_dot_r = np.einsum("...kj,kj->...k", q_dot, r)
-        D = Ac - As * qr
-        D_dot = -As_rate - Ac_rate * qr - As * q_dot_r
-        J, J_dot = (
-            _EYE * D[..., None] - _times(q, J),
-            _EYE * D_dot[..., None] - _times(q_dot, J) - _times(q, J_dot),
-        )
-        tip = _paper_tip(geometry, As, root)
-    tip_dot = np.einsum("...ij,...j->...i", J, theta_dot)
-    return MicroKinematicState(tip=tip, tip_dot=tip_dot, J=J, J_dot=J_dot)
-
-
-def _is_one_float_configuration(array: np.ndarray) -> bool:
-    return array.shape == (3,) and array.dtype == np.float64
-
-
-_CONSTANTS: dict[int, tuple] = {}
-
-
-def _constants(geometry: MicroGeometry) -> tuple:
-    """(A, L, 1/L, r) of ``geometry`` as tuples of floats (r as rows), remembered per geometry
-    object (MicroGeometry is frozen)."""
-    held = _CONSTANTS.get(id(geometry))
-    if held is not None and held[0] is geometry:
-        return held[1]
-    constants = (
-        tuple(geometry.A.tolist()),
-        tuple(geometry.L.tolist()),
-        tuple(1.0 / length for length in geometry.L.tolist()),
-        tuple(map(tuple, geometry.r.tolist())),
-    )
-    _CONSTANTS[id(geometry)] = (geometry, constants)
-    return constants
-
-
-def _evaluate_one(
-    constants: tuple, theta: list[float], theta_dot: list[float] | None, passes: int
-) -> tuple[list, list, list, list]:
-    """``evaluate`` for one configuration in Python floats: (tip, tip_dot, J, J_dot) as lists
-    (J, J_dot as lists of rows); theta_dot None gives only the tip (the others are None).
-
-    The same operations in the same order as the batched path (each sum runs over j = 0, 1, 2
-    from the left; terms that are exactly zero there, the diagonal of sigma and of q, are left
-    out, which changes no bit of a sum)."""
-    A, L, inverse_L, r = constants
-    K = range(3)
-    s = [math.sin(x) for x in theta]
-    c = [math.cos(x) for x in theta]
-    As = [A[k] * s[k] for k in K]
-    arm_drop = [[A[k] * (1.0 - c[k]) * r[k][j] for j in K] for k in K]
-    tip = As
-    if theta_dot is None:
-        for _ in range(passes):
-            sigmas = [[(tip[j] + arm_drop[k][j]) * inverse_L[k] for j in _OTHERS[k]] for k in K]
-            tip = [
-                As[k] - L[k] * ((1.0 - math.sqrt(1.0 - a * a)) + (1.0 - math.sqrt(1.0 - b * b)))
-                for k, (a, b) in enumerate(sigmas)
-            ]
-        return tip, None, None, None
-    Ac = [A[k] * c[k] for k in K]
-    Ac_rate = [Ac[k] * theta_dot[k] for k in K]
-    As_rate = [As[k] * theta_dot[k] for k in K]
-    t0, t1, t2 = theta_dot
-    J = [[Ac[k] if m == k else 0.0 for m in K] for k in K]
-    if not (t0 or t1 or t2):
-        # At rest tip_dot and J_dot are zero in every pass: only the tip and J.
-        for _ in range(passes):
-            new_tip, new_J = [], []
-            for k, (a, b) in enumerate(_OTHERS):
-                sigma_a = (tip[a] + arm_drop[k][a]) * inverse_L[k]
-                sigma_b = (tip[b] + arm_drop[k][b]) * inverse_L[k]
-                root_a = math.sqrt(1.0 - sigma_a * sigma_a)
-                root_b = math.sqrt(1.0 - sigma_b * sigma_b)
-                q_a, q_b = sigma_a * (1.0 / root_a), sigma_b * (1.0 / root_b)
-                D = Ac[k] - As[k] * (q_a * r[k][a] + q_b * r[k][b])
-                J_a, J_b = J[a], J[b]
-                row = [-(q_a * J_a[m] + q_b * J_b[m]) for m in K]
-                row[k] = D - (q_a * J_a[k] + q_b * J_b[k])
-                new_J.append(row)
-                new_tip.append(As[k] - L[k] * ((1.0 - root_a) + (1.0 - root_b)))
-            tip, J = new_tip, new_J
-        zeros = [0.0, 0.0, 0.0]
-        return tip, zeros, J, [zeros[:], zeros[:], zeros[:]]
-    J_dot = [[-As_rate[k] if m == k else 0.0 for m in K] for k in K]
-    for _ in range(passes):
-        tip_dot = [row[0] * t0 + row[1] * t1 + row[2] * t2 for row in J]
-        new_tip, new_J, new_J_dot = [], [], []
-        for k in K:
-            a, b = _OTHERS[k]
-            r_k, drop_k, inverse_L_k, As_rate_k = r[k], arm_drop[k], inverse_L[k], As_rate[k]
-            sigma_a = (tip[a] + drop_k[a]) * inverse_L_k
-            sigma_b = (tip[b] + drop_k[b]) * inverse_L_k
-            root_a = math.sqrt(1.0 - sigma_a * sigma_a)
-            root_b = math.sqrt(1.0 - sigma_b * sigma_b)
-            inverse_a, inverse_b = 1.0 / root_a, 1.0 / root_b
-            q_a, q_b = sigma_a * inverse_a, sigma_b * inverse_b
-            q_dot_a = (tip_dot[a] + As_rate_k * r_k[a]) * inverse_L_k * inverse_a**3
-            q_dot_b = (tip_dot[b] + As_rate_k * r_k[b]) * inverse_L_k * inverse_b**3
-            qr = q_a * r_k[a] + q_b * r_k[b]
-            q_dot_r = q_dot_a * r_k[a] + q_dot_b * r_k[b]
-            D = Ac[k] - As[k] * qr
-            D_dot = -As_rate_k - Ac_rate[k] * qr - As[k] * q_dot_r
-            J_a, J_b, J_dot_a, J_dot_b = J[a], J[b], J_dot[a], J_dot[b]
-            row, row_dot = [], []
-            for m in K:
-                qJ = q_a * J_a[m] + q_b * J_b[m]
-                q_dot_J = q_dot_a * J_a[m] + q_dot_b * J_b[m]
-                qJ_dot = q_a * J_dot_a[m] + q_b * J_dot_b[m]
-                if m == k:
-                    row.append(D - qJ)
-                    row_dot.append(D_dot - q_dot_J - qJ_dot)
-                else:
-                    row.append(-qJ)
-                    row_dot.append(-q_dot_J - qJ_dot)
-            new_J.append(row)
-            new_J_dot.append(row_dot)
-            new_tip.append(As[k] - L[k] * ((1.0 - root_a) + (1.0 - root_b)))
-        tip, J, J_dot = new_tip, new_J, new_J_dot
-    tip_dot = [row[0] * t0 + row[1] * t1 + row[2] * t2 for row in J]
-    return tip, tip_dot, J, J_dot
-
-
-def tip_rates(
-    constants: tuple, theta: list[float], theta_dot: list[float], passes: int
-) -> tuple[list[float], list[float], list[float]]:
-    """(tip, tip_dot = J theta_dot, J_dot theta_dot) of one configuration in Python floats,
-    without forming J or J_dot: the recursions of the module docstring applied to theta_dot,
-
-        J^i theta_dot     = D^i * theta_dot - Q^i (J^(i-1) theta_dot),
-        J_dot^i theta_dot = D_dot^i * theta_dot - Q_dot^i (J^(i-1) theta_dot)
-                            - Q^i (J_dot^(i-1) theta_dot),
-
-    a third of the work of ``evaluate`` for what an impedance law needs at its force rate.
-    ``constants`` is ``_constants(geometry)``; agrees with ``evaluate`` to rounding."""
-    A, L, inverse_L, r = constants
-    rows, tip, tip_dot, bias = [], [], [], []
-    for k, (a, b) in enumerate(_OTHERS):
-        s, c = math.sin(theta[k]), math.cos(theta[k])
-        A_k, w = A[k], theta_dot[k]
-        As, Ac = A_k * s, A_k * c
-        As_rate, Ac_rate = As * w, Ac * w
-        drop = A_k * (1.0 - c)
-        r_a, r_b = r[k][a], r[k][b]
-        rows.append(
-            (
-                a,
-                b,
-                L[k],
-                inverse_L[k],
-                r_a,
-                r_b,
-                drop * r_a,
-                drop * r_b,
-                As,
-                Ac,
-                As_rate,
-                Ac_rate,
-                w,
-            )
-        )
-        tip.append(As)
-        tip_dot.append(Ac * w)
-        bias.append(-As_rate * w)
-    for _ in range(passes):
-        new_tip, new_tip_dot, new_bias = [], [], []
-        for a, b, L_k, inverse_L_k, r_a, r_b, drop_a, drop_b, As, Ac, As_rate, Ac_rate, w in rows:
-            sigma_a = (tip[a] + drop_a) * inverse_L_k
-            sigma_b = (tip[b] + drop_b) * inverse_L_k
-            root_a = math.sqrt(1.0 - sigma_a * sigma_a)
-            root_b = math.sqrt(1.0 - sigma_b * sigma_b)
-            inverse_a, inverse_b = 1.0 / root_a, 1.0 / root_b
-            q_a, q_b = sigma_a * inverse_a, sigma_b * inverse_b
-            v_a, v_b = tip_dot[a], tip_dot[b]
-            q_dot_a = (v_a + As_rate * r_a) * inverse_L_k * (inverse_a * inverse_a * inverse_a)
-            q_dot_b = (v_b + As_rate * r_b) * inverse_L_k * (inverse_b * inverse_b * inverse_b)
-            qr = q_a * r_a + q_b * r_b
-            D = Ac - As * qr
-            D_dot = -As_rate - Ac_rate * qr - As * (q_dot_a * r_a + q_dot_b * r_b)
-            new_tip_dot.append(D * w - (q_a * v_a + q_b * v_b))
-            new_bias.append(
-                D_dot * w - (q_dot_a * v_a + q_dot_b * v_b) - (q_a * bias[a] + q_b * bias[b])
-            )
-            new_tip.append(As - L_k * ((1.0 - root_a) + (1.0 - root_b)))
-        tip, tip_dot, bias = new_tip, new_tip_dot, new_bias
-    return tip, tip_dot, bias
-
-
-def jacobian(
-    geometry: MicroGeometry, theta: np.ndarray, passes: int = APPROXIMATION_PASSES
-) -> np.ndarray:
-    """Approximate J = d(Tip)/d(theta), shape (..., 3, 3), m/rad."""
-    return evaluate(geometry, theta, passes=passes).J
 
 
 @dataclasses.dataclass(frozen=True)
@@ -392,12 +325,17 @@ class ApproxMicroKinematics:
         return evaluate(self.geometry, theta, theta_dot, self.passes)
 
     def tip_rates(
-        self, theta: list[float], theta_dot: list[float]
-    ) -> tuple[list[float], list[float], list[float]]:
-        """(tip, J theta_dot, J_dot theta_dot) of one finite configuration given as 3 floats
-        each (module function ``tip_rates``; no validation: the caller checks finiteness)."""
-        return tip_rates(self._float_constants, theta, theta_dot, self.passes)
+        self, theta: np.ndarray, theta_dot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(tip, J theta_dot, J_dot theta_dot) of one configuration (:func:`approx_tip_rates`).
 
-    @functools.cached_property
-    def _float_constants(self) -> tuple:
-        return _constants(self.geometry)
+        Raises:
+          ValueError: if theta or theta_dot is not 3 finite values, or theta is outside the
+            domain.
+        """
+        theta, theta_dot = one_configuration(theta, theta_dot)
+        out = np.empty((3, 3))
+        vector = self.geometry.vector
+        if not approx_tip_rates(vector, theta, theta_dot, self.passes, out[0], out[1], out[2]):
+            raise _outside(theta, self.passes)
+        return out[0], out[1], out[2]

@@ -10,88 +10,249 @@ subtracting sphere 0 from spheres 1 and 2 gives two linear equations
 
     u.w = (|u|^2 + L_0^2 - L_1^2) / 2,   v.w = (|v|^2 + L_0^2 - L_2^2) / 2,
 
-solved for the in-plane part w_p = a u + b v (2 x 2 Gram system); then w = w_p + t n with
-t = +sqrt((L_0^2 - |w_p|^2) / |n|^2). Of the two mirror solutions the real mechanism is the one
-on the +n side of the plane through P_0, P_1, P_2 (n points along +(1, 1, 1) at the centre,
-where the links point along +e_k and the tip sits at the origin).
+solved for the in-plane part w_p = a u + b v (2 x 2 Gram system, determinant |n|^2); then
+w = w_p + t n with t = +sqrt((L_0^2 - |w_p|^2) / |n|^2). Of the two mirror solutions the real
+mechanism is the one on the +n side of the plane through P_0, P_1, P_2 (n points along
++(1, 1, 1) at the centre, where the links point along +e_k and the tip sits at the origin).
 
 Jacobian J = dX/dtheta by implicit differentiation of the three sphere equations. With the rows
-d_k = X - P_k (matrix D) and P'_k = dP_k/dtheta_k:
+d_k = X - P_k (matrix D, det D = t |n|^2 > 0 on the real branch) and P'_k = dP_k/dtheta_k:
 
     d_k . (dX - P'_k dtheta_k) = 0   =>   J = D^-1 B,   B = diag(d_k . P'_k).
 
 Its time derivative along theta_dot, with d_k_dot = X_dot - P'_k theta_dot_k and
 P''_k = -(P_k - C_k):
 
-    J_dot = D^-1 (B_dot - D_dot J),   B_dot_kk = d_k_dot . P'_k + d_k . P''_k theta_dot_k.
+    J_dot = D^-1 (B_dot - D_dot J),   B_dot_kk = d_k_dot . P'_k + d_k . P''_k theta_dot_k,
 
-Every function broadcasts over leading dimensions: theta of shape (..., 3) gives tips of shape
-(..., 3) and Jacobians of shape (..., 3, 3), float64.
+and applied to theta_dot without forming J or J_dot (what the impedance law needs):
+
+    D X_dot = B theta_dot,   D (J_dot theta_dot) = B_dot theta_dot - D_dot X_dot.
+
+The kernels (``exact_tip``, ``exact_tip_rates``, ``exact_jacobian``, ``exact_evaluate``) take
+the MICRO_GEOMETRY vector and one configuration, write their results into the arrays passed in
+(3x3 matrices row-major, 9 entries) and return False where the spheres do not meet (or D is
+singular, or theta is not finite). The functions below them validate their arguments, accept
+one configuration (..., 3) or a batch, and loop over the kernels.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
-from mm_drake.kinematics.micro_geometry import MicroGeometry
+from mm_drake.jit import kernel
+from mm_drake.kinematics.micro_geometry import (
+    MicroGeometry,
+    arm_ends,
+    joint_states,
+    joint_vectors,
+    one_configuration,
+)
+from mm_drake.layouts import MICRO_GEOMETRY_L
 
 
-def _as_joint_array(theta: np.ndarray, name: str = "theta") -> np.ndarray:
-    array = np.asarray(theta, dtype=float)
-    if array.ndim == 0 or array.shape[-1] != 3:
-        raise ValueError(f"{name}: expected shape (..., 3), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} = {array!r}: must be finite")
-    return array
+@kernel
+def inverse3(M, M_inverse):
+    """M^-1 of a 3x3 row-major M by cofactors (M_inverse = adj(M) / det M); returns False if
+    det M is zero."""
+    c00 = M[4] * M[8] - M[5] * M[7]
+    c01 = M[5] * M[6] - M[3] * M[8]
+    c02 = M[3] * M[7] - M[4] * M[6]
+    determinant = M[0] * c00 + M[1] * c01 + M[2] * c02
+    if determinant == 0.0:
+        return False
+    s = 1.0 / determinant
+    M_inverse[0] = c00 * s
+    M_inverse[1] = (M[2] * M[7] - M[1] * M[8]) * s
+    M_inverse[2] = (M[1] * M[5] - M[2] * M[4]) * s
+    M_inverse[3] = c01 * s
+    M_inverse[4] = (M[0] * M[8] - M[2] * M[6]) * s
+    M_inverse[5] = (M[2] * M[3] - M[0] * M[5]) * s
+    M_inverse[6] = c02 * s
+    M_inverse[7] = (M[1] * M[6] - M[0] * M[7]) * s
+    M_inverse[8] = (M[0] * M[4] - M[1] * M[3]) * s
+    return True
 
 
-def arm_ends(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
-    """P_k(theta_k) as rows, shape (..., 3, 3), m (batched MicroGeometry.arm_ends)."""
-    s, c = np.sin(theta)[..., None], np.cos(theta)[..., None]
-    return geometry.pivot + geometry.A[:, None] * (s * geometry.e + c * geometry.r)
+@kernel
+def _row_dot(a, k, b, m):
+    """Row k of the 3x3 row-major a dotted with row m of b."""
+    return a[3 * k] * b[3 * m] + a[3 * k + 1] * b[3 * m + 1] + a[3 * k + 2] * b[3 * m + 2]
 
 
-def arm_end_derivatives(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
-    """dP_k/dtheta_k as rows, shape (..., 3, 3), m/rad."""
-    s, c = np.sin(theta)[..., None], np.cos(theta)[..., None]
-    return geometry.A[:, None] * (c * geometry.e - s * geometry.r)
+@kernel
+def _times_vector(M, x, out):
+    """out = M x for a 3x3 row-major M."""
+    for k in range(3):
+        out[k] = M[3 * k] * x[0] + M[3 * k + 1] * x[1] + M[3 * k + 2] * x[2]
 
 
-def _trilaterate(P: np.ndarray, L: np.ndarray) -> np.ndarray:
-    u = P[..., 1, :] - P[..., 0, :]
-    v = P[..., 2, :] - P[..., 0, :]
-    uu = (u * u).sum(axis=-1, keepdims=True)
-    vv = (v * v).sum(axis=-1, keepdims=True)
-    uv = (u * v).sum(axis=-1, keepdims=True)
-    d1 = 0.5 * (uu + L[0] ** 2 - L[1] ** 2)
-    d2 = 0.5 * (vv + L[0] ** 2 - L[2] ** 2)
-    gram = uu * vv - uv**2
-    a = (vv * d1 - uv * d2) / gram
-    b = (uu * d2 - uv * d1) / gram
-    w_p = a * u + b * v
-    n = np.cross(u, v)
-    t_squared = (L[0] ** 2 - (w_p * w_p).sum(axis=-1, keepdims=True)) / gram
-    if np.any(t_squared < 0.0):
-        raise ValueError("theta: the three link spheres do not meet (joint angles unreachable)")
-    return P[..., 0, :] + w_p + np.sqrt(t_squared) * n
+@kernel
+def trilaterate(geometry, P, tip):
+    """The tip on the three spheres |tip - P_k| = L_k (module docstring), P the arm ends as rows
+    of a 3x3 row-major array [m]; returns False if the spheres do not meet."""
+    L0 = geometry[MICRO_GEOMETRY_L]
+    L1 = geometry[MICRO_GEOMETRY_L + 1]
+    L2 = geometry[MICRO_GEOMETRY_L + 2]
+    u0, u1, u2 = P[3] - P[0], P[4] - P[1], P[5] - P[2]
+    v0, v1, v2 = P[6] - P[0], P[7] - P[1], P[8] - P[2]
+    uu = u0 * u0 + u1 * u1 + u2 * u2
+    vv = v0 * v0 + v1 * v1 + v2 * v2
+    uv = u0 * v0 + u1 * v1 + u2 * v2
+    d1 = 0.5 * (uu + (L0 * L0 - L1 * L1))
+    d2 = 0.5 * (vv + (L0 * L0 - L2 * L2))
+    gram = uu * vv - uv * uv
+    if not gram > 0.0:
+        return False
+    inverse_gram = 1.0 / gram
+    a = (vv * d1 - uv * d2) * inverse_gram
+    b = (uu * d2 - uv * d1) * inverse_gram
+    w0, w1, w2 = a * u0 + b * v0, a * u1 + b * v1, a * u2 + b * v2
+    t_squared = (L0 * L0 - (w0 * w0 + w1 * w1 + w2 * w2)) * inverse_gram
+    if not t_squared >= 0.0:
+        return False
+    t = np.sqrt(t_squared)
+    tip[0] = P[0] + w0 + t * (u1 * v2 - u2 * v1)
+    tip[1] = P[1] + w1 + t * (u2 * v0 - u0 * v2)
+    tip[2] = P[2] + w2 + t * (u0 * v1 - u1 * v0)
+    return True
+
+
+@kernel
+def exact_tip(geometry, theta, tip):
+    """Exact tip X(theta) in M [m] (3); returns False if the spheres do not meet."""
+    P = np.empty(9, theta.dtype)
+    dP = np.empty(9, theta.dtype)
+    ddP = np.empty(9, theta.dtype)
+    arm_ends(geometry, theta, P, dP, ddP)
+    return trilaterate(geometry, P, tip)
+
+
+@kernel
+def _sphere_rows(geometry, theta, tip, P, dP, ddP, D, D_inverse, b):
+    """The tip, the arm ends P, P', P'', the rows d_k = X - P_k (D), D^-1 and
+    b_k = d_k . P'_k (all 3x3 row-major); returns False if the spheres do not meet or D is
+    singular."""
+    arm_ends(geometry, theta, P, dP, ddP)
+    if not trilaterate(geometry, P, tip):
+        return False
+    for k in range(3):
+        for i in range(3):
+            D[3 * k + i] = tip[i] - P[3 * k + i]
+        b[k] = _row_dot(D, k, dP, k)
+    return inverse3(D, D_inverse)
+
+
+@kernel
+def exact_jacobian(geometry, theta, tip, J):
+    """Exact tip (3) [m] and J = D^-1 diag(b) (9, row-major) [m/rad]; returns False if the
+    spheres do not meet or D is singular."""
+    P, dP, ddP = np.empty(9, theta.dtype), np.empty(9, theta.dtype), np.empty(9, theta.dtype)
+    D, D_inverse, b = np.empty(9, theta.dtype), np.empty(9, theta.dtype), np.empty(3, theta.dtype)
+    if not _sphere_rows(geometry, theta, tip, P, dP, ddP, D, D_inverse, b):
+        return False
+    for k in range(3):
+        for m in range(3):
+            J[3 * k + m] = D_inverse[3 * k + m] * b[m]
+    return True
+
+
+@kernel
+def exact_tip_rates(geometry, theta, theta_dot, tip, tip_dot, jdot_theta_dot):
+    """Exact tip X [m], X_dot = J theta_dot [m/s] and J_dot theta_dot [m/s^2] (3 each) without
+    forming J or J_dot (module docstring); returns False if the spheres do not meet or D is
+    singular."""
+    P, dP, ddP = np.empty(9, theta.dtype), np.empty(9, theta.dtype), np.empty(9, theta.dtype)
+    D, D_inverse, b = np.empty(9, theta.dtype), np.empty(9, theta.dtype), np.empty(3, theta.dtype)
+    if not _sphere_rows(geometry, theta, tip, P, dP, ddP, D, D_inverse, b):
+        return False
+    rhs = np.empty(3, theta.dtype)
+    for k in range(3):
+        rhs[k] = b[k] * theta_dot[k]
+    _times_vector(D_inverse, rhs, tip_dot)
+    D_dot = D  # d_k_dot = X_dot - P'_k theta_dot_k, written over d_k once d_k . P''_k is used
+    for k in range(3):
+        d_ddP = _row_dot(D, k, ddP, k)
+        for i in range(3):
+            D_dot[3 * k + i] = tip_dot[i] - dP[3 * k + i] * theta_dot[k]
+        b_dot = _row_dot(D_dot, k, dP, k) + d_ddP * theta_dot[k]
+        rhs[k] = b_dot * theta_dot[k] - (
+            D_dot[3 * k] * tip_dot[0]
+            + D_dot[3 * k + 1] * tip_dot[1]
+            + D_dot[3 * k + 2] * tip_dot[2]
+        )
+    _times_vector(D_inverse, rhs, jdot_theta_dot)
+    return True
+
+
+@kernel
+def exact_evaluate(geometry, theta, theta_dot, tip, tip_dot, J, J_dot):
+    """Exact tip [m], tip_dot = J theta_dot [m/s] (3 each), J [m/rad] and
+    J_dot = D^-1 (B_dot - D_dot J) [m/(rad*s)] (9 each, row-major); returns False if the
+    spheres do not meet or D is singular."""
+    P, dP, ddP = np.empty(9, theta.dtype), np.empty(9, theta.dtype), np.empty(9, theta.dtype)
+    D, D_inverse, b = np.empty(9, theta.dtype), np.empty(9, theta.dtype), np.empty(3, theta.dtype)
+    if not _sphere_rows(geometry, theta, tip, P, dP, ddP, D, D_inverse, b):
+        return False
+    for k in range(3):
+        for m in range(3):
+            J[3 * k + m] = D_inverse[3 * k + m] * b[m]
+    _times_vector(J, theta_dot, tip_dot)
+    rhs = np.empty(9, theta.dtype)
+    D_dot = D  # d_k_dot = X_dot - P'_k theta_dot_k, written over d_k once d_k . P''_k is used
+    for k in range(3):
+        d_ddP = _row_dot(D, k, ddP, k)
+        for i in range(3):
+            D_dot[3 * k + i] = tip_dot[i] - dP[3 * k + i] * theta_dot[k]
+        b_dot = _row_dot(D_dot, k, dP, k) + d_ddP * theta_dot[k]
+        for m in range(3):
+            D_dot_J = (
+                D_dot[3 * k] * J[m] + D_dot[3 * k + 1] * J[3 + m] + D_dot[3 * k + 2] * J[6 + m]
+            )
+            rhs[3 * k + m] = b_dot - D_dot_J if m == k else -D_dot_J
+    for k in range(3):
+        for m in range(3):
+            J_dot[3 * k + m] = (
+                D_inverse[3 * k] * rhs[m]
+                + D_inverse[3 * k + 1] * rhs[3 + m]
+                + D_inverse[3 * k + 2] * rhs[6 + m]
+            )
+    return True
+
+
+_UNREACHABLE = "theta = {}: the three link spheres do not meet (joint angles unreachable)"
 
 
 def forward_kinematics(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
-    """Exact tip position X(theta) in M, shape (..., 3), m.
+    """Exact tip position X(theta) in M, shape (..., 3), m (:func:`exact_tip`).
 
     Raises:
       ValueError: if theta is not finite of shape (..., 3), or the spheres do not meet.
     """
-    theta = _as_joint_array(theta)
-    return _trilaterate(arm_ends(geometry, theta), geometry.L)
+    theta = joint_vectors(theta, "theta")
+    tip = np.empty(theta.shape)
+    vector = geometry.vector
+    for index in np.ndindex(theta.shape[:-1]):
+        if not exact_tip(vector, theta[index], tip[index]):
+            raise ValueError(_UNREACHABLE.format(theta[index].tolist()))
+    return tip
 
 
 def jacobian(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
-    """Exact J = dX/dtheta, shape (..., 3, 3), m/rad."""
-    return evaluate(geometry, theta).J
+    """Exact J = dX/dtheta, shape (..., 3, 3), m/rad (:func:`exact_jacobian`).
+
+    Raises:
+      ValueError: if theta is not finite of shape (..., 3), or the spheres do not meet.
+    """
+    theta = joint_vectors(theta, "theta")
+    tip, J = np.empty(theta.shape), np.empty(theta.shape[:-1] + (9,))
+    vector = geometry.vector
+    for index in np.ndindex(theta.shape[:-1]):
+        if not exact_jacobian(vector, theta[index], tip[index], J[index]):
+            raise ValueError(_UNREACHABLE.format(theta[index].tolist()))
+    return J.reshape(theta.shape + (3,))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,112 +271,24 @@ class MicroKinematicState:
 def evaluate(
     geometry: MicroGeometry, theta: np.ndarray, theta_dot: np.ndarray | None = None
 ) -> MicroKinematicState:
-    """Exact tip, tip velocity, Jacobian and its time derivative at (theta, theta_dot).
+    """Exact tip, tip velocity, Jacobian and its time derivative at (theta, theta_dot)
+    (:func:`exact_evaluate`); theta_dot defaults to zero (then tip_dot and J_dot are zero).
 
-    theta_dot defaults to zero (then tip_dot and J_dot are zero).
+    Raises:
+      ValueError: if theta or theta_dot is not finite of shape (..., 3), or the spheres do not
+        meet.
     """
-    theta = _as_joint_array(theta)
-    theta_dot = (
-        np.zeros_like(theta) if theta_dot is None else _as_joint_array(theta_dot, "theta_dot")
+    theta, theta_dot = joint_states(theta, theta_dot)
+    shape = theta.shape[:-1]
+    tip, tip_dot = np.empty(theta.shape), np.empty(theta.shape)
+    J, J_dot = np.empty(shape + (9,)), np.empty(shape + (9,))
+    vector = geometry.vector
+    for i in np.ndindex(shape):
+        if not exact_evaluate(vector, theta[i], theta_dot[i], tip[i], tip_dot[i], J[i], J_dot[i]):
+            raise ValueError(_UNREACHABLE.format(theta[i].tolist()))
+    return MicroKinematicState(
+        tip=tip, tip_dot=tip_dot, J=J.reshape(shape + (3, 3)), J_dot=J_dot.reshape(shape + (3, 3))
     )
-    theta, theta_dot = np.broadcast_arrays(theta, theta_dot)
-    P = arm_ends(geometry, theta)
-    dP = arm_end_derivatives(geometry, theta)
-    X = _trilaterate(P, geometry.L)
-    D = X[..., None, :] - P
-    b = np.einsum("...ki,...ki->...k", D, dP)
-    D_inv = np.linalg.inv(D)
-    J = D_inv * b[..., None, :]
-    X_dot = np.einsum("...ij,...j->...i", J, theta_dot)
-    D_dot = X_dot[..., None, :] - dP * theta_dot[..., None]
-    ddP = -(P - geometry.pivot)
-    b_dot = (
-        np.einsum("...ki,...ki->...k", D_dot, dP)
-        + np.einsum("...ki,...ki->...k", D, ddP) * theta_dot
-    )
-    rhs = b_dot[..., None] * np.eye(3) - D_dot @ J
-    J_dot = D_inv @ rhs
-    return MicroKinematicState(tip=X, tip_dot=X_dot, J=J, J_dot=J_dot)
-
-
-def _solve3(D: list, b: list) -> list[float]:
-    """x with D x = b for D as 3 rows of floats, by Cramer's rule (cofactors)."""
-    (a, b_, c), (d, e, f), (g, h, i) = D
-    co_a, co_b, co_c = e * i - f * h, f * g - d * i, d * h - e * g
-    inverse_det = 1.0 / (a * co_a + b_ * co_b + c * co_c)
-    y0, y1, y2 = b
-    return [
-        (co_a * y0 + (c * h - b_ * i) * y1 + (b_ * f - c * e) * y2) * inverse_det,
-        (co_b * y0 + (a * i - c * g) * y1 + (c * d - a * f) * y2) * inverse_det,
-        (co_c * y0 + (b_ * g - a * h) * y1 + (a * e - b_ * d) * y2) * inverse_det,
-    ]
-
-
-def _dot(u, v) -> float:
-    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
-
-
-def tip_rates(
-    geometry: MicroGeometry, theta: list[float], theta_dot: list[float]
-) -> tuple[list[float], list[float], list[float]]:
-    """(X, X_dot = J theta_dot, J_dot theta_dot) of one configuration in Python floats, from the
-    module docstring's equations applied to theta_dot without forming J:
-
-        D X_dot = b * theta_dot,   D (J_dot theta_dot) = b_dot * theta_dot - D_dot X_dot.
-
-    No validation (the caller checks finiteness); raises ValueError if the spheres do not
-    meet. Agrees with ``evaluate`` to rounding."""
-    pivot, e, r, A, L = _float_geometry(geometry)
-    P, dP, ddP = [], [], []
-    for k in range(3):
-        s, c = math.sin(theta[k]), math.cos(theta[k])
-        arm = [A[k] * (s * e[k][m] + c * r[k][m]) for m in range(3)]
-        P.append([pivot[k][m] + arm[m] for m in range(3)])
-        dP.append([A[k] * (c * e[k][m] - s * r[k][m]) for m in range(3)])
-        ddP.append([-value for value in arm])
-    u = [P[1][m] - P[0][m] for m in range(3)]
-    v = [P[2][m] - P[0][m] for m in range(3)]
-    uu, vv, uv = _dot(u, u), _dot(v, v), _dot(u, v)
-    d1 = 0.5 * (uu + L[0] ** 2 - L[1] ** 2)
-    d2 = 0.5 * (vv + L[0] ** 2 - L[2] ** 2)
-    gram = uu * vv - uv**2
-    a = (vv * d1 - uv * d2) / gram
-    b = (uu * d2 - uv * d1) / gram
-    w_p = [a * u[m] + b * v[m] for m in range(3)]
-    n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
-    t_squared = (L[0] ** 2 - _dot(w_p, w_p)) / gram
-    if t_squared < 0.0:
-        raise ValueError("theta: the three link spheres do not meet (joint angles unreachable)")
-    t = math.sqrt(t_squared)
-    X = [P[0][m] + w_p[m] + t * n[m] for m in range(3)]
-    D = [[X[m] - P[k][m] for m in range(3)] for k in range(3)]
-    X_dot = _solve3(D, [_dot(D[k], dP[k]) * theta_dot[k] for k in range(3)])
-    D_dot = [[X_dot[m] - dP[k][m] * theta_dot[k] for m in range(3)] for k in range(3)]
-    rhs = [
-        (_dot(D_dot[k], dP[k]) + _dot(D[k], ddP[k]) * theta_dot[k]) * theta_dot[k]
-        - _dot(D_dot[k], X_dot)
-        for k in range(3)
-    ]
-    return X, X_dot, _solve3(D, rhs)
-
-
-_FLOAT_GEOMETRY: dict[int, tuple] = {}
-
-
-def _float_geometry(geometry: MicroGeometry) -> tuple:
-    """(pivot, e, r as rows, A, L) of ``geometry`` as tuples of floats, remembered per geometry
-    object (MicroGeometry is frozen)."""
-    held = _FLOAT_GEOMETRY.get(id(geometry))
-    if held is not None and held[0] is geometry:
-        return held[1]
-    rows = (geometry.pivot, geometry.e, geometry.r)
-    constants = (
-        *(tuple(map(tuple, value.tolist())) for value in rows),
-        tuple(geometry.A.tolist()),
-        tuple(geometry.L.tolist()),
-    )
-    _FLOAT_GEOMETRY[id(geometry)] = (geometry, constants)
-    return constants
 
 
 @dataclasses.dataclass(frozen=True)
@@ -239,8 +312,15 @@ class ExactMicroKinematics:
         return evaluate(self.geometry, theta, theta_dot)
 
     def tip_rates(
-        self, theta: list[float], theta_dot: list[float]
-    ) -> tuple[list[float], list[float], list[float]]:
-        """(X, J theta_dot, J_dot theta_dot) of one finite configuration given as 3 floats each
-        (module function ``tip_rates``)."""
-        return tip_rates(self.geometry, theta, theta_dot)
+        self, theta: np.ndarray, theta_dot: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(X, J theta_dot, J_dot theta_dot) of one configuration (:func:`exact_tip_rates`).
+
+        Raises:
+          ValueError: if theta or theta_dot is not 3 finite values, or the spheres do not meet.
+        """
+        theta, theta_dot = one_configuration(theta, theta_dot)
+        out = np.empty((3, 3))
+        if not exact_tip_rates(self.geometry.vector, theta, theta_dot, out[0], out[1], out[2]):
+            raise ValueError(_UNREACHABLE.format(theta.tolist()))
+        return out[0], out[1], out[2]

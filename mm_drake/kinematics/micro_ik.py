@@ -8,7 +8,10 @@ Inverse kinematics, one branch at a time. With w_k = X - C_k, the sphere equatio
 
 whose root near theta_k = 0 (the mechanism's branch) is
 
-    theta_k = atan2(b_k, a_k) - acos(c_k / sqrt(a_k^2 + b_k^2)).
+    theta_k = atan2(b_k, a_k) - acos(c_k / sqrt(a_k^2 + b_k^2))
+            = atan2(b_k, a_k) - atan2(sqrt(a_k^2 + b_k^2 - c_k^2), c_k),
+
+real where c_k^2 <= a_k^2 + b_k^2 (the branch reaches the tip).
 
 Workspace. A tip X is inside when it lies in the cube |X_i| <= workspace_half_width and every
 link k stays within max_link_angle of its centre direction e_k:
@@ -25,6 +28,10 @@ link's axis;
 for the cube faces the distance is exact by construction. Inside, the distance to the boundary of
 an intersection is the smallest of the distances to each set's boundary, so the result is exact;
 outside it is the largest single violation, a lower bound of the true distance.
+
+The laws are kernels on the MICRO_GEOMETRY vector and one tip (``micro_ik``, ``link_angles``,
+``workspace_contains``, ``workspace_distance``); :class:`MicroWorkspace` validates its
+arguments, accepts one tip (3,) or a batch (..., 3) and loops over them.
 """
 
 from __future__ import annotations
@@ -34,66 +41,206 @@ import math
 
 import numpy as np
 
-from mm_drake.kinematics.micro_exact import (
-    arm_end_derivatives,
-    arm_ends,
-    forward_kinematics,
+from mm_drake.jit import kernel
+from mm_drake.kinematics.micro_exact import exact_tip
+from mm_drake.kinematics.micro_geometry import MicroGeometry, arm_end, joint_vectors
+from mm_drake.layouts import (
+    MICRO_GEOMETRY_A,
+    MICRO_GEOMETRY_E,
+    MICRO_GEOMETRY_L,
+    MICRO_GEOMETRY_PIVOT,
+    MICRO_GEOMETRY_R,
 )
-from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.params import MicroParams
 
-_CLOSEST_POINT_ITERATIONS = 6
-_CLOSEST_POINT_STARTS = 8
+CLOSEST_POINT_ITERATIONS = 6
+"""Passes of the closest-point iteration (module docstring); assumption: enough for the
+distance to 1e-7 m on this geometry (tests/kinematics/test_micro_ik.py)."""
+CLOSEST_POINT_STARTS = 8
+"""Starting points around each link's axis (module docstring); assumption: enough to find the
+nearest side of each cone."""
 
 
-def _as_tip_array(tip: np.ndarray) -> np.ndarray:
-    array = np.asarray(tip, dtype=float)
-    if array.ndim == 0 or array.shape[-1] != 3:
-        raise ValueError(f"tip: expected shape (..., 3), got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError(f"tip = {array!r}: must be finite")
-    return array
+@kernel
+def branch_angle(geometry, k, tip):
+    """(reachable, theta_k): the angle [rad] of branch k that puts its link end at the tip
+    (module docstring); reachable is False (and theta_k NaN) if the branch cannot reach it."""
+    A = geometry[MICRO_GEOMETRY_A + k]
+    L = geometry[MICRO_GEOMETRY_L + k]
+    a = b = ww = 0.0
+    for i in range(3):
+        w = tip[i] - geometry[MICRO_GEOMETRY_PIVOT + 3 * k + i]
+        a += w * geometry[MICRO_GEOMETRY_R + 3 * k + i]
+        b += w * geometry[MICRO_GEOMETRY_E + 3 * k + i]
+        ww += w * w
+    c = (ww + (A * A - L * L)) * (0.5 / A)
+    slack = a * a + b * b - c * c
+    if not slack >= 0.0:
+        return False, np.nan
+    return True, np.arctan2(b, a) - np.arctan2(np.sqrt(slack), c)
 
 
-def _ik_unchecked(geometry: MicroGeometry, tip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """theta(tip) and the reach ratio |c_k| / rho_k (> 1 where a branch cannot reach)."""
-    w = tip[..., None, :] - geometry.pivot
-    a = np.einsum("...ki,ki->...k", w, geometry.r)
-    b = np.einsum("...ki,ki->...k", w, geometry.e)
-    c = (np.einsum("...ki,...ki->...k", w, w) + geometry.A**2 - geometry.L**2) / (2 * geometry.A)
-    rho = np.hypot(a, b)
-    ratio = np.abs(c) / rho
-    theta = np.arctan2(b, a) - np.arccos(np.clip(c / rho, -1.0, 1.0))
-    return theta, ratio
+@kernel
+def micro_ik(geometry, tip, theta):
+    """Exact inverse kinematics: the joint angles theta (3) [rad] of the tip (3) [m] in M, on
+    the mechanism's branch; returns False if a branch cannot reach the tip (its theta_k is
+    then NaN)."""
+    reachable = True
+    for k in range(3):
+        ok, angle = branch_angle(geometry, k, tip)
+        theta[k] = angle
+        reachable = reachable and ok
+    return reachable
+
+
+@kernel
+def link_cosine(geometry, k, tip, gradient):
+    """(ok, d_k . e_k / L_k) with d_k = tip - P_k(theta_k(tip)), the cosine of link k's angle
+    from e_k, and its gradient with respect to the tip (3) [1/m] (module docstring); ok is False
+    if branch k cannot reach the tip."""
+    reachable, theta_k = branch_angle(geometry, k, tip)
+    if not reachable:
+        return False, 0.0
+    P, dP, ddP = np.empty(9, tip.dtype), np.empty(9, tip.dtype), np.empty(9, tip.dtype)
+    arm_end(geometry, k, theta_k, P, dP, ddP)
+    L = geometry[MICRO_GEOMETRY_L + k]
+    d = np.empty(3, tip.dtype)
+    along = 0.0
+    d_e = 0.0
+    d_dP = 0.0
+    for i in range(3):
+        e = geometry[MICRO_GEOMETRY_E + 3 * k + i]
+        d[i] = tip[i] - P[3 * k + i]
+        d_e += d[i] * e
+        along += dP[3 * k + i] * e
+        d_dP += d[i] * dP[3 * k + i]
+    if d_dP == 0.0:
+        return False, 0.0
+    ratio = along / d_dP
+    for i in range(3):
+        gradient[i] = (geometry[MICRO_GEOMETRY_E + 3 * k + i] - ratio * d[i]) / L
+    return True, d_e / L
+
+
+@kernel
+def link_angles(geometry, tip, angles):
+    """phi_k, the angle [rad] of each link from its centre direction e_k, at the tip (3) [m];
+    returns False if a branch cannot reach the tip."""
+    gradient = np.empty(3, tip.dtype)
+    for k in range(3):
+        ok, cosine = link_cosine(geometry, k, tip, gradient)
+        if not ok:
+            return False
+        angles[k] = np.arccos(min(1.0, max(-1.0, cosine)))
+    return True
+
+
+@kernel
+def workspace_contains(geometry, half_width, max_link_angle, tip):
+    """Whether the tip (3) [m] is in the workspace: every branch reaches it, |tip_i| <=
+    half_width [m] and every link is within max_link_angle [rad] of e_k (boundary included)."""
+    limit = np.cos(max_link_angle)
+    gradient = np.empty(3, tip.dtype)
+    for k in range(3):
+        if abs(tip[k]) > half_width:
+            return False
+        ok, cosine = link_cosine(geometry, k, tip, gradient)
+        if not (ok and cosine >= limit):
+            return False
+    return True
+
+
+@kernel
+def _cone_distance(geometry, k, max_link_angle, tip):
+    """(ok, distance [m]) of the tip to the surface phi_k = max_link_angle, signed (> 0 inside
+    the cone), by the closest-point iteration of the module docstring from
+    CLOSEST_POINT_STARTS points around link k's axis; ok is False if branch k cannot reach the
+    tip or no start converges within reach."""
+    reachable, theta_k = branch_angle(geometry, k, tip)
+    if not reachable:
+        return False, 0.0
+    limit = np.cos(max_link_angle)
+    gradient = np.empty(3, tip.dtype)
+    P, dP, ddP = np.empty(9, tip.dtype), np.empty(9, tip.dtype), np.empty(9, tip.dtype)
+    arm_end(geometry, k, theta_k, P, dP, ddP)
+    e, r = np.empty(3, tip.dtype), np.empty(3, tip.dtype)
+    for i in range(3):
+        e[i] = geometry[MICRO_GEOMETRY_E + 3 * k + i]
+        r[i] = geometry[MICRO_GEOMETRY_R + 3 * k + i]
+    normal = np.array(
+        [e[1] * r[2] - e[2] * r[1], e[2] * r[0] - e[0] * r[2], e[0] * r[1] - e[1] * r[0]]
+    )
+    along = 0.0
+    for i in range(3):
+        along += (tip[i] - P[3 * k + i]) * e[i]
+    radius = geometry[MICRO_GEOMETRY_L + k] * np.sin(max_link_angle)
+    closest = np.empty(3, tip.dtype)
+    best = -1.0
+    for start in range(CLOSEST_POINT_STARTS):
+        angle = start * (2.0 * np.pi / CLOSEST_POINT_STARTS)
+        for i in range(3):
+            transverse = (tip[i] - P[3 * k + i]) - along * e[i]
+            direction = np.cos(angle) * r[i] + np.sin(angle) * normal[i]
+            closest[i] = tip[i] - transverse + radius * direction
+        converged = True
+        for _ in range(CLOSEST_POINT_ITERATIONS):
+            ok, cosine = link_cosine(geometry, k, closest, gradient)
+            if not ok:
+                converged = False
+                break
+            step = limit - cosine
+            norm_squared = 0.0
+            for i in range(3):
+                step -= gradient[i] * (tip[i] - closest[i])
+                norm_squared += gradient[i] * gradient[i]
+            scale = step / norm_squared
+            for i in range(3):
+                closest[i] = tip[i] + scale * gradient[i]
+        if converged:
+            distance = np.sqrt(
+                (tip[0] - closest[0]) ** 2 + (tip[1] - closest[1]) ** 2 + (tip[2] - closest[2]) ** 2
+            )
+            if best < 0.0 or distance < best:
+                best = distance
+    if best < 0.0:
+        return False, 0.0
+    sign = 1.0 if along / geometry[MICRO_GEOMETRY_L + k] >= limit else -1.0
+    return True, sign * best
+
+
+@kernel
+def workspace_distance(geometry, half_width, max_link_angle, tip):
+    """(ok, distance [m]): the signed distance of the tip (3) to the workspace boundary,
+    > 0 inside (module docstring); ok is False if a branch cannot reach the tip."""
+    distance = half_width - abs(tip[0])
+    for i in range(1, 3):
+        distance = min(distance, half_width - abs(tip[i]))
+    for k in range(3):
+        ok, cone = _cone_distance(geometry, k, max_link_angle, tip)
+        if not ok:
+            return False, 0.0
+        distance = min(distance, cone)
+    return True, distance
 
 
 def inverse_kinematics_unchecked(geometry: MicroGeometry, tip: np.ndarray) -> np.ndarray:
-    """theta(tip), shape (..., 3), rad, without the workspace check.
+    """theta(tip), shape (..., 3), rad, without the workspace check (:func:`micro_ik`).
 
     Raises:
-      ValueError: if some branch cannot reach the tip at all.
+      ValueError: if the tip is not finite of shape (..., 3), or some branch cannot reach it.
     """
-    tip = _as_tip_array(tip)
-    theta, ratio = _ik_unchecked(geometry, tip)
-    if np.any(ratio > 1.0):
-        raise ValueError(
-            f"tip {tip.tolist()} m: out of reach of branch(es) "
-            f"{sorted(set(np.argwhere(ratio > 1.0)[:, -1].tolist()))}"
-        )
+    tip = joint_vectors(tip, "tip")
+    theta = np.empty(tip.shape)
+    vector = geometry.vector
+    for index in np.ndindex(tip.shape[:-1]):
+        if not micro_ik(vector, tip[index], theta[index]):
+            raise _out_of_reach(tip[index], theta[index])
     return theta
 
 
-def _link_cosines(geometry: MicroGeometry, tip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d_k . e_k / L_k and its gradient with respect to the tip, (..., 3) and (..., 3, 3)."""
-    theta, _ = _ik_unchecked(geometry, tip)
-    P = arm_ends(geometry, theta)
-    dP = arm_end_derivatives(geometry, theta)
-    d = tip[..., None, :] - P
-    cosine = np.einsum("...ki,ki->...k", d, geometry.e) / geometry.L
-    along = np.einsum("...ki,ki->...k", dP, geometry.e)
-    denominator = np.einsum("...ki,...ki->...k", d, dP)
-    gradient = (geometry.e - (along / denominator)[..., None] * d) / geometry.L[:, None]
-    return cosine, gradient
+def _out_of_reach(tip: np.ndarray, theta: np.ndarray) -> ValueError:
+    branches = np.flatnonzero(np.isnan(theta)).tolist()
+    return ValueError(f"tip {tip.tolist()} m: out of reach of branch(es) {branches}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -114,79 +261,77 @@ class MicroWorkspace:
         )
 
     def link_angles(self, tip: np.ndarray) -> np.ndarray:
-        """phi_k(X), the angle of each link from e_k, shape (..., 3), rad."""
-        tip = _as_tip_array(tip)
-        inverse_kinematics_unchecked(self.geometry, tip)
-        cosine, _ = _link_cosines(self.geometry, tip)
-        return np.arccos(np.clip(cosine, -1.0, 1.0))
-
-    def _cone_distances(self, tip: np.ndarray) -> np.ndarray:
-        geometry, limit = self.geometry, math.cos(self.max_link_angle)
-        theta, _ = _ik_unchecked(geometry, tip)
-        d = tip[..., None, :] - arm_ends(geometry, theta)
-        along = np.einsum("...ki,ki->...k", d, geometry.e)
-        transverse = d - along[..., None] * geometry.e
-        angles = np.linspace(0.0, 2.0 * np.pi, _CLOSEST_POINT_STARTS, endpoint=False)
-        normal = np.cross(geometry.e, geometry.r)
-        directions = (
-            np.cos(angles)[:, None, None] * geometry.r + np.sin(angles)[:, None, None] * normal
-        )
-        axis_point = tip[..., None, :] - transverse
-        radius = (geometry.L * math.sin(self.max_link_angle))[:, None]
-        # (..., start, link, 3): starting points on the approximate cone surface around each link
-        closest = axis_point[..., None, :, :] + radius * directions
-        target = np.broadcast_to(tip[..., None, None, :], closest.shape)
-        rows = np.arange(3)
-        for _ in range(_CLOSEST_POINT_ITERATIONS):
-            cosine, gradient = _link_cosines(geometry, closest)
-            g = limit - cosine[..., rows, rows]
-            grad = -gradient[..., rows, rows, :]
-            step = g + np.einsum("...ki,...ki->...k", grad, target - closest)
-            scale = step / np.einsum("...ki,...ki->...k", grad, grad)
-            closest = target - scale[..., None] * grad
-        distance = np.linalg.norm(target - closest, axis=-1).min(axis=-2)
-        sign = np.where(along / geometry.L >= limit, 1.0, -1.0)
-        return sign * distance
-
-    def distance_to_boundary(self, tip: np.ndarray) -> np.ndarray:
-        """Signed distance of the tip to the workspace boundary, m: > 0 inside, < 0 outside
-        (outside: the largest single violation, a lower bound of the true distance).
+        """phi_k(X), the angle of each link from e_k, shape (..., 3), rad (:func:`link_angles`).
 
         Raises:
-          ValueError: if some branch cannot reach the tip at all.
+          ValueError: if the tip is not finite of shape (..., 3), or some branch cannot reach it.
         """
-        tip = _as_tip_array(tip)
-        inverse_kinematics_unchecked(self.geometry, tip)
-        cube = self.half_width - np.abs(tip)
-        cones = self._cone_distances(tip)
-        return np.minimum(cube.min(axis=-1), cones.min(axis=-1))
+        tip = joint_vectors(tip, "tip")
+        angles = np.empty(tip.shape)
+        vector = self.geometry.vector
+        for index in np.ndindex(tip.shape[:-1]):
+            if not link_angles(vector, tip[index], angles[index]):
+                raise self._out_of_reach(tip[index])
+        return angles
 
-    def in_workspace(self, tip: np.ndarray) -> np.ndarray:
-        """True where the tip is inside the workspace (boundary included)."""
-        tip = _as_tip_array(tip)
-        _, ratio = _ik_unchecked(self.geometry, tip)
-        reachable = np.all(ratio <= 1.0, axis=-1)
-        cosine, _ = _link_cosines(self.geometry, np.where(reachable[..., None], tip, 0.0))
-        inside = np.all(np.abs(tip) <= self.half_width, axis=-1) & np.all(
-            cosine >= math.cos(self.max_link_angle), axis=-1
-        )
-        return reachable & inside
+    def distance_to_boundary(self, tip: np.ndarray) -> np.ndarray | float:
+        """Signed distance of the tip to the workspace boundary, m: > 0 inside, < 0 outside
+        (outside: the largest single violation, a lower bound of the true distance), shape
+        (...) (:func:`workspace_distance`).
 
-    def in_joint_workspace(self, theta: np.ndarray) -> np.ndarray:
-        """True where the joint angles put the tip inside the workspace."""
-        try:
-            tip = forward_kinematics(self.geometry, theta)
-        except ValueError:
-            return np.zeros(np.shape(theta)[:-1], dtype=bool)
-        return self.in_workspace(tip)
+        Raises:
+          ValueError: if the tip is not finite of shape (..., 3), or some branch cannot reach it.
+        """
+        tip = joint_vectors(tip, "tip")
+        distance = np.empty(tip.shape[:-1])
+        vector = self.geometry.vector
+        for index in np.ndindex(tip.shape[:-1]):
+            ok, distance[index] = workspace_distance(
+                vector, self.half_width, self.max_link_angle, tip[index]
+            )
+            if not ok:
+                raise self._out_of_reach(tip[index])
+        return distance[()]
+
+    def in_workspace(self, tip: np.ndarray) -> np.ndarray | bool:
+        """True where the tip is inside the workspace (boundary included), shape (...)
+        (:func:`workspace_contains`).
+
+        Raises:
+          ValueError: if the tip is not finite of shape (..., 3).
+        """
+        tip = joint_vectors(tip, "tip")
+        inside = np.empty(tip.shape[:-1], dtype=bool)
+        vector = self.geometry.vector
+        for index in np.ndindex(tip.shape[:-1]):
+            inside[index] = workspace_contains(
+                vector, self.half_width, self.max_link_angle, tip[index]
+            )
+        return inside[()]
+
+    def in_joint_workspace(self, theta: np.ndarray) -> np.ndarray | bool:
+        """True where the joint angles put the tip inside the workspace, shape (...)
+        (:func:`mm_drake.kinematics.micro_exact.exact_tip`, then :func:`workspace_contains`).
+
+        Raises:
+          ValueError: if theta is not finite of shape (..., 3).
+        """
+        theta = joint_vectors(theta, "theta")
+        inside = np.empty(theta.shape[:-1], dtype=bool)
+        vector, tip = self.geometry.vector, np.empty(3)
+        for index in np.ndindex(theta.shape[:-1]):
+            inside[index] = exact_tip(vector, theta[index], tip) and workspace_contains(
+                vector, self.half_width, self.max_link_angle, tip
+            )
+        return inside[()]
 
     def inverse_kinematics(self, tip: np.ndarray) -> np.ndarray:
         """theta(tip), shape (..., 3), rad, for tips inside the workspace.
 
         Raises:
-          ValueError: if a tip is outside the workspace, saying by how much.
+          ValueError: if a tip is not finite of shape (..., 3), or outside the workspace,
+            saying by how much.
         """
-        tip = _as_tip_array(tip)
         theta = inverse_kinematics_unchecked(self.geometry, tip)
         distance = np.atleast_1d(self.distance_to_boundary(tip))
         if np.any(distance < 0.0):
@@ -197,3 +342,8 @@ class MicroWorkspace:
                 f"{self.half_width} m, links within {math.degrees(self.max_link_angle):.1f} deg)"
             )
         return theta
+
+    def _out_of_reach(self, tip: np.ndarray) -> ValueError:
+        theta = np.empty(3)
+        micro_ik(self.geometry.vector, tip, theta)
+        return _out_of_reach(tip, theta)
