@@ -17,6 +17,15 @@ angles = st.tuples(*[st.floats(-0.3, 0.3)] * 3).map(np.array)
 rates = st.tuples(*[st.floats(-5.0, 5.0)] * 3).map(np.array)
 
 
+def link_sines(geometry: MicroGeometry, tip: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """sigma_kj = (tip - P_k(theta_k)) . e_j / L_k for j != k (zero on the diagonal): the sines
+    of the link angles of a tip, from the arm ends' definition."""
+    P = geometry.pivot + geometry.A[:, None] * (
+        np.sin(theta)[:, None] * geometry.e + np.cos(theta)[:, None] * geometry.r
+    )
+    return (1.0 - np.eye(3)) * ((tip - P) @ geometry.e.T) / geometry.L[:, None]
+
+
 def test_exact_at_the_centre():
     approx = micro_approx.evaluate(GEOMETRY, np.zeros(3))
     exact = micro_exact.evaluate(GEOMETRY, np.zeros(3))
@@ -62,10 +71,10 @@ def test_many_passes_reach_the_fixed_point_of_the_paper_formula():
     tip = np.array([0.015, -0.015, 0.015])
     theta = inverse_kinematics_unchecked(GEOMETRY, tip)
     fixed = micro_approx.forward_kinematics(GEOMETRY, theta, passes=40)
-    sigma = micro_approx._link_sines(GEOMETRY, fixed, np.cos(theta))
+    sigma = link_sines(GEOMETRY, fixed, theta)
     residual = GEOMETRY.A * np.sin(theta) - GEOMETRY.L * (1 - np.sqrt(1 - sigma**2)).sum(-1)
     np.testing.assert_allclose(residual, fixed, atol=1e-15)
-    exact_sigma = micro_approx._link_sines(GEOMETRY, tip, np.cos(theta))
+    exact_sigma = link_sines(GEOMETRY, tip, theta)
     separable = GEOMETRY.L * (exact_sigma**2).prod(axis=-1, where=exact_sigma != 0) / 4
     q = exact_sigma / np.sqrt(1 - exact_sigma**2)
     np.testing.assert_allclose(fixed - tip, np.linalg.solve(np.eye(3) + q, separable), rtol=0.02)
@@ -95,7 +104,7 @@ def test_each_branch_uses_its_own_link_length():
     error = np.abs(micro_approx.forward_kinematics(geometry, theta, passes=1) - tip).max()
     assert error < 3e-6
     s = np.sin(theta)
-    sigma = micro_approx._link_sines(geometry, geometry.A * s, np.cos(theta))
+    sigma = link_sines(geometry, geometry.A * s, theta)
     with_l1 = geometry.A * s - geometry.L[0] * (1.0 - np.sqrt(1.0 - sigma**2)).sum(axis=-1)
     assert np.abs(with_l1 - tip).max() > 10 * error
 
@@ -116,38 +125,48 @@ def test_jacobian_and_its_derivative_match_finite_differences(theta, theta_dot, 
     np.testing.assert_allclose(state.tip_dot, state.J @ theta_dot, rtol=1e-12, atol=1e-15)
 
 
-def test_batched_evaluation_matches_single_calls():
-    theta = np.random.default_rng(3).uniform(-0.2, 0.2, (4, 3))
-    theta_dot = np.random.default_rng(4).uniform(-3, 3, (4, 3))
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(theta=angles, theta_dot=rates, passes=st.integers(1, 5))
+def test_tip_rates_match_finite_differences_along_theta_dot(theta, theta_dot, passes):
+    # tip_dot = d/dt tip(theta + t theta_dot) and J_dot theta_dot = d/dt (J theta_dot) at fixed
+    # theta_dot, from the kernel's own tip and J theta_dot at theta +- h theta_dot
+    h = 1e-6
+    kinematics = micro_approx.ApproxMicroKinematics(GEOMETRY, passes)
+    tip, tip_dot, bias = kinematics.tip_rates(theta, theta_dot)
+    ahead = kinematics.tip_rates(theta + h * theta_dot, theta_dot)
+    behind = kinematics.tip_rates(theta - h * theta_dot, theta_dot)
+    scale = 1 + np.abs(theta_dot).max()
+    np.testing.assert_allclose(tip, kinematics.tip(theta), rtol=0, atol=1e-16)
+    np.testing.assert_allclose(tip_dot, (ahead[0] - behind[0]) / (2 * h), atol=1e-9 * scale)
+    np.testing.assert_allclose(bias, (ahead[1] - behind[1]) / (2 * h), atol=1e-8 * scale**2)
+
+
+def test_batched_evaluation_loops_over_every_configuration():
+    # the batch (with theta_dot broadcast) puts configuration i's result at index i
+    theta = np.random.default_rng(3).uniform(-0.2, 0.2, (2, 2, 3))
+    theta_dot = np.random.default_rng(4).uniform(-3, 3, 3)
     batch = micro_approx.evaluate(GEOMETRY, theta, theta_dot)
-    for i in range(4):
-        single = micro_approx.evaluate(GEOMETRY, theta[i], theta_dot[i])
-        np.testing.assert_allclose(batch.J[i], single.J, rtol=1e-14, atol=1e-17)
-        np.testing.assert_allclose(batch.J_dot[i], single.J_dot, rtol=1e-14, atol=1e-16)
-        np.testing.assert_allclose(batch.tip[i], single.tip, rtol=1e-14, atol=1e-18)
+    assert batch.J.shape == (2, 2, 3, 3) and batch.tip_dot.shape == (2, 2, 3)
+    for i in np.ndindex(2, 2):
+        single = micro_approx.evaluate(GEOMETRY, theta[i], theta_dot)
+        for field in ("tip", "tip_dot", "J", "J_dot"):
+            np.testing.assert_array_equal(getattr(batch, field)[i], getattr(single, field))
+    np.testing.assert_array_equal(micro_approx.jacobian(GEOMETRY, theta), batch.J)
+    np.testing.assert_array_equal(micro_approx.forward_kinematics(GEOMETRY, theta), batch.tip)
 
 
-_ANGLE = st.floats(-0.3, 0.3)
-_RATE = st.floats(-5.0, 5.0)
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.lists(_ANGLE, min_size=3, max_size=3), st.lists(_RATE, min_size=3, max_size=3))
-def test_one_configuration_paths_match_the_batched_path(theta, theta_dot):
-    """The float paths for one configuration (evaluate, forward_kinematics, tip_rates) against
-    the batched numpy path run on a batch of one."""
-    theta, theta_dot = np.array(theta), np.array(theta_dot)
-    batched = micro_approx.evaluate(GEOMETRY, theta[None, :], theta_dot[None, :])
-    one = micro_approx.evaluate(GEOMETRY, theta, theta_dot)
-    for field in ("tip", "tip_dot", "J", "J_dot"):
-        np.testing.assert_allclose(getattr(one, field), getattr(batched, field)[0], atol=1e-12)
-    np.testing.assert_allclose(
-        micro_approx.forward_kinematics(GEOMETRY, theta), batched.tip[0], atol=1e-12
-    )
-    at_rest = micro_approx.evaluate(GEOMETRY, theta[None, :])
-    np.testing.assert_allclose(micro_approx.jacobian(GEOMETRY, theta), at_rest.J[0], atol=1e-12)
+@pytest.mark.parametrize(
+    ("theta", "theta_dot", "match"),
+    [
+        (np.zeros(2), np.zeros(3), "theta"),
+        (np.array([0.0, np.nan, 0.0]), np.zeros(3), "theta"),
+        (np.zeros(3), np.array([np.inf, 0.0, 0.0]), "theta_dot"),
+        (np.full(3, 1.5), np.zeros(3), "outside the domain"),
+    ],
+)
+def test_bad_joint_states_are_rejected(theta, theta_dot, match):
     kinematics = micro_approx.ApproxMicroKinematics(GEOMETRY)
-    tip, tip_dot, bias = kinematics.tip_rates(theta.tolist(), theta_dot.tolist())
-    np.testing.assert_allclose(tip, batched.tip[0], atol=1e-12)
-    np.testing.assert_allclose(tip_dot, batched.tip_dot[0], atol=1e-12)
-    np.testing.assert_allclose(bias, batched.J_dot[0] @ theta_dot, atol=1e-12)
+    with pytest.raises(ValueError, match=match):
+        kinematics.evaluate(theta, theta_dot)
+    with pytest.raises(ValueError, match=match):
+        kinematics.tip_rates(theta, theta_dot)

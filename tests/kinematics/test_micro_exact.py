@@ -23,11 +23,19 @@ def test_centre_tip_and_jacobian_in_closed_form():
     np.testing.assert_allclose(state.J, np.diag(GEOMETRY.A), atol=1e-15)
 
 
+def arm_ends(theta: np.ndarray) -> np.ndarray:
+    """P_k = C_k + A_k (sin(theta_k) e_k + cos(theta_k) r_k) as rows (micro_geometry's law)."""
+    s, c = np.sin(theta)[:, None], np.cos(theta)[:, None]
+    return GEOMETRY.pivot + GEOMETRY.A[:, None] * (s * GEOMETRY.e + c * GEOMETRY.r)
+
+
 @settings(max_examples=50, deadline=None)
 @given(theta=angles)
 def test_tip_lies_on_the_three_spheres_on_the_real_branch(theta):
+    # trilateration residual |Tip - P_k| = L_k, with P_k from the definition
     tip = micro_exact.forward_kinematics(GEOMETRY, theta)
-    d = tip - GEOMETRY.arm_ends(theta)
+    np.testing.assert_allclose(GEOMETRY.arm_ends(theta), arm_ends(theta), rtol=0, atol=1e-16)
+    d = tip - arm_ends(theta)
     np.testing.assert_allclose(np.linalg.norm(d, axis=1), GEOMETRY.L, rtol=1e-13)
     assert np.all(np.einsum("ki,ki->k", d, GEOMETRY.e) > 0.9 * GEOMETRY.L)
 
@@ -51,14 +59,16 @@ def test_jacobian_and_its_derivative_match_finite_differences(theta, theta_dot):
     np.testing.assert_allclose(state.tip_dot, state.J @ theta_dot, rtol=1e-14)
 
 
-def test_batch_evaluation_equals_single_evaluations():
+def test_batch_evaluation_loops_over_every_configuration():
     rng = np.random.default_rng(1)
     theta = rng.uniform(-0.25, 0.25, (4, 5, 3))
     theta_dot = rng.uniform(-2, 2, (4, 5, 3))
     batch = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
     one = micro_exact.evaluate(GEOMETRY, theta[2, 3], theta_dot[2, 3])
-    np.testing.assert_allclose(batch.tip[2, 3], one.tip, rtol=1e-15, atol=1e-18)
-    np.testing.assert_allclose(batch.J_dot[2, 3], one.J_dot, rtol=1e-13, atol=1e-16)
+    for field in ("tip", "tip_dot", "J", "J_dot"):
+        np.testing.assert_array_equal(getattr(batch, field)[2, 3], getattr(one, field))
+    np.testing.assert_array_equal(micro_exact.jacobian(GEOMETRY, theta), batch.J)
+    np.testing.assert_array_equal(micro_exact.forward_kinematics(GEOMETRY, theta), batch.tip)
 
 
 @pytest.mark.parametrize("theta", [np.zeros(2), np.array([0.0, np.nan, 0.0])])
@@ -102,17 +112,24 @@ def test_exact_fk_agrees_with_the_drake_plants_closed_chain(theta):
     np.testing.assert_allclose(tip, expected, atol=1e-5)
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3),
-    st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3),
-)
-def test_tip_rates_match_evaluate(theta, theta_dot):
-    """The float path (X, J theta_dot, J_dot theta_dot) against the numpy evaluate."""
-    theta, theta_dot = np.array(theta), np.array(theta_dot)
-    state = micro_exact.evaluate(GEOMETRY, theta, theta_dot)
+@settings(max_examples=30, deadline=None)
+@given(theta=angles, theta_dot=rates)
+def test_tip_rates_match_finite_differences_along_theta_dot(theta, theta_dot):
+    # X_dot = d/dt X(theta + t theta_dot), J_dot theta_dot = d/dt (J theta_dot) at fixed theta_dot
+    h = 1e-6
     kinematics = micro_exact.ExactMicroKinematics(GEOMETRY)
-    tip, tip_dot, bias = kinematics.tip_rates(theta.tolist(), theta_dot.tolist())
-    np.testing.assert_allclose(tip, state.tip, atol=1e-12)
-    np.testing.assert_allclose(tip_dot, state.tip_dot, atol=1e-12)
-    np.testing.assert_allclose(bias, state.J_dot @ theta_dot, atol=1e-12)
+    tip, tip_dot, bias = kinematics.tip_rates(theta, theta_dot)
+    ahead = kinematics.tip_rates(theta + h * theta_dot, theta_dot)
+    behind = kinematics.tip_rates(theta - h * theta_dot, theta_dot)
+    scale = 1 + np.abs(theta_dot).max()
+    np.testing.assert_allclose(tip, kinematics.tip(theta), rtol=0, atol=1e-16)
+    np.testing.assert_allclose(tip_dot, (ahead[0] - behind[0]) / (2 * h), atol=1e-9 * scale)
+    np.testing.assert_allclose(bias, (ahead[1] - behind[1]) / (2 * h), atol=1e-8 * scale**2)
+
+
+def test_unreachable_tip_rates_are_rejected():
+    kinematics = micro_exact.ExactMicroKinematics(GEOMETRY)
+    with pytest.raises(ValueError, match="do not meet"):
+        kinematics.tip_rates(np.full(3, -1.5), np.zeros(3))
+    with pytest.raises(ValueError, match="theta_dot"):
+        kinematics.tip_rates(np.zeros(3), np.array([0.0, np.nan, 0.0]))

@@ -10,7 +10,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from mm_drake.kinematics import micro_exact
-from mm_drake.kinematics.micro_ik import MicroWorkspace
+from mm_drake.kinematics.micro_ik import MicroWorkspace, micro_ik
 from mm_drake.params import MicroParams
 
 WORKSPACE = MicroWorkspace.from_params(MicroParams())
@@ -80,6 +80,17 @@ def test_distance_sign_agrees_with_membership(tip):
 def test_ik_outside_says_how_far():
     with pytest.raises(ValueError, match=r"outside the micro workspace by at least 5\.000 mm"):
         WORKSPACE.inverse_kinematics(np.array([H + 0.005, 0.0, 0.0]))
+
+
+def test_the_ik_kernel_flags_each_branch_that_cannot_reach():
+    # z = 0.5 m is beyond every branch's reach; x = -0.2 m beyond the y branch's only
+    theta = np.empty(3)
+    assert not micro_ik(GEOMETRY.vector, np.array([0.0, 0.0, 0.5]), theta)
+    assert np.all(np.isnan(theta))
+    assert not micro_ik(GEOMETRY.vector, np.array([-0.2, 0.0, 0.0]), theta)
+    assert np.isnan(theta[1]) and np.isfinite(theta[0]) and np.isfinite(theta[2])
+    assert micro_ik(GEOMETRY.vector, np.zeros(3), theta)
+    np.testing.assert_allclose(theta, 0.0, atol=1e-15)
 
 
 def test_unreachable_tip_is_rejected():
