@@ -80,7 +80,7 @@ class Figure10Params:
         micro_approx.APPROXIMATION_PASSES,
         unit="-",
         source="micro_approx.APPROXIMATION_PASSES: passes of the link-angle recipe, the default "
-        "the controller (ImpedanceController) runs",
+        "the impedance control law runs",
     )
 
     def _validate_extra(self, prefix: str) -> None:
@@ -272,20 +272,28 @@ def compute_fig10(params: Figure10Params | None = None) -> dict:
     )
 
 
+PLOT_ERROR_FLOOR = 1e-8
+"""Lower end of the log axes of Figure 10a/b [% and deg]; the centre, where both kinematics
+agree to rounding (about 1e-14), falls below it."""
+
+
 def _plot(path: Path, offsets: np.ndarray, sets: list[dict], labels: list[str], title: str):
-    figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 6.0))
-    for data, label in zip(sets, labels, strict=True):
-        top.plot(offsets * 1e3, data["magnitude_error_pct"], label=label)
-        bottom.plot(offsets * 1e3, data["direction_error_deg"], label=label)
-    top.axhline(PAPER_MAGNITUDE_BOUND_PCT, color="k", linestyle="--", label="paper bound")
-    bottom.axhline(PAPER_DIRECTION_BOUND_DEG, color="k", linestyle="--", label="paper bound")
-    top.set_ylabel("magnitude error [%]")
-    bottom.set_ylabel("direction error [deg]")
+    figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 6.4))
+    panels = (
+        (top, "magnitude_error_pct", PAPER_MAGNITUDE_BOUND_PCT, "%", "magnitude error [%]"),
+        (bottom, "direction_error_deg", PAPER_DIRECTION_BOUND_DEG, "deg", "direction error [deg]"),
+    )
+    for axes, key, bound, unit, ylabel in panels:
+        for data, label in zip(sets, labels, strict=True):
+            axes.plot(offsets * 1e3, data[key], label=label)
+        axes.axhline(bound, color="k", linestyle="--", label=f"paper bound, {bound:g} {unit}")
+        axes.set_yscale("log")
+        axes.set_ylim(PLOT_ERROR_FLOOR, bound * 10.0)
+        axes.set_ylabel(ylabel)
+        axes.grid(True, which="major", alpha=0.3)
+        axes.legend(fontsize="small", loc="lower right")
     bottom.set_xlabel("tip offset along x_M [mm]")
-    top.set_title(title)
-    top.legend(fontsize="small")
-    for axes in (top, bottom):
-        axes.grid(True, alpha=0.3)
+    top.set_title(title, fontsize="medium")
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
@@ -303,7 +311,7 @@ def write_fig10(out_dir: Path, params: Figure10Params | None = None) -> dict:
         out_dir / "fig10a.png",
         offsets,
         [data["fig10a"]],
-        ["velocity 0"],
+        ["tip velocity 0"],
         f"Fig. 10a: force error vs tip offset along x (F = {params.force_lbf} lbf per axis)",
     )
     _plot(
