@@ -239,12 +239,13 @@ def forward_kinematics(
     """
     passes = check_passes(passes)
     theta = joint_vectors(theta, "theta")
-    tip = np.empty(theta.shape)
+    rows = theta.reshape(-1, 3)
+    tip = np.empty(rows.shape)
     vector = geometry.vector
-    for index in np.ndindex(theta.shape[:-1]):
-        if not approx_tip(vector, theta[index], passes, tip[index]):
-            raise _outside(theta[index], passes)
-    return tip
+    for i in range(len(rows)):
+        if not approx_tip(vector, rows[i], passes, tip[i]):
+            raise _outside(rows[i], passes)
+    return tip.reshape(theta.shape)
 
 
 def jacobian(
@@ -257,11 +258,12 @@ def jacobian(
     """
     passes = check_passes(passes)
     theta = joint_vectors(theta, "theta")
-    tip, J = np.empty(theta.shape), np.empty(theta.shape[:-1] + (9,))
+    rows = theta.reshape(-1, 3)
+    tip, J = np.empty(rows.shape), np.empty((len(rows), 9))
     vector = geometry.vector
-    for index in np.ndindex(theta.shape[:-1]):
-        if not approx_jacobian(vector, theta[index], passes, tip[index], J[index]):
-            raise _outside(theta[index], passes)
+    for i in range(len(rows)):
+        if not approx_jacobian(vector, rows[i], passes, tip[i], J[i]):
+            raise _outside(rows[i], passes)
     return J.reshape(theta.shape + (3,))
 
 
@@ -280,17 +282,21 @@ def evaluate(
     """
     passes = check_passes(passes)
     theta, theta_dot = joint_states(theta, theta_dot)
-    shape = theta.shape[:-1]
-    tip, tip_dot = np.empty(theta.shape), np.empty(theta.shape)
-    J, J_dot = np.empty(shape + (9,)), np.empty(shape + (9,))
+    rows, rates = theta.reshape(-1, 3), theta_dot.reshape(-1, 3)
+    tip, tip_dot = np.empty(rows.shape), np.empty(rows.shape)
+    J, J_dot = np.empty((len(rows), 9)), np.empty((len(rows), 9))
     vector = geometry.vector
-    for i in np.ndindex(shape):
+    for i in range(len(rows)):
         if not approx_evaluate(
-            vector, theta[i], theta_dot[i], passes, tip[i], tip_dot[i], J[i], J_dot[i]
+            vector, rows[i], rates[i], passes, tip[i], tip_dot[i], J[i], J_dot[i]
         ):
-            raise _outside(theta[i], passes)
+            raise _outside(rows[i], passes)
+    matrix = theta.shape + (3,)
     return MicroKinematicState(
-        tip=tip, tip_dot=tip_dot, J=J.reshape(shape + (3, 3)), J_dot=J_dot.reshape(shape + (3, 3))
+        tip=tip.reshape(theta.shape),
+        tip_dot=tip_dot.reshape(theta.shape),
+        J=J.reshape(matrix),
+        J_dot=J_dot.reshape(matrix),
     )
 
 

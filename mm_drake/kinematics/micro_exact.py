@@ -232,12 +232,13 @@ def forward_kinematics(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray
       ValueError: if theta is not finite of shape (..., 3), or the spheres do not meet.
     """
     theta = joint_vectors(theta, "theta")
-    tip = np.empty(theta.shape)
+    rows = theta.reshape(-1, 3)
+    tip = np.empty(rows.shape)
     vector = geometry.vector
-    for index in np.ndindex(theta.shape[:-1]):
-        if not exact_tip(vector, theta[index], tip[index]):
-            raise ValueError(_UNREACHABLE.format(theta[index].tolist()))
-    return tip
+    for i in range(len(rows)):
+        if not exact_tip(vector, rows[i], tip[i]):
+            raise ValueError(_UNREACHABLE.format(rows[i].tolist()))
+    return tip.reshape(theta.shape)
 
 
 def jacobian(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
@@ -247,11 +248,12 @@ def jacobian(geometry: MicroGeometry, theta: np.ndarray) -> np.ndarray:
       ValueError: if theta is not finite of shape (..., 3), or the spheres do not meet.
     """
     theta = joint_vectors(theta, "theta")
-    tip, J = np.empty(theta.shape), np.empty(theta.shape[:-1] + (9,))
+    rows = theta.reshape(-1, 3)
+    tip, J = np.empty(rows.shape), np.empty((len(rows), 9))
     vector = geometry.vector
-    for index in np.ndindex(theta.shape[:-1]):
-        if not exact_jacobian(vector, theta[index], tip[index], J[index]):
-            raise ValueError(_UNREACHABLE.format(theta[index].tolist()))
+    for i in range(len(rows)):
+        if not exact_jacobian(vector, rows[i], tip[i], J[i]):
+            raise ValueError(_UNREACHABLE.format(rows[i].tolist()))
     return J.reshape(theta.shape + (3,))
 
 
@@ -279,15 +281,19 @@ def evaluate(
         meet.
     """
     theta, theta_dot = joint_states(theta, theta_dot)
-    shape = theta.shape[:-1]
-    tip, tip_dot = np.empty(theta.shape), np.empty(theta.shape)
-    J, J_dot = np.empty(shape + (9,)), np.empty(shape + (9,))
+    rows, rates = theta.reshape(-1, 3), theta_dot.reshape(-1, 3)
+    tip, tip_dot = np.empty(rows.shape), np.empty(rows.shape)
+    J, J_dot = np.empty((len(rows), 9)), np.empty((len(rows), 9))
     vector = geometry.vector
-    for i in np.ndindex(shape):
-        if not exact_evaluate(vector, theta[i], theta_dot[i], tip[i], tip_dot[i], J[i], J_dot[i]):
-            raise ValueError(_UNREACHABLE.format(theta[i].tolist()))
+    for i in range(len(rows)):
+        if not exact_evaluate(vector, rows[i], rates[i], tip[i], tip_dot[i], J[i], J_dot[i]):
+            raise ValueError(_UNREACHABLE.format(rows[i].tolist()))
+    matrix = theta.shape + (3,)
     return MicroKinematicState(
-        tip=tip, tip_dot=tip_dot, J=J.reshape(shape + (3, 3)), J_dot=J_dot.reshape(shape + (3, 3))
+        tip=tip.reshape(theta.shape),
+        tip_dot=tip_dot.reshape(theta.shape),
+        J=J.reshape(matrix),
+        J_dot=J_dot.reshape(matrix),
     )
 
 

@@ -65,26 +65,32 @@ def arm_ends(geometry, theta, P, dP, ddP):
 
 
 def joint_vectors(value, name: str) -> np.ndarray:
-    """``value`` as a float array of shape (..., 3) (one or a batch of joint or tip vectors).
+    """``value`` as a new float array of shape (..., 3) (one or a batch of joint or tip
+    vectors), C-contiguous and writable (the kernels' argument type).
 
     Raises:
       ValueError: naming ``name`` if the last dimension is not 3 or an entry is not finite.
     """
-    array = np.asarray(value, dtype=float)
+    array = np.array(value, dtype=float)
     if array.ndim == 0 or array.shape[-1] != 3:
         raise ValueError(f"{name}: expected shape (..., 3), got {array.shape}")
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise ValueError(f"{name} = {array.tolist()!r}: must be finite")
     return array
 
 
 def joint_states(theta, theta_dot) -> tuple[np.ndarray, np.ndarray]:
     """(theta, theta_dot) validated (:func:`joint_vectors`) and broadcast to one shape
-    (..., 3), as writable float arrays; theta_dot None is zero."""
+    (..., 3); theta_dot None is zero."""
     theta = joint_vectors(theta, "theta")
-    theta_dot = np.zeros(3) if theta_dot is None else joint_vectors(theta_dot, "theta_dot")
-    shape = np.broadcast_shapes(theta.shape, theta_dot.shape)
-    return np.array(np.broadcast_to(theta, shape)), np.array(np.broadcast_to(theta_dot, shape))
+    if theta_dot is None:
+        return theta, np.zeros_like(theta)
+    theta_dot = joint_vectors(theta_dot, "theta_dot")
+    if theta_dot.shape != theta.shape:
+        shape = np.broadcast_shapes(theta.shape, theta_dot.shape)
+        theta = np.array(np.broadcast_to(theta, shape))
+        theta_dot = np.array(np.broadcast_to(theta_dot, shape))
+    return theta, theta_dot
 
 
 def one_configuration(theta, theta_dot) -> tuple[np.ndarray, np.ndarray]:

@@ -230,12 +230,13 @@ def inverse_kinematics_unchecked(geometry: MicroGeometry, tip: np.ndarray) -> np
       ValueError: if the tip is not finite of shape (..., 3), or some branch cannot reach it.
     """
     tip = joint_vectors(tip, "tip")
-    theta = np.empty(tip.shape)
+    rows = tip.reshape(-1, 3)
+    theta = np.empty(rows.shape)
     vector = geometry.vector
-    for index in np.ndindex(tip.shape[:-1]):
-        if not micro_ik(vector, tip[index], theta[index]):
-            raise _out_of_reach(tip[index], theta[index])
-    return theta
+    for i in range(len(rows)):
+        if not micro_ik(vector, rows[i], theta[i]):
+            raise _out_of_reach(rows[i], theta[i])
+    return theta.reshape(tip.shape)
 
 
 def _out_of_reach(tip: np.ndarray, theta: np.ndarray) -> ValueError:
@@ -267,12 +268,13 @@ class MicroWorkspace:
           ValueError: if the tip is not finite of shape (..., 3), or some branch cannot reach it.
         """
         tip = joint_vectors(tip, "tip")
-        angles = np.empty(tip.shape)
+        rows = tip.reshape(-1, 3)
+        angles = np.empty(rows.shape)
         vector = self.geometry.vector
-        for index in np.ndindex(tip.shape[:-1]):
-            if not link_angles(vector, tip[index], angles[index]):
-                raise self._out_of_reach(tip[index])
-        return angles
+        for i in range(len(rows)):
+            if not link_angles(vector, rows[i], angles[i]):
+                raise self._out_of_reach(rows[i])
+        return angles.reshape(tip.shape)
 
     def distance_to_boundary(self, tip: np.ndarray) -> np.ndarray | float:
         """Signed distance of the tip to the workspace boundary, m: > 0 inside, < 0 outside
@@ -283,15 +285,16 @@ class MicroWorkspace:
           ValueError: if the tip is not finite of shape (..., 3), or some branch cannot reach it.
         """
         tip = joint_vectors(tip, "tip")
-        distance = np.empty(tip.shape[:-1])
+        rows = tip.reshape(-1, 3)
+        distance = np.empty(len(rows))
         vector = self.geometry.vector
-        for index in np.ndindex(tip.shape[:-1]):
-            ok, distance[index] = workspace_distance(
-                vector, self.half_width, self.max_link_angle, tip[index]
+        for i in range(len(rows)):
+            ok, distance[i] = workspace_distance(
+                vector, self.half_width, self.max_link_angle, rows[i]
             )
             if not ok:
-                raise self._out_of_reach(tip[index])
-        return distance[()]
+                raise self._out_of_reach(rows[i])
+        return distance.reshape(tip.shape[:-1])[()]
 
     def in_workspace(self, tip: np.ndarray) -> np.ndarray | bool:
         """True where the tip is inside the workspace (boundary included), shape (...)
@@ -301,13 +304,12 @@ class MicroWorkspace:
           ValueError: if the tip is not finite of shape (..., 3).
         """
         tip = joint_vectors(tip, "tip")
-        inside = np.empty(tip.shape[:-1], dtype=bool)
+        rows = tip.reshape(-1, 3)
+        inside = np.empty(len(rows), dtype=bool)
         vector = self.geometry.vector
-        for index in np.ndindex(tip.shape[:-1]):
-            inside[index] = workspace_contains(
-                vector, self.half_width, self.max_link_angle, tip[index]
-            )
-        return inside[()]
+        for i in range(len(rows)):
+            inside[i] = workspace_contains(vector, self.half_width, self.max_link_angle, rows[i])
+        return inside.reshape(tip.shape[:-1])[()]
 
     def in_joint_workspace(self, theta: np.ndarray) -> np.ndarray | bool:
         """True where the joint angles put the tip inside the workspace, shape (...)
@@ -317,13 +319,14 @@ class MicroWorkspace:
           ValueError: if theta is not finite of shape (..., 3).
         """
         theta = joint_vectors(theta, "theta")
-        inside = np.empty(theta.shape[:-1], dtype=bool)
+        rows = theta.reshape(-1, 3)
+        inside = np.empty(len(rows), dtype=bool)
         vector, tip = self.geometry.vector, np.empty(3)
-        for index in np.ndindex(theta.shape[:-1]):
-            inside[index] = exact_tip(vector, theta[index], tip) and workspace_contains(
+        for i in range(len(rows)):
+            inside[i] = exact_tip(vector, rows[i], tip) and workspace_contains(
                 vector, self.half_width, self.max_link_angle, tip
             )
-        return inside[()]
+        return inside.reshape(theta.shape[:-1])[()]
 
     def inverse_kinematics(self, tip: np.ndarray) -> np.ndarray:
         """theta(tip), shape (..., 3), rad, for tips inside the workspace.
