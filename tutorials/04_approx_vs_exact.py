@@ -15,6 +15,7 @@
 # 1 degree everywhere.
 
 # %%
+import functools
 import os
 import timeit
 from pathlib import Path
@@ -29,6 +30,7 @@ from mm_drake.figures.fig10 import (
     Figure10Params,
     compute_fig10,
 )
+from mm_drake.jit import interpreted
 from mm_drake.kinematics import micro_approx, micro_exact
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.params import MicroParams
@@ -87,32 +89,45 @@ fig.savefig(OUT / "fig10b.png", dpi=110)
 # %% [markdown]
 # ## What it costs
 #
-# Two measures: the arithmetic (counted by running the project's own `evaluate` functions on
+# Two measures: the arithmetic (counted by running the kernels the simulation runs,
+# `micro_approx.approx_evaluate` and `micro_exact.exact_evaluate`, interpreted on
 # `mm_drake.compute.flops.Counted` numbers, weighted as the TMS320C31 compute unit is: a divide,
-# a square root and a sine cost several plain operations), and the wall time per call here in
-# numpy. The evaluation is what the law needs every force tick: tip, J theta_dot, J and J'.
+# a square root and a sine cost several plain operations), and the wall time per call here of
+# the compiled kernel. The evaluation is the full one: tip, J theta_dot, J and J' (the force
+# group needs only tip, J theta_dot and J' theta_dot, `tip_rates`, less).
 
 # %%
-geometry = MicroGeometry.from_params(MicroParams())
+geometry = MicroGeometry.from_params(MicroParams()).vector
 theta = np.array([0.05, -0.03, 0.02])
 theta_dot = np.array([0.1, 0.2, -0.1])
 weights = ComputeConfig().flop_weights
 unit = ComputeConfig().units[0]
-methods = {
-    f"approx, {p} pass(es)": (lambda th, td, p=p: micro_approx.evaluate(geometry, th, td, p))
-    for p in (1, 2, 3, 4)
-}
-methods["exact (trilateration)"] = lambda th, td: micro_exact.evaluate(geometry, th, td)
+
+
+def outputs(dtype) -> list[np.ndarray]:
+    """tip, tip_dot, J, J_dot for a kernel to write into."""
+    return [np.empty(n, dtype=dtype) for n in (3, 3, 9, 9)]
+
+
+methods = {f"approx, {p} pass(es)": (micro_approx.approx_evaluate, (p,)) for p in (1, 2, 3, 4)}
+methods["exact (trilateration)"] = (micro_exact.exact_evaluate, ())
 rows = []
-for name, function in methods.items():
-    with flops.counting() as ops:
-        function(flops.counted(theta), flops.counted(theta_dot))
+for name, (kernel, passes) in methods.items():
+    ops, _ = flops.count(
+        interpreted(kernel),
+        geometry,
+        flops.counted(theta),
+        flops.counted(theta_dot),
+        *passes,
+        *outputs(object),
+    )
     cost = ops.weighted(weights.divide, weights.sqrt, weights.trig, weights.compare)
     c31_us = cost / (unit.peak_mflops * 1e6 * unit.efficiency) * 1e6
-    calls = 200 if SHORT else 2000
-    wall_us = timeit.timeit(lambda f=function: f(theta, theta_dot), number=calls) / calls * 1e6
+    calls = 2000 if SHORT else 20000
+    arguments = (geometry, theta, theta_dot, *passes, *outputs(float))
+    wall_us = timeit.timeit(functools.partial(kernel, *arguments), number=calls) / calls * 1e6
     rows.append((name, cost, c31_us, wall_us))
-    print(f"{name:>22}: {cost:6.0f} flop-eq, {c31_us:5.1f} us on a C31, {wall_us:5.1f} us numpy")
+    print(f"{name:>22}: {cost:6.0f} flop-eq, {c31_us:5.1f} us on a C31, {wall_us:5.2f} us here")
 worst = {p: max(studies[p]["workspace_grid"]["max_magnitude_error_pct"], 1e-6) for p in studies}
 
 fig, ax = plt.subplots(figsize=(7, 3.8))
@@ -130,9 +145,11 @@ fig.savefig(OUT / "cost_vs_error.png", dpi=110)
 
 # %% [markdown]
 # A finding worth knowing: the paper's premise was that the exact solution is too costly, but
-# solved by trilateration (a change of basis, one square root) it costs little, less than two
-# passes of the approximation. The single-pass recipe is the cheapest and is what the paper's
-# formula is; its error over our geometry's whole workspace reaches several percent. In the
-# simulation the plant is always exact (the MultibodyPlant enforces |Tip - P_k| = L_k with
-# distance constraints), so the controller's choice, `impedance.kinematics: approx | exact`
-# in a scenario, shows up as a real modelling error, as on the robot.
+# solved by trilateration (a change of basis, one square root) it costs little: for the full
+# evaluation about as much as one pass of the approximation, whose six square roots and six
+# divides weigh more than the exact solution's extra multiplies. The single-pass recipe is
+# what the paper's formula is; its error over our geometry's whole workspace reaches several
+# percent. In the simulation the plant is always exact (the MultibodyPlant enforces
+# |Tip - P_k| = L_k with distance constraints), so the controller's choice,
+# `impedance.kinematics: approx | exact` in a scenario, shows up as a real modelling error, as
+# on the robot.
