@@ -90,9 +90,10 @@ bound, 2 % in magnitude and 1 deg in direction, over the whole workspace where t
 within 10 deg, at rest and at Figure 10b's tip speeds up to 0.5 m/s. One pass gives
 2.9 % / 1.15 deg at the +25 mm edge on x and 11 % / 2.8 deg at the workspace corners; two
 passes meet the bound on Figure 10a/b (0.5 % / 0.16 deg) but not at the corners (3.3 %);
-three reach 3.0 % / 1.05 deg at 0.5 m/s; four give 1.35 % / 0.59 deg. Cost per pass: 6 square
-roots and 39 flops for the tip, 6 square roots, 6 divides and about 210 flops for tip, J and
-J_dot (benchmarks/kinematics_cost.py)."""
+three reach 3.0 % / 1.05 deg at 0.5 m/s; four give 1.35 % / 0.59 deg. Cost per pass
+(benchmarks/kinematics_cost.py): 6 square roots, each behind a compare, and 36 flops for the
+tip alone; with 6 divides, 135 flops for tip, J theta_dot and J_dot theta_dot
+(approx_tip_rates), 84 for tip and J (approx_jacobian)."""
 
 
 def check_passes(passes: int, name: str = "passes") -> int:
