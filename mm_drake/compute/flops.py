@@ -32,6 +32,7 @@ import math
 from collections.abc import Callable, Iterator
 
 import numpy as np
+from numba.core.registry import cpu_target
 
 KINDS = ("add", "mul", "div", "sqrt", "trig", "cmp")
 """Operation kinds: add (add, subtract, abs), mul, div, sqrt, trig (sin, cos, tan, atan, exp,
@@ -390,6 +391,9 @@ def counting() -> Iterator[OpCounts]:
     import mm_drake.dynamics.micro_dynamics as micro_dynamics
     import mm_drake.systems.impedance as impedance
 
+    # numba registers numpy's ufuncs when its CPU target first loads (at the first compile or
+    # cache load of a kernel): load it before np.isfinite is replaced below
+    cpu_target.target_context.refresh()
     patches = [
         (np.linalg, "inv", _object_aware(np.linalg.inv, _counted_inv)),
         (np.linalg, "solve", _object_aware(np.linalg.solve, _counted_solve)),

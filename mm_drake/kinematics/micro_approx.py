@@ -196,8 +196,9 @@ def approx_tip_rates(geometry, theta, theta_dot, passes, tip, tip_dot, jdot_thet
 def approx_jacobian(geometry, theta, passes, tip, J):
     """Approximate tip (3) [m] and J (9, row-major) [m/rad] (the recursion with X = I);
     returns False outside the domain."""
-    identity = np.zeros(9, theta.dtype)
-    identity[0] = identity[4] = identity[8] = 1.0
+    identity = np.empty(9, theta.dtype)
+    for i in range(9):
+        identity[i] = 1.0 if i % 4 == 0 else 0.0
     return approx_passes(geometry, theta, theta, passes, identity, 3, -1, tip, J, J[:0])
 
 
@@ -206,9 +207,10 @@ def approx_evaluate(geometry, theta, theta_dot, passes, tip, tip_dot, J, J_dot):
     """Approximate tip [m], tip_dot = J theta_dot [m/s] (3 each), J [m/rad] and
     J_dot [m/(rad*s)] (9 each, row-major): the recursions on the columns X = [I | theta_dot];
     returns False outside the domain."""
-    X = np.zeros(12, theta.dtype)
+    X = np.empty(12, theta.dtype)
     for k in range(3):
-        X[4 * k + k] = 1.0
+        for m in range(3):
+            X[4 * k + m] = 1.0 if m == k else 0.0
         X[4 * k + 3] = theta_dot[k]
     JX, JdX = np.empty(12, theta.dtype), np.empty(12, theta.dtype)
     if not approx_passes(geometry, theta, theta_dot, passes, X, 4, 3, tip, JX, JdX):

@@ -132,9 +132,16 @@ class MicroGeometry:
     def vector(self) -> np.ndarray:
         """The geometry as the kernels take it: the MICRO_GEOMETRY vector (A, L, e, r, axis,
         pivot; 42 entries)."""
-        return MICRO_GEOMETRY.pack(
-            A=self.A, L=self.L, e=self.e, r=self.r, axis=self.axis, pivot=self.pivot
-        )
+        # concatenated, not MICRO_GEOMETRY.pack: pack starts from np.zeros, which the operation
+        # counter replaces while it counts, and this property may first be read then
+        fields = [np.asarray(getattr(self, name), dtype=float) for name in MICRO_GEOMETRY.names]
+        vector = np.concatenate([field.reshape(-1) for field in fields])
+        if vector.shape != (MICRO_GEOMETRY.size,):
+            raise ValueError(
+                f"MicroGeometry: {vector.size} entries, {MICRO_GEOMETRY.size} expected "
+                f"({MICRO_GEOMETRY!r})"
+            )
+        return vector
 
     def arm_ends(self, theta: np.ndarray) -> np.ndarray:
         """P_k(theta_k) for k = 0..2 as rows of a (3, 3) array, m (:func:`arm_ends`).

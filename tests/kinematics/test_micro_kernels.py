@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
-from mm_drake.compute.flops import count, counted, values
+from mm_drake.compute.flops import count, counted, counting, values
 from mm_drake.jit import interpreted, is_kernel
 from mm_drake.kinematics import micro_approx, micro_exact, micro_geometry, micro_ik, micro_kinds
 from mm_drake.kinematics.micro_geometry import MicroGeometry
@@ -136,3 +137,26 @@ def test_kind_names():
     assert micro_kinds.kind_of("exact") == micro_kinds.EXACT
     with pytest.raises(ValueError, match="kinematics"):
         micro_kinds.kind_of("paper")
+
+
+def test_kernels_compile_and_run_while_the_counter_counts():
+    # the operation counter replaces np.zeros and np.isfinite while it counts; a kernel first
+    # compiled then (its first call inside a cost computation) must not depend on them
+    g = GEOMETRY.vector
+    calls = [
+        (micro_approx.approx_tip_rates, (g, THETA, THETA_DOT, 4, *np.empty((3, 3)))),
+        (
+            micro_approx.approx_evaluate,
+            (g, THETA, THETA_DOT, 4, *np.empty((2, 3)), *np.empty((2, 9))),
+        ),
+        (micro_approx.approx_jacobian, (g, THETA, 4, np.empty(3), np.empty(9))),
+        (micro_exact.exact_tip_rates, (g, THETA, THETA_DOT, *np.empty((3, 3)))),
+        (micro_exact.exact_evaluate, (g, THETA, THETA_DOT, *np.empty((2, 3)), *np.empty((2, 9)))),
+        (micro_kinds.tip_rates, (micro_kinds.EXACT, g, THETA, THETA_DOT, 4, *np.empty((3, 3)))),
+        (micro_ik.micro_ik, (g, np.zeros(3), np.empty(3))),
+    ]
+    with counting():
+        geometry = MicroGeometry.from_params(MicroParams())
+        assert geometry.vector.dtype == np.float64
+        for k, args in calls:
+            assert numba.njit(k.py_func)(*args)
