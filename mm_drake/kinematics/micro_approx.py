@@ -335,8 +335,9 @@ class ApproxMicroKinematics:
 
     def tip_rates(
         self, theta: np.ndarray, theta_dot: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(tip, J theta_dot, J_dot theta_dot) of one configuration (:func:`approx_tip_rates`).
+    ) -> tuple[list[float], list[float], list[float]]:
+        """(tip, J theta_dot, J_dot theta_dot) of one configuration as three lists of 3
+        floats (:func:`approx_tip_rates`).
 
         Raises:
           ValueError: if theta or theta_dot is not 3 finite values, or theta is outside the
@@ -347,4 +348,5 @@ class ApproxMicroKinematics:
         vector = self.geometry.vector
         if not approx_tip_rates(vector, theta, theta_dot, self.passes, out[0], out[1], out[2]):
             raise _outside(theta, self.passes)
-        return out[0], out[1], out[2]
+        tip, tip_dot, jdot_theta_dot = out.tolist()
+        return tip, tip_dot, jdot_theta_dot

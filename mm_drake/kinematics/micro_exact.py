@@ -319,8 +319,9 @@ class ExactMicroKinematics:
 
     def tip_rates(
         self, theta: np.ndarray, theta_dot: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(X, J theta_dot, J_dot theta_dot) of one configuration (:func:`exact_tip_rates`).
+    ) -> tuple[list[float], list[float], list[float]]:
+        """(X, J theta_dot, J_dot theta_dot) of one configuration as three lists of 3
+        floats (:func:`exact_tip_rates`).
 
         Raises:
           ValueError: if theta or theta_dot is not 3 finite values, or the spheres do not meet.
@@ -329,4 +330,5 @@ class ExactMicroKinematics:
         out = np.empty((3, 3))
         if not exact_tip_rates(self.geometry.vector, theta, theta_dot, out[0], out[1], out[2]):
             raise ValueError(_UNREACHABLE.format(theta.tolist()))
-        return out[0], out[1], out[2]
+        tip, tip_dot, jdot_theta_dot = out.tolist()
+        return tip, tip_dot, jdot_theta_dot

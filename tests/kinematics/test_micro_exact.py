@@ -119,8 +119,8 @@ def test_tip_rates_match_finite_differences_along_theta_dot(theta, theta_dot):
     h = 1e-6
     kinematics = micro_exact.ExactMicroKinematics(GEOMETRY)
     tip, tip_dot, bias = kinematics.tip_rates(theta, theta_dot)
-    ahead = kinematics.tip_rates(theta + h * theta_dot, theta_dot)
-    behind = kinematics.tip_rates(theta - h * theta_dot, theta_dot)
+    ahead = np.array(kinematics.tip_rates(theta + h * theta_dot, theta_dot))
+    behind = np.array(kinematics.tip_rates(theta - h * theta_dot, theta_dot))
     scale = 1 + np.abs(theta_dot).max()
     np.testing.assert_allclose(tip, kinematics.tip(theta), rtol=0, atol=1e-16)
     np.testing.assert_allclose(tip_dot, (ahead[0] - behind[0]) / (2 * h), atol=1e-9 * scale)
