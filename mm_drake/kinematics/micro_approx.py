@@ -60,7 +60,8 @@ work, what the impedance law needs at its force rate); with X = I, J and J_dot
 all of them.
 
 The kernels take the MICRO_GEOMETRY vector and one configuration, write their results into the
-arrays passed in (3x3 matrices row-major, 9 entries) and return False where theta is outside
+arrays passed in (3x3 matrices row-major, 9 entries; an output must not be an input array)
+and return False where theta is outside
 the recipe's domain (a link sine of magnitude 1 or more, or theta not finite). The functions
 below them validate their arguments, accept one configuration (..., 3) or a batch, and loop
 over the kernels.

@@ -31,9 +31,10 @@ and applied to theta_dot without forming J or J_dot (what the impedance law need
 
 The kernels (``exact_tip``, ``exact_tip_rates``, ``exact_jacobian``, ``exact_evaluate``) take
 the MICRO_GEOMETRY vector and one configuration, write their results into the arrays passed in
-(3x3 matrices row-major, 9 entries) and return False where the spheres do not meet (or D is
-singular, or theta is not finite). The functions below them validate their arguments, accept
-one configuration (..., 3) or a batch, and loop over the kernels.
+(3x3 matrices row-major, 9 entries; an output must not be an input array) and return False
+where the spheres do not meet (or D is singular, or theta is not finite). The functions below
+them validate their arguments, accept one configuration (..., 3) or a batch, and loop over
+the kernels.
 """
 
 from __future__ import annotations

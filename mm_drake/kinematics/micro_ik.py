@@ -54,11 +54,12 @@ from mm_drake.layouts import (
 from mm_drake.params import MicroParams
 
 CLOSEST_POINT_ITERATIONS = 6
-"""Passes of the closest-point iteration (module docstring); assumption: enough for the
-distance to 1e-7 m on this geometry (tests/kinematics/test_micro_ik.py)."""
+"""Passes of the closest-point iteration (module docstring). Assumption: with
+CLOSEST_POINT_STARTS starts, the distance agrees with a brute-force search to 0.2 mm
+(tests/kinematics/test_micro_ik.py)."""
 CLOSEST_POINT_STARTS = 8
-"""Starting points around each link's axis (module docstring); assumption: enough to find the
-nearest side of each cone."""
+"""Starting points around each link's axis (module docstring); assumption, as
+CLOSEST_POINT_ITERATIONS."""
 
 
 @kernel
