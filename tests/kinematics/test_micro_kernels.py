@@ -132,6 +132,23 @@ def test_kind_dispatch(kind, direct):
     assert not micro_kinds.jacobian(-1, GEOMETRY.vector, THETA, 3, tip, J)
 
 
+@pytest.mark.parametrize("kind", [micro_kinds.APPROX, micro_kinds.EXACT])
+def test_counting_through_the_dispatch_counts_the_chosen_kernel(kind):
+    g, theta, theta_dot = GEOMETRY.vector, counted(THETA), counted(THETA_DOT)
+    dispatched, _ = count(
+        interpreted(micro_kinds.tip_rates), kind, g, theta, theta_dot, 4, *_objects(3, 3, 3)
+    )
+    if kind == micro_kinds.APPROX:
+        direct, _ = count(
+            interpreted(micro_approx.approx_tip_rates), g, theta, theta_dot, 4, *_objects(3, 3, 3)
+        )
+    else:
+        direct, _ = count(
+            interpreted(micro_exact.exact_tip_rates), g, theta, theta_dot, *_objects(3, 3, 3)
+        )
+    assert dispatched == direct
+
+
 def test_kind_names():
     assert micro_kinds.kind_of("approx") == micro_kinds.APPROX
     assert micro_kinds.kind_of("exact") == micro_kinds.EXACT
