@@ -17,9 +17,12 @@ Inside :func:`counting` numpy functions that cannot take object arrays are repla
 equivalents (``np.linalg.inv``/``solve`` by Gauss-Jordan / Gaussian elimination with partial
 pivoting, ``np.linalg.det`` by the cofactor rule for 3x3 and elimination otherwise,
 ``np.isfinite`` by one compare per element, ``np.zeros`` by known zeros), and the input
-validators that convert to float (``micro_exact._as_joint_array``, ``micro_approx``'s) by
-shape-only versions: validation is not part of the per-update work counted here (its compares
-are added by the callers as formulas).
+validators of the numpy-era wrappers are not patched: the kernels take flat arrays and the
+callers count their validation compares as formulas.
+
+Kernels (``mm_drake.jit``) are counted as ``count(interpreted(kernel), ...)`` with inputs from
+:func:`counted` and outputs as object arrays (``np.empty(n, dtype=object)``): the kernel's own
+code runs on the counting scalars.
 """
 
 import contextlib
@@ -28,6 +31,7 @@ import math
 from collections.abc import Callable, Iterator
 
 import numpy as np
+from numba.core.registry import cpu_target
 
 KINDS = ("add", "mul", "div", "sqrt", "trig", "cmp")
 """Operation kinds: add (add, subtract, abs), mul, div, sqrt, trig (sin, cos, tan, atan, exp,
@@ -326,13 +330,6 @@ def _counted_det(a: np.ndarray):
     raise ValueError(f"counted det: only 3x3 is implemented, got {a.shape}")
 
 
-def _unchecked_joint_array(theta, name: str = "theta") -> np.ndarray:
-    array = np.asarray(theta)
-    if array.ndim == 0 or array.shape[-1] != 3:
-        raise ValueError(f"{name}: expected shape (..., 3), got {array.shape}")
-    return array
-
-
 def _object_aware(original: Callable, replacement: Callable) -> Callable:
     def dispatch(*args, **kwargs):
         if any(isinstance(a, np.ndarray) and a.dtype == object for a in args):
@@ -366,20 +363,18 @@ _ORIGINAL_ZEROS = np.zeros
 def counting() -> Iterator[OpCounts]:
     """Counts the operations done on :class:`Counted` values inside the block.
 
-    Yields the :class:`OpCounts` being filled. Not thread-safe (it patches numpy functions and
-    the project's input validators for the duration of the block).
+    Yields the :class:`OpCounts` being filled. Not thread-safe (it patches numpy functions for
+    the duration of the block).
     """
-    import mm_drake.kinematics.micro_approx as micro_approx
-    import mm_drake.kinematics.micro_exact as micro_exact
-
+    # numba registers numpy's ufuncs when its CPU target first loads (at the first compile or
+    # cache load of a kernel): load it before np.isfinite is replaced below
+    cpu_target.target_context.refresh()
     patches = [
         (np.linalg, "inv", _object_aware(np.linalg.inv, _counted_inv)),
         (np.linalg, "solve", _object_aware(np.linalg.solve, _counted_solve)),
         (np.linalg, "det", _object_aware(np.linalg.det, _counted_det)),
         (np, "isfinite", _counted_isfinite),
         (np, "zeros", _known_zeros),
-        (micro_exact, "_as_joint_array", _unchecked_joint_array),
-        (micro_approx, "_as_joint_array", _unchecked_joint_array),
     ]
     saved = [(owner, name, getattr(owner, name)) for owner, name, _ in patches]
     counts = OpCounts()
