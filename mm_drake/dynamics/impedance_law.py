@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from mm_drake.dynamics.kinematics_shim import jacobian, tip_rates
 from mm_drake.dynamics.linalg3 import cross3, inverse3, mat_t_vec3, mat_vec3
 from mm_drake.dynamics.micro_dynamics import (
     base_motion_torque,
@@ -46,6 +45,7 @@ from mm_drake.dynamics.micro_dynamics import (
 )
 from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
 from mm_drake.jit import kernel
+from mm_drake.kinematics.micro_kinds import jacobian, tip_rates
 from mm_drake.layouts import (
     FORCE_READING_F,
     FORCE_READING_F_VALID,

@@ -46,13 +46,13 @@ def det3(M):
 @kernel
 def inverse3(M, singular, out) -> bool:
     """out = M^-1 by cofactors, M^-1 = adj(M) / det(M); False (``out`` untouched) when
-    |det(M)| < ``singular``."""
+    |det(M)| <= ``singular`` (0.0: only an exactly singular M, or a NaN determinant)."""
     a, b, c, d, e, f, g, h, i = M[0], M[1], M[2], M[3], M[4], M[5], M[6], M[7], M[8]
     co_a = e * i - f * h
     co_b = f * g - d * i
     co_c = d * h - e * g
     determinant = a * co_a + b * co_b + c * co_c
-    if not abs(determinant) >= singular:
+    if not abs(determinant) > singular:
         return False
     s = 1.0 / determinant
     out[0] = co_a * s

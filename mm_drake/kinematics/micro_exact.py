@@ -43,6 +43,7 @@ import dataclasses
 
 import numpy as np
 
+from mm_drake.dynamics.linalg3 import inverse3
 from mm_drake.jit import kernel
 from mm_drake.kinematics.micro_geometry import (
     MicroGeometry,
@@ -52,29 +53,6 @@ from mm_drake.kinematics.micro_geometry import (
     one_configuration,
 )
 from mm_drake.layouts import MICRO_GEOMETRY_L
-
-
-@kernel
-def inverse3(M, M_inverse):
-    """M^-1 of a 3x3 row-major M by cofactors (M_inverse = adj(M) / det M); returns False if
-    det M is zero."""
-    c00 = M[4] * M[8] - M[5] * M[7]
-    c01 = M[5] * M[6] - M[3] * M[8]
-    c02 = M[3] * M[7] - M[4] * M[6]
-    determinant = M[0] * c00 + M[1] * c01 + M[2] * c02
-    if determinant == 0.0:
-        return False
-    s = 1.0 / determinant
-    M_inverse[0] = c00 * s
-    M_inverse[1] = (M[2] * M[7] - M[1] * M[8]) * s
-    M_inverse[2] = (M[1] * M[5] - M[2] * M[4]) * s
-    M_inverse[3] = c01 * s
-    M_inverse[4] = (M[0] * M[8] - M[2] * M[6]) * s
-    M_inverse[5] = (M[2] * M[3] - M[0] * M[5]) * s
-    M_inverse[6] = c02 * s
-    M_inverse[7] = (M[1] * M[6] - M[0] * M[7]) * s
-    M_inverse[8] = (M[0] * M[4] - M[1] * M[3]) * s
-    return True
 
 
 @kernel
@@ -143,7 +121,7 @@ def _sphere_rows(geometry, theta, tip, P, dP, ddP, D, D_inverse, b):
         for i in range(3):
             D[3 * k + i] = tip[i] - P[3 * k + i]
         b[k] = _row_dot(D, k, dP, k)
-    return inverse3(D, D_inverse)
+    return inverse3(D, 0.0, D_inverse)
 
 
 @kernel

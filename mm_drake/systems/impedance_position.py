@@ -6,10 +6,10 @@ import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from mm_drake.dynamics.impedance_law import position_group
-from mm_drake.dynamics.kinematics_shim import KINDS, geometry_vector
 from mm_drake.dynamics.micro_dynamics import STANDARD_GRAVITY_W, MicroDynamics
 from mm_drake.kinematics.micro_approx import APPROXIMATION_PASSES
 from mm_drake.kinematics.micro_geometry import MicroGeometry
+from mm_drake.kinematics.micro_kinds import kind_of
 from mm_drake.layouts import MACRO_STATE, MICRO_SENSORS, POSITION_GROUP
 from mm_drake.params import ImpedanceParams, RobotParams, validate
 
@@ -52,8 +52,8 @@ class ImpedancePositionGroup(LeafSystem):
         validate(robot, prefix="robot.")
         self._params = params
         self._dynamics = MicroDynamics.from_params(robot, gravity_W=gravity_W)
-        self._geometry = geometry_vector(MicroGeometry.from_params(robot.micro))
-        self._kind = KINDS[params.kinematics]
+        self._geometry = MicroGeometry.from_params(robot.micro).vector
+        self._kind = kind_of(params.kinematics)
         self._passes = APPROXIMATION_PASSES
         self._micro_sensors = self.DeclareVectorInputPort("micro_sensors", MICRO_SENSORS.size)
         self._macro_state = self.DeclareVectorInputPort("macro_state", MACRO_STATE.size)
