@@ -19,15 +19,47 @@ Rules a kernel follows so that both forms run it:
   holds counting scalars when the kernel is counted.
 
 Set ``NUMBA_DISABLE_JIT=1`` to run every kernel interpreted (for a debugger).
+
+The compiled kernels are cached on disk in a folder named after a fingerprint of the package's
+source (every ``.py`` file of mm_drake) and numba's version, below ``$NUMBA_CACHE_DIR`` when that
+is set, else ``$XDG_CACHE_HOME/mm_drake/kernels`` (``~/.cache/...``). numba's own cache checks
+only the file that defines a kernel, so a kernel would keep a stale copy of a layout offset or
+of another module's kernel it calls; with the fingerprint any change to the package's source
+starts a fresh cache, and an installed package whose folder is read-only caches too.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import types
 from collections.abc import Callable
+from pathlib import Path
 
 import numba
 from numba.core.registry import CPUDispatcher
+
+
+def source_fingerprint() -> str:
+    """A digest of every ``.py`` file of the package (paths and contents) and numba's version."""
+    package = Path(__file__).resolve().parent
+    digest = hashlib.sha256(numba.__version__.encode())
+    for path in sorted(package.rglob("*.py")):
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def cache_directory() -> Path:
+    """Where the compiled kernels of this source are cached (module docstring)."""
+    base = os.environ.get("NUMBA_CACHE_DIR")
+    if not base:
+        home = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+        base = os.path.join(home, "mm_drake", "kernels")
+    return Path(base) / source_fingerprint()
+
+
+numba.config.CACHE_DIR = str(cache_directory())
 
 
 def kernel(function: Callable) -> Callable:
