@@ -152,3 +152,47 @@ MICRO_GEOMETRY_R = MICRO_GEOMETRY.offset("r")
 MICRO_GEOMETRY_AXIS = MICRO_GEOMETRY.offset("axis")
 MICRO_GEOMETRY_PIVOT = MICRO_GEOMETRY.offset("pivot")
 MICRO_GEOMETRY_SIZE = MICRO_GEOMETRY.size
+
+# --- hardware (mm_drake.hardware): the internal state of the sensor and actuator units --------
+
+ENCODER_INTERNAL = Layout(
+    "encoder_internal", offset=8, error_counts=8, theta_prev=8, seen_prev=8, error=8
+)
+"""The quadrature encoders' internal state, per channel (8 each): the homing offset [count],
+the counts lost or added by faults [count], the last sampled angle [rad] (NaN before the first
+valid sample), 1.0 if the channel's signal was seen at the last sample, 1.0 while an error is
+latched."""
+ENCODER_INTERNAL_OFFSET = ENCODER_INTERNAL.offset("offset")
+ENCODER_INTERNAL_ERROR_COUNTS = ENCODER_INTERNAL.offset("error_counts")
+ENCODER_INTERNAL_THETA_PREV = ENCODER_INTERNAL.offset("theta_prev")
+ENCODER_INTERNAL_SEEN_PREV = ENCODER_INTERNAL.offset("seen_prev")
+ENCODER_INTERNAL_ERROR = ENCODER_INTERNAL.offset("error")
+ENCODER_INTERNAL_SIZE = ENCODER_INTERNAL.size
+
+VELOCITY_INTERNAL = Layout(
+    "velocity_internal",
+    theta_prev=8,
+    seen_prev=8,
+    last_edge_tick=8,
+    period=8,
+    direction=8,
+    have_edge=8,
+)
+"""The dual-mode velocity unit's internal state, per channel (8 each): the last sampled angle
+[rad], 1.0 if it was seen, the timer tick of the last count edge [tick], the latched period
+register [tick], the direction of the last edge (+1/-1), 1.0 once an edge has been timed."""
+VELOCITY_INTERNAL_THETA_PREV = VELOCITY_INTERNAL.offset("theta_prev")
+VELOCITY_INTERNAL_SEEN_PREV = VELOCITY_INTERNAL.offset("seen_prev")
+VELOCITY_INTERNAL_LAST_EDGE_TICK = VELOCITY_INTERNAL.offset("last_edge_tick")
+VELOCITY_INTERNAL_PERIOD = VELOCITY_INTERNAL.offset("period")
+VELOCITY_INTERNAL_DIRECTION = VELOCITY_INTERNAL.offset("direction")
+VELOCITY_INTERNAL_HAVE_EDGE = VELOCITY_INTERNAL.offset("have_edge")
+VELOCITY_INTERNAL_SIZE = VELOCITY_INTERNAL.size
+
+GAUGE_CODES = Layout("gauge_codes", counts=5, held=5, channel_valid=5)
+"""The A/D converter's codes per gauge channel: the last conversion [count], the last valid one
+(used by the calibration) [count], and 1.0 when the last conversion is valid."""
+GAUGE_CODES_COUNTS = GAUGE_CODES.offset("counts")
+GAUGE_CODES_HELD = GAUGE_CODES.offset("held")
+GAUGE_CODES_CHANNEL_VALID = GAUGE_CODES.offset("channel_valid")
+GAUGE_CODES_SIZE = GAUGE_CODES.size

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Sequence
 
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from mm_drake.jit import kernel
+from mm_drake.layouts import (
+    ENCODER_INTERNAL,
+    ENCODER_INTERNAL_ERROR,
+    ENCODER_INTERNAL_ERROR_COUNTS,
+    ENCODER_INTERNAL_OFFSET,
+    ENCODER_INTERNAL_SEEN_PREV,
+    ENCODER_INTERNAL_THETA_PREV,
+)
 from mm_drake.params.base import validate
 from mm_drake.params.hardware import (
     ENCODER_CHANNELS,
@@ -19,7 +27,8 @@ from mm_drake.params.hardware import (
 from mm_drake.params.robot import MacroParams
 
 
-def count_of_angle(theta: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+@kernel
+def count_of_angle(theta: float, kappa: float) -> float:
     """Absolute 4x-decoded count of joint angle ``theta`` (rad) at ``kappa`` counts/rad.
 
     c = floor(kappa theta + 1/2): the count edges lie half a count either side of each
@@ -28,11 +37,111 @@ def count_of_angle(theta: np.ndarray, kappa: np.ndarray) -> np.ndarray:
     return np.floor(kappa * theta + 0.5)
 
 
-def wrap_register(counts: np.ndarray, bits: int) -> np.ndarray:
-    """The ``bits``-wide two's-complement register holding ``counts``: values in
-    [-2^(bits-1), 2^(bits-1)), wrapping modulo 2^bits."""
-    half = 2.0 ** (bits - 1)
-    return np.mod(counts + half, 2.0 * half) - half
+@kernel
+def wrap_register(counts: float, half: float) -> float:
+    """The two's-complement register of 2 ``half`` = 2^bits values holding ``counts``: a value
+    in [-half, half), wrapping modulo 2 half."""
+    return (counts + half) % (2.0 * half) - half
+
+
+@kernel
+def register_angle(counts: np.ndarray, kappa: np.ndarray, valid: np.ndarray, angle: np.ndarray):
+    """What the controller reads: angle = register / kappa [rad] for the valid channels; the
+    others keep their last value in ``angle``."""
+    for i in range(counts.shape[0]):
+        if valid[i] > 0.5:
+            angle[i] = counts[i] / kappa[i]
+
+
+@kernel
+def encoder_update(
+    theta: np.ndarray,
+    dropped: np.ndarray,
+    glitch_counts: np.ndarray,
+    kappa: np.ndarray,
+    index_angle: np.ndarray,
+    half: float,
+    first: bool,
+    counts: np.ndarray,
+    theta_measured: np.ndarray,
+    homed: np.ndarray,
+    valid: np.ndarray,
+    internal: np.ndarray,
+) -> None:
+    """One sample of the encoder channels, in place (see ``QuadratureEncoder``).
+
+    Inputs per channel: ``theta`` [rad], ``dropped`` 1.0 when the signal is lost now,
+    ``glitch_counts`` spurious counts since the last sample [count]. ``first`` marks the
+    initial sample (``homed`` then holds ``already_homed``). Updates the registers ``counts``,
+    ``theta_measured``, ``homed``, ``valid`` and ``internal`` (ENCODER_INTERNAL).
+    """
+    n = theta.shape[0]
+    for i in range(n):
+        now_theta = theta[i]
+        seen = np.isfinite(now_theta) and dropped[i] < 0.5
+        sample = now_theta if seen else 0.0
+        now = count_of_angle(sample, kappa[i])
+        offset = internal[ENCODER_INTERNAL_OFFSET + i]
+        error_counts = internal[ENCODER_INTERNAL_ERROR_COUNTS + i]
+        theta_prev = internal[ENCODER_INTERNAL_THETA_PREV + i]
+        is_homed = homed[i] > 0.5
+        if first:
+            offset = 0.0 if is_homed else now
+            error_counts = 0.0
+            error = not seen
+            theta_prev = now_theta if seen else np.nan
+        else:
+            prev_seen = internal[ENCODER_INTERNAL_SEEN_PREV + i] > 0.5
+            error = internal[ENCODER_INTERNAL_ERROR + i] > 0.5
+            known = np.isfinite(theta_prev)
+            previous = theta_prev if known else 0.0
+            if seen and not prev_seen and known:
+                # Signal back after a dropout or a non-finite reading: the counts missed
+                # meanwhile never reached the register (it resumes from its frozen value) and
+                # are unknown to the controller, hence the latched error.
+                error_counts += now - count_of_angle(previous, kappa[i])
+            if seen and not known and not is_homed:
+                offset = now
+            error_counts -= glitch_counts[i]
+            error = error or not seen or glitch_counts[i] != 0.0
+            if (
+                seen
+                and prev_seen
+                and known
+                and ((sample < index_angle[i]) != (previous < index_angle[i]))
+            ):
+                is_homed = True
+                offset = 0.0
+                error_counts = 0.0
+                error = False
+            if seen:
+                theta_prev = now_theta
+        if seen:
+            counts[i] = wrap_register(now - offset - error_counts, half)
+        homed[i] = 1.0 if is_homed else 0.0
+        valid[i] = 1.0 if is_homed and not error and seen else 0.0
+        internal[ENCODER_INTERNAL_OFFSET + i] = offset
+        internal[ENCODER_INTERNAL_ERROR_COUNTS + i] = error_counts
+        internal[ENCODER_INTERNAL_THETA_PREV + i] = theta_prev
+        internal[ENCODER_INTERNAL_SEEN_PREV + i] = 1.0 if seen else 0.0
+        internal[ENCODER_INTERNAL_ERROR + i] = 1.0 if error else 0.0
+    register_angle(counts, kappa, valid, theta_measured)
+
+
+def encoder_faults(
+    params: EncoderParams, t: float, period: float, dropped: np.ndarray, glitch_counts: np.ndarray
+) -> None:
+    """The injected faults of ``params`` at a sample at ``t`` as data, written into ``dropped``
+    (1.0 for a channel whose signal is lost at t) and ``glitch_counts`` (the glitch counts that
+    fall in (t - period, t])."""
+    dropped.fill(0.0)
+    glitch_counts.fill(0.0)
+    for dropout in params.dropouts:
+        if dropout.start <= t < dropout.end:
+            dropped[dropout.channel] = 1.0
+    for glitch in params.glitches:
+        if t - period < glitch.time <= t:
+            glitch_counts[glitch.channel] += glitch.counts
 
 
 class QuadratureEncoder(LeafSystem):
@@ -52,17 +161,24 @@ class QuadratureEncoder(LeafSystem):
     added by glitches; either latches ``valid = 0`` until the next index passage re-homes the
     channel. A non-finite theta counts as a dropout of that sample (never a number).
 
+    Sampling: at t_k = k T, the same instant as the plant's step when T is a multiple of it; a
+    discrete update at a plant-step instant sees the plant's state after that step, i.e. the
+    angle at t_k.
+
     Limits: the index is detected from consecutive samples, so an index passed and re-crossed
     within one sample period is missed. With the default parameters the 24-bit register wraps
     at +/-8.4 macro joint revolutions or 33 micro arm revolutions, beyond every joint limit, so
     theta_measured needs no unwrapping.
 
+    The law is the kernel ``encoder_update`` (faults enter it as data, so a faulty and a
+    fault-free sample run the same code).
+
     Input port:  theta (N) true joint angle, rad.
     Output ports (sampled every sample_period from discrete state, no direct feedthrough):
       counts (N) register value, count;  theta_measured (N) rad;
       homed (N) 1 once homed;  valid (N) 1 if theta_measured is current and trusted.
-    Discrete state groups: counts, theta_measured, homed, valid (N each), and the internal
-    group [offset, e, theta_prev, seen_prev, error] (5N); an initialization event reads theta(0).
+    Discrete state groups: counts, theta_measured, homed, valid (N each), and internal
+    (``mm_drake.layouts.ENCODER_INTERNAL``); an initialization event reads theta(0).
     """
 
     def __init__(
@@ -91,16 +207,17 @@ class QuadratureEncoder(LeafSystem):
         self.bits = self._params.position_bits
         self.period = self._params.sample_period
         self.index_angle = np.asarray(self._params.index_angle, dtype=float)
-        self._fault_free = not (self._params.glitches or self._params.dropouts)
-        self._clean_flags = [1.0] * n + [0.0] * n  # [seen_prev, error]: all seen, no error
-        self._kappa_floats = self.kappa.tolist()
-        self._index_floats = self.index_angle.tolist()
+        self._half = 2.0 ** (self.bits - 1)
+        self._faulty = bool(self._params.glitches or self._params.dropouts)
+        # Fault inputs of the kernel (no state: rewritten before every use).
+        self._dropped = np.zeros(n)
+        self._glitch_counts = np.zeros(n)
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._counts = self.DeclareDiscreteState(n)
         self._theta_measured = self.DeclareDiscreteState(n)
         self._homed = self.DeclareDiscreteState(n)
         self._valid = self.DeclareDiscreteState(n)
-        self._internal = self.DeclareDiscreteState(5 * n)
+        self._internal = self.DeclareDiscreteState(ENCODER_INTERNAL.size)
         self.DeclareStateOutputPort("counts", self._counts)
         self.DeclareStateOutputPort("theta_measured", self._theta_measured)
         self.DeclareStateOutputPort("homed", self._homed)
@@ -113,130 +230,32 @@ class QuadratureEncoder(LeafSystem):
         """A copy of the parameters in use."""
         return copy.deepcopy(self._params)
 
-    def _dropped(self, t: float) -> np.ndarray:
-        dropped = np.zeros(ENCODER_CHANNELS, dtype=bool)
-        for dropout in self._params.dropouts:
-            if dropout.start <= t < dropout.end:
-                dropped[dropout.channel] = True
-        return dropped
-
-    def _glitch_counts(self, t: float) -> np.ndarray:
-        """Glitch counts falling in (t - period, t]."""
-        counts = np.zeros(ENCODER_CHANNELS)
-        for glitch in self._params.glitches:
-            if t - self.period < glitch.time <= t:
-                counts[glitch.channel] += glitch.counts
-        return counts
-
-    def _write(
-        self,
-        state: DiscreteValues,
-        theta: np.ndarray,
-        seen: np.ndarray,
-        homed: np.ndarray,
-        internal: tuple[np.ndarray, ...],
-    ) -> None:
-        offset, error_counts, theta_prev, error = internal
-        held = state.get_vector(self._theta_measured).CopyToVector()
-        counts = state.get_vector(self._counts).CopyToVector()
-        absolute = count_of_angle(np.where(seen, theta, 0.0), self.kappa)
-        counts = np.where(seen, wrap_register(absolute - offset - error_counts, self.bits), counts)
-        valid = homed & ~error & seen
-        state.get_mutable_vector(self._counts).SetFromVector(counts)
-        state.get_mutable_vector(self._theta_measured).SetFromVector(
-            np.where(valid, counts / self.kappa, held)
-        )
-        state.get_mutable_vector(self._homed).SetFromVector(homed.astype(float))
-        state.get_mutable_vector(self._valid).SetFromVector(valid.astype(float))
-        state.get_mutable_vector(self._internal).SetFromVector(
-            np.concatenate([offset, error_counts, theta_prev, seen, error]).astype(float)
-        )
-
-    def _seen(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        theta = np.asarray(self._theta.Eval(context), dtype=float)
-        if self._fault_free:
-            return theta, np.isfinite(theta)
-        return theta, np.isfinite(theta) & ~self._dropped(context.get_time())
-
-    def _update_clean(self, state: DiscreteValues, theta: np.ndarray, stored: np.ndarray) -> None:
-        """``_update`` when no fault is configured, every channel is seen now and was seen at
-        the last sample (so theta_prev is known), and no error is latched: the same result
-        with the terms that are then constant dropped (no dropout to resume from, no first
-        sight, no glitch; only an index passage can change offset, error counts and homing).
-        ``state`` starts as a copy of the current state, so only the entries that change are
-        written, in place (``stored`` is a view of its internal group): valid equals homed
-        here (no error, every channel seen). Channel by channel on Python floats: the counts
-        are integers below 2^53, so a - (offset + e) is exactly a - offset - e, and Python's
-        float % is numpy's np.mod."""
-        n = ENCODER_CHANNELS
-        half = 2.0 ** (self.bits - 1)
-        offset, error_counts, prev = stored[0 : 3 * n].reshape(3, n).tolist()
+    def _sample(self, context: Context, state: DiscreteValues, first: bool) -> None:
+        theta = self._theta.Eval(context)
+        if self._faulty:
+            encoder_faults(
+                self._params, context.get_time(), self.period, self._dropped, self._glitch_counts
+            )
         homed = state.get_mutable_value(self._homed)
-        homed_now = homed.tolist()
-        measured = state.get_mutable_value(self._theta_measured)
-        held = measured.tolist()
-        angles = theta.tolist()
-        counts = [0.0] * n
-        for i, (kappa, index) in enumerate(
-            zip(self._kappa_floats, self._index_floats, strict=True)
-        ):
-            now = angles[i]
-            if (now < index) != (prev[i] < index):
-                offset[i] = error_counts[i] = 0.0
-                homed_now[i] = 1.0
-                state.get_mutable_value(self._valid)[i] = 1.0
-            count = (
-                float(math.floor(kappa * now + 0.5)) - (offset[i] + error_counts[i]) + half
-            ) % (2.0 * half) - half
-            counts[i] = count
-            if homed_now[i] > 0.5:
-                held[i] = count / kappa
-        stored[0 : 3 * n] = offset + error_counts + angles
-        homed[:] = homed_now
-        measured[:] = held
-        state.set_value(self._counts, counts)
+        if first:
+            homed.fill(1.0 if self._params.already_homed else 0.0)
+        encoder_update(
+            theta,
+            self._dropped,
+            self._glitch_counts,
+            self.kappa,
+            self.index_angle,
+            self._half,
+            first,
+            state.get_mutable_value(self._counts),
+            state.get_mutable_value(self._theta_measured),
+            homed,
+            state.get_mutable_value(self._valid),
+            state.get_mutable_value(self._internal),
+        )
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
-        theta, seen = self._seen(context)
-        homed = np.full(ENCODER_CHANNELS, self._params.already_homed)
-        absolute = count_of_angle(np.where(seen, theta, 0.0), self.kappa)
-        offset = np.where(homed, 0.0, absolute)
-        theta_prev = np.where(seen, theta, np.nan)
-        internal = (offset, np.zeros(ENCODER_CHANNELS), theta_prev, ~seen)
-        self._write(state, theta, seen, homed, internal)
+        self._sample(context, state, first=True)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        n = ENCODER_CHANNELS
-        stored = state.get_mutable_value(self._internal)
-        if self._fault_free and stored[3 * n :].tolist() == self._clean_flags:
-            theta = self._theta.Eval(context)
-            if np.isfinite(theta).all():
-                self._update_clean(state, theta, stored)
-                return
-        theta, seen = self._seen(context)
-        internal = state.get_vector(self._internal).CopyToVector().reshape(5, n)
-        offset, error_counts, theta_prev = internal[0], internal[1], internal[2]
-        prev_seen, error = internal[3] > 0.5, internal[4] > 0.5
-        homed = state.get_vector(self._homed).CopyToVector() > 0.5
-        known = np.isfinite(theta_prev)
-        now = count_of_angle(np.where(seen, theta, 0.0), self.kappa)
-        before = count_of_angle(np.where(known, theta_prev, 0.0), self.kappa)
-        # Signal back after a dropout or a non-finite reading: the counts missed meanwhile
-        # never reached the register (so it resumes from its frozen value) and are unknown to
-        # the controller, hence the latched error.
-        resumed = seen & ~prev_seen & known
-        error_counts = error_counts + np.where(resumed, now - before, 0.0)
-        first_sight = seen & ~known
-        offset = np.where(first_sight & ~homed, now, offset)
-        glitch = self._glitch_counts(context.get_time())
-        error_counts = error_counts - glitch
-        error = error | ~seen | (glitch != 0.0)
-        below_now = np.where(seen, theta, 0.0) < self.index_angle
-        below_before = np.where(known, theta_prev, 0.0) < self.index_angle
-        passed = seen & prev_seen & known & (below_now != below_before)
-        homed = homed | passed
-        offset = np.where(passed, 0.0, offset)
-        error_counts = np.where(passed, 0.0, error_counts)
-        error = error & ~passed
-        theta_prev = np.where(seen, theta, theta_prev)
-        self._write(state, theta, seen, homed, (offset, error_counts, theta_prev, error))
+        self._sample(context, state, first=False)

@@ -3,13 +3,22 @@
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Sequence
 
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from mm_drake.hardware.quadrature_encoder import count_of_angle
+from mm_drake.hardware.quadrature_encoder import count_of_angle, encoder_faults
+from mm_drake.jit import kernel
+from mm_drake.layouts import (
+    VELOCITY_INTERNAL,
+    VELOCITY_INTERNAL_DIRECTION,
+    VELOCITY_INTERNAL_HAVE_EDGE,
+    VELOCITY_INTERNAL_LAST_EDGE_TICK,
+    VELOCITY_INTERNAL_PERIOD,
+    VELOCITY_INTERNAL_SEEN_PREV,
+    VELOCITY_INTERNAL_THETA_PREV,
+)
 from mm_drake.params.base import validate
 from mm_drake.params.hardware import (
     ENCODER_CHANNELS,
@@ -23,6 +32,139 @@ from mm_drake.params.robot import MacroParams
 TICK_EPSILON = 1e-9  # ticks; keeps floor(t f) exact where t f is an integer up to rounding
 MODE_COUNT_DIFFERENCE = 0.0
 MODE_TIMER = 1.0
+
+
+@kernel
+def timer_tick(t: float, clock: float) -> float:
+    """The free-running timer's count at time t [s]: floor(f t) [tick]."""
+    return np.floor(t * clock + TICK_EPSILON)
+
+
+@kernel
+def dual_mode_velocity(
+    counts: float,
+    period: float,
+    direction: float,
+    stopped: bool,
+    kappa: float,
+    clock: float,
+    count_scale: float,
+    threshold: float,
+) -> tuple[float, float]:
+    """What the controller computes from the unit's registers: (theta_dot [rad/s], mode).
+
+    stopped:             theta_dot = 0,                          mode 1 (timer)
+    period >= threshold: theta_dot = direction f / (kappa P),    mode 1 (timer)
+    otherwise:           theta_dot = counts / (kappa T),         mode 0 (count difference)
+    with count_scale = kappa T [count s/rad].
+    """
+    if stopped:
+        return 0.0, MODE_TIMER
+    if period >= threshold:
+        return direction * clock / (kappa * max(period, 1.0)), MODE_TIMER
+    return counts / count_scale, MODE_COUNT_DIFFERENCE
+
+
+@kernel
+def velocity_update(
+    t: float,
+    theta: np.ndarray,
+    dropped: np.ndarray,
+    glitched: np.ndarray,
+    kappa: np.ndarray,
+    count_scale: np.ndarray,
+    sample_period: float,
+    clock: float,
+    threshold: float,
+    period_max: float,
+    theta_dot: np.ndarray,
+    mode: np.ndarray,
+    valid: np.ndarray,
+    internal: np.ndarray,
+) -> None:
+    """One read at time ``t`` of the velocity channels, in place (see ``VelocityEstimator``).
+
+    Inputs per channel: ``theta`` [rad], ``dropped`` 1.0 when the signal is lost now,
+    ``glitched`` 1.0 when a glitch fell since the last read; ``count_scale`` = kappa T.
+    Updates ``theta_dot`` [rad/s], ``mode``, ``valid`` and ``internal`` (VELOCITY_INTERNAL).
+    """
+    now_tick = timer_tick(t, clock)
+    for i in range(theta.shape[0]):
+        k = kappa[i]
+        now_theta = theta[i]
+        seen = np.isfinite(now_theta) and dropped[i] < 0.5
+        before = internal[VELOCITY_INTERNAL_THETA_PREV + i]
+        ok = seen and internal[VELOCITY_INTERNAL_SEEN_PREV + i] > 0.5 and glitched[i] < 0.5
+        last_tick = internal[VELOCITY_INTERNAL_LAST_EDGE_TICK + i]
+        period = internal[VELOCITY_INTERNAL_PERIOD + i]
+        direction = internal[VELOCITY_INTERNAL_DIRECTION + i]
+        have_edge = internal[VELOCITY_INTERNAL_HAVE_EDGE + i] > 0.5
+        counts = 0.0
+        if ok:
+            count_now = count_of_angle(now_theta, k)
+            counts = count_now - count_of_angle(before, k)
+            if counts != 0.0:
+                # Edge times by linear interpolation between the two samples.
+                sign = 1.0 if counts > 0.0 else -1.0
+                step = now_theta - before
+                edge_last = (count_now - 0.5 * sign) / k
+                tick_last = timer_tick(
+                    t - sample_period * (1.0 - (edge_last - before) / step), clock
+                )
+                if abs(counts) >= 2.0:
+                    edge_second = edge_last - sign / k
+                    tick_second = timer_tick(
+                        t - sample_period * (1.0 - (edge_second - before) / step), clock
+                    )
+                    latched = tick_last - tick_second
+                elif have_edge:
+                    latched = tick_last - last_tick
+                else:
+                    latched = period_max
+                period = min(latched, period_max)
+                last_tick = tick_last
+                direction = sign
+                have_edge = True
+            stopped = period >= period_max or not have_edge or now_tick - last_tick >= period_max
+            theta_dot[i], mode[i] = dual_mode_velocity(
+                counts, period, direction, stopped, k, clock, count_scale[i], threshold
+            )
+        else:
+            # Lost signal or a glitch: theta_dot and mode hold, the edge timing starts again.
+            period = period_max
+            have_edge = False
+        valid[i] = 1.0 if ok else 0.0
+        if seen:
+            internal[VELOCITY_INTERNAL_THETA_PREV + i] = now_theta
+        internal[VELOCITY_INTERNAL_SEEN_PREV + i] = 1.0 if seen else 0.0
+        internal[VELOCITY_INTERNAL_LAST_EDGE_TICK + i] = last_tick
+        internal[VELOCITY_INTERNAL_PERIOD + i] = period
+        internal[VELOCITY_INTERNAL_DIRECTION + i] = direction
+        internal[VELOCITY_INTERNAL_HAVE_EDGE + i] = 1.0 if have_edge else 0.0
+
+
+@kernel
+def velocity_initialize(
+    theta: np.ndarray,
+    dropped: np.ndarray,
+    period_max: float,
+    theta_dot: np.ndarray,
+    mode: np.ndarray,
+    valid: np.ndarray,
+    internal: np.ndarray,
+) -> None:
+    """The first sample: no edge timed yet (period register P_max, mode 1, theta_dot 0)."""
+    for i in range(theta.shape[0]):
+        seen = np.isfinite(theta[i]) and dropped[i] < 0.5
+        theta_dot[i] = 0.0
+        mode[i] = MODE_TIMER
+        valid[i] = 1.0 if seen else 0.0
+        internal[VELOCITY_INTERNAL_THETA_PREV + i] = theta[i] if seen else 0.0
+        internal[VELOCITY_INTERNAL_SEEN_PREV + i] = 1.0 if seen else 0.0
+        internal[VELOCITY_INTERNAL_LAST_EDGE_TICK + i] = 0.0
+        internal[VELOCITY_INTERNAL_PERIOD + i] = period_max
+        internal[VELOCITY_INTERNAL_DIRECTION + i] = 0.0
+        internal[VELOCITY_INTERNAL_HAVE_EDGE + i] = 0.0
 
 
 class VelocityEstimator(LeafSystem):
@@ -49,6 +191,12 @@ class VelocityEstimator(LeafSystem):
     over each sample period (and for a plant whose state is piecewise linear between those
     instants); otherwise the edge-time error is about |theta_ddot| T^2 / (8 |theta_dot|).
 
+    Sampling: read at t_k = k T with the encoders (the same discrete-update instant), so both
+    see the same plant state.
+
+    The law is the kernel ``velocity_update``, whose register-to-velocity part is
+    ``dual_mode_velocity`` (the controller's arithmetic, counted by the compute partition).
+
     Faults: the encoder's dropouts and glitches (``EncoderParams``) apply to the same signal: a
     sample without signal, a glitch, or a non-finite theta sets valid = 0 and holds the last
     theta_dot; timing restarts after it.
@@ -56,8 +204,8 @@ class VelocityEstimator(LeafSystem):
     Input port:  theta (N) true joint angle, rad.
     Output ports (sampled, from discrete state, no direct feedthrough):
       theta_dot (N) rad/s;  mode (N) 1 timer, 0 count difference;  valid (N) 1 if trusted.
-    Discrete state groups: theta_dot, mode, valid (N each), internal (6N):
-      [theta_prev, seen_prev, last_edge_tick, period P, direction, have_edge].
+    Discrete state groups: theta_dot, mode, valid (N each), internal
+      (``mm_drake.layouts.VELOCITY_INTERNAL``).
     """
 
     def __init__(
@@ -91,17 +239,17 @@ class VelocityEstimator(LeafSystem):
         self.clock = self._params.timer_clock
         self.threshold = self._params.threshold
         self.period_max = float(2**self._params.velocity_bits - 1)
-        self._fault_free = not (self._encoder.glitches or self._encoder.dropouts)
-        self._all_valid = np.ones(ENCODER_CHANNELS)
-        self._all_seen = [1.0] * ENCODER_CHANNELS
-        self._kappa_floats = self.kappa.tolist()
-        # counts / (kappa T) is counts / this, channel by channel
-        self._count_scale_floats = (self.kappa * self.period).tolist()
+        self.count_scale = self.kappa * self.period
+        self._faulty = bool(self._encoder.glitches or self._encoder.dropouts)
+        # Fault inputs of the kernel (no state: rewritten before every use).
+        self._dropped = np.zeros(n)
+        self._glitch_counts = np.zeros(n)
+        self._glitched = np.zeros(n)
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._theta_dot = self.DeclareDiscreteState(n)
         self._mode = self.DeclareDiscreteState(n)
         self._valid = self.DeclareDiscreteState(n)
-        self._internal = self.DeclareDiscreteState(6 * n)
+        self._internal = self.DeclareDiscreteState(VELOCITY_INTERNAL.size)
         self.DeclareStateOutputPort("theta_dot", self._theta_dot)
         self.DeclareStateOutputPort("mode", self._mode)
         self.DeclareStateOutputPort("valid", self._valid)
@@ -112,168 +260,39 @@ class VelocityEstimator(LeafSystem):
         """Smallest |theta_dot| the timer resolves, kappa^-1 f / P_max, rad/s per channel."""
         return self.clock / (self.kappa * self.period_max)
 
-    def _seen(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
-        theta = np.asarray(self._theta.Eval(context), dtype=float)
-        if self._fault_free:
-            return theta, np.isfinite(theta)
-        t = context.get_time()
-        dropped = np.zeros(ENCODER_CHANNELS, dtype=bool)
-        for dropout in self._encoder.dropouts:
-            if dropout.start <= t < dropout.end:
-                dropped[dropout.channel] = True
-        return theta, np.isfinite(theta) & ~dropped
-
-    def _glitched(self, t: float) -> np.ndarray:
-        """Channels with a glitch in (t - period, t]."""
-        glitch = np.zeros(ENCODER_CHANNELS, dtype=bool)
-        for g in self._encoder.glitches:
-            if t - self.period < g.time <= t:
-                glitch[g.channel] = True
-        return glitch
-
-    def _ticks(self, t: np.ndarray | float) -> np.ndarray:
-        return np.floor(np.asarray(t) * self.clock + TICK_EPSILON)
+    def _faults(self, t: float) -> None:
+        if self._faulty:
+            encoder_faults(self._encoder, t, self.period, self._dropped, self._glitch_counts)
+            np.not_equal(self._glitch_counts, 0.0, out=self._glitched, casting="unsafe")
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
-        theta, seen = self._seen(context)
-        n = ENCODER_CHANNELS
-        zeros = np.zeros(n)
-        state.get_mutable_vector(self._theta_dot).SetFromVector(zeros)
-        state.get_mutable_vector(self._mode).SetFromVector(np.full(n, MODE_TIMER))
-        state.get_mutable_vector(self._valid).SetFromVector(seen.astype(float))
-        internal = [np.where(seen, theta, 0.0), seen, zeros, np.full(n, self.period_max)]
-        state.get_mutable_vector(self._internal).SetFromVector(
-            np.concatenate(internal + [zeros, zeros]).astype(float)
-        )
-
-    def _update_clean(
-        self, t: float, state: DiscreteValues, theta: np.ndarray, internal: np.ndarray
-    ) -> None:
-        """``_update`` when no fault is configured and every channel is seen now and was at
-        the last read (every channel usable): the same operations without the selections by
-        ``ok`` (all true), channel by channel on Python floats (the same IEEE operations in
-        the same order as the array form, cheaper for 8 channels), the edge timing only for
-        the channels that moved, and the results written in place into ``state`` (a copy of
-        the current state; ``internal`` is a view of its internal group, rows as in the class
-        docstring)."""
-        clock, period_max, threshold, sample = (
-            self.clock,
+        self._faults(context.get_time())
+        velocity_initialize(
+            self._theta.Eval(context),
+            self._dropped,
             self.period_max,
-            self.threshold,
-            self.period,
+            state.get_mutable_value(self._theta_dot),
+            state.get_mutable_value(self._mode),
+            state.get_mutable_value(self._valid),
+            state.get_mutable_value(self._internal),
         )
-        prev = internal[0].tolist()
-        last_tick, period, direction, have_edge = internal[2:6].tolist()
-        now_tick = float(math.floor(t * clock + TICK_EPSILON))
-        estimate, mode = [0.0] * ENCODER_CHANNELS, [0.0] * ENCODER_CHANNELS
-        for i, (kappa, scale, now, before) in enumerate(
-            zip(self._kappa_floats, self._count_scale_floats, theta.tolist(), prev, strict=True)
-        ):
-            count_now = float(math.floor(kappa * now + 0.5))
-            counts = count_now - float(math.floor(kappa * before + 0.5))
-            if counts != 0.0:
-                sign = 1.0 if counts > 0.0 else -1.0
-                step = now - before
-                edge_last = (count_now - 0.5 * sign) / kappa
-                edge_second = edge_last - sign / kappa
-                tick_last = float(
-                    math.floor(
-                        (t - sample * (1.0 - (edge_last - before) / step)) * clock + TICK_EPSILON
-                    )
-                )
-                if abs(counts) >= 2.0:
-                    tick_second = float(
-                        math.floor(
-                            (t - sample * (1.0 - (edge_second - before) / step)) * clock
-                            + TICK_EPSILON
-                        )
-                    )
-                    latched = tick_last - tick_second
-                elif have_edge[i] > 0.5:
-                    latched = tick_last - last_tick[i]
-                else:
-                    latched = period_max
-                period[i] = min(latched, period_max)
-                last_tick[i], direction[i], have_edge[i] = tick_last, sign, 1.0
-            stopped = (
-                period[i] >= period_max
-                or have_edge[i] < 0.5
-                or now_tick - last_tick[i] >= period_max
-            )
-            if stopped or period[i] >= threshold:
-                mode[i] = MODE_TIMER
-                if not stopped:
-                    estimate[i] = direction[i] * clock / (kappa * max(period[i], 1.0))
-            else:
-                mode[i] = MODE_COUNT_DIFFERENCE
-                estimate[i] = counts / scale
-        internal[2:6] = (last_tick, period, direction, have_edge)
-        internal[0] = theta
-        state.set_value(self._theta_dot, estimate)
-        state.set_value(self._mode, mode)
-        state.set_value(self._valid, self._all_valid)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        n_ch = ENCODER_CHANNELS
         t = context.get_time()
-        stored = state.get_mutable_value(self._internal)
-        if self._fault_free and stored[n_ch : 2 * n_ch].tolist() == self._all_seen:
-            theta = self._theta.Eval(context)
-            if np.isfinite(theta).all():
-                self._update_clean(t, state, theta, stored.reshape(6, n_ch))
-                return
-        theta, seen = self._seen(context)
-        internal = state.get_vector(self._internal).CopyToVector().reshape(6, n_ch)
-        theta_prev, prev_seen, last_tick, period, direction, have_edge = internal
-        prev_seen, have_edge = prev_seen > 0.5, have_edge > 0.5
-        ok = seen & prev_seen
-        if not self._fault_free:
-            ok = ok & ~self._glitched(t)
-        # Every channel usable (the usual case): the np.where(ok, ...) selections below are
-        # the identity and are skipped.
-        all_ok = bool(ok.all())
-        now = theta if all_ok else np.where(ok, theta, 0.0)
-        before = theta_prev if all_ok else np.where(ok, theta_prev, 0.0)
-        count_now = count_of_angle(now, self.kappa)
-        counts = count_now - count_of_angle(before, self.kappa)
-        moved = counts != 0.0
-        sign = np.sign(counts)
-        step = np.where(moved, now - before, 1.0)
-        edge_last = (count_now - 0.5 * sign) / self.kappa
-        tick_last = self._ticks(t - self.period * (1.0 - (edge_last - before) / step))
-        edge_second = edge_last - sign / self.kappa
-        tick_second = self._ticks(t - self.period * (1.0 - (edge_second - before) / step))
-        latched = np.where(
-            np.abs(counts) >= 2.0,
-            tick_last - tick_second,
-            np.where(have_edge, tick_last - last_tick, self.period_max),
-        )
-        period = np.where(moved, np.minimum(latched, self.period_max), period)
-        last_tick = np.where(moved, tick_last, last_tick)
-        direction = np.where(moved, sign, direction)
-        have_edge = have_edge | moved
-        if not all_ok:
-            # Lost signal or a glitch: the edge timing is no longer known; start again.
-            period = np.where(ok, period, self.period_max)
-            have_edge = have_edge & ok
-
-        elapsed = self._ticks(t) - last_tick
-        stopped = (period >= self.period_max) | ~have_edge | (elapsed >= self.period_max)
-        slow = stopped | (period >= self.threshold)
-        timer = np.where(
-            stopped, 0.0, direction * self.clock / (self.kappa * np.maximum(period, 1.0))
-        )
-        estimate = np.where(slow, timer, counts / (self.kappa * self.period))
-        mode = np.where(slow, MODE_TIMER, MODE_COUNT_DIFFERENCE)
-        if not all_ok:
-            estimate = np.where(ok, estimate, state.get_vector(self._theta_dot).CopyToVector())
-            mode = np.where(ok, mode, state.get_vector(self._mode).CopyToVector())
-        state.get_mutable_vector(self._theta_dot).SetFromVector(estimate)
-        state.get_mutable_vector(self._mode).SetFromVector(mode)
-        state.get_mutable_vector(self._valid).SetFromVector(ok.astype(float))
-        theta_prev = theta if seen.all() else np.where(seen, theta, theta_prev)
-        state.get_mutable_vector(self._internal).SetFromVector(
-            np.concatenate([theta_prev, seen, last_tick, period, direction, have_edge]).astype(
-                float
-            )
+        self._faults(t)
+        velocity_update(
+            t,
+            self._theta.Eval(context),
+            self._dropped,
+            self._glitched,
+            self.kappa,
+            self.count_scale,
+            self.period,
+            self.clock,
+            self.threshold,
+            self.period_max,
+            state.get_mutable_value(self._theta_dot),
+            state.get_mutable_value(self._mode),
+            state.get_mutable_value(self._valid),
+            state.get_mutable_value(self._internal),
         )
