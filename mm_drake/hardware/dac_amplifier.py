@@ -8,9 +8,38 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
+from mm_drake.jit import kernel
 from mm_drake.params.base import validate
 from mm_drake.params.hardware import DAC_CHANNELS, DacParams, dac_gear_ratios
 from mm_drake.params.robot import MacroParams
+
+
+@kernel
+def dac_write(
+    command: np.ndarray,
+    stuck: np.ndarray,
+    lsb: np.ndarray,
+    code_min: float,
+    code_max: float,
+    tau: np.ndarray,
+    valid: np.ndarray,
+    saturated: np.ndarray,
+) -> None:
+    """One write of the D/A channels, in place: per channel with ``lsb`` = g q [N*m/code],
+    code = clip(floor(command / lsb + 1/2), code_min, code_max) and tau = lsb code [N*m];
+    a non-finite command or a ``stuck`` channel (1.0) holds ``tau`` and clears ``valid``;
+    ``saturated`` = 1.0 when the code was clipped."""
+    for i in range(command.shape[0]):
+        c = command[i]
+        ok = np.isfinite(c) and stuck[i] < 0.5
+        if ok:
+            raw = np.floor(c / lsb[i] + 0.5)
+            code = min(max(raw, code_min), code_max)
+            tau[i] = lsb[i] * code
+            saturated[i] = 1.0 if raw != code else 0.0
+        else:
+            saturated[i] = 0.0
+        valid[i] = 1.0 if ok else 0.0
 
 
 class DacAmplifier(LeafSystem):
@@ -30,7 +59,8 @@ class DacAmplifier(LeafSystem):
 
     Invalid commands: a non-finite tau_command holds the channel's last output and sets
     valid = 0; a stuck channel (``DacParams.faults``) holds its output whatever the command
-    and sets valid = 0. tau is always the torque physically applied.
+    and sets valid = 0. tau is always the torque physically applied. The law is the kernel
+    ``dac_write`` (a stuck channel enters it as data).
 
     Input port:  tau_command (9) joint-side torque command, N*m.
     Output ports (from discrete state, no direct feedthrough):
@@ -62,8 +92,8 @@ class DacAmplifier(LeafSystem):
         self.volts_per_code = p.full_scale / 2.0 ** (p.bits - 1)
         self.torque_per_volt = ratio * np.asarray(p.amplifier_gain) * np.asarray(p.torque_constant)
         self.lsb = self.torque_per_volt * self.volts_per_code
-        self._all_valid = np.ones(DAC_CHANNELS)
-        self._fault_free = not p.faults
+        self._faults = p.faults
+        self._stuck = np.zeros(DAC_CHANNELS)  # kernel input, rewritten before every use
         self._tau_command = self.DeclareVectorInputPort("tau_command", DAC_CHANNELS)
         self._tau = self.DeclareDiscreteState(DAC_CHANNELS)
         self._valid = self.DeclareDiscreteState(np.ones(DAC_CHANNELS))
@@ -78,25 +108,19 @@ class DacAmplifier(LeafSystem):
         return self.lsb * self.code_min, self.lsb * self.code_max
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        command = self._tau_command.Eval(context)
-        finite = np.isfinite(command)
-        if self._fault_free and finite.all():
-            # No fault configured and every command finite: every channel follows.
-            raw = np.floor(command / self.lsb + 0.5)
-            code = np.clip(raw, self.code_min, self.code_max)
-            state.set_value(self._tau, self.lsb * code)
-            state.set_value(self._valid, self._all_valid)
-            state.set_value(self._saturated, (raw != code).astype(float))
-            return
-        t = context.get_time()
-        held = state.get_vector(self._tau).CopyToVector()
-        stuck = np.zeros(DAC_CHANNELS, dtype=bool)
-        for fault in self._params.faults:
-            if fault.start <= t < fault.end:
-                stuck[fault.channel] = True
-        raw = np.floor(np.where(finite, command, 0.0) / self.lsb + 0.5)
-        code = np.clip(raw, self.code_min, self.code_max)
-        ok = finite & ~stuck
-        state.get_mutable_vector(self._tau).SetFromVector(np.where(ok, self.lsb * code, held))
-        state.get_mutable_vector(self._valid).SetFromVector(ok.astype(float))
-        state.get_mutable_vector(self._saturated).SetFromVector((ok & (raw != code)).astype(float))
+        if self._faults:
+            t = context.get_time()
+            self._stuck.fill(0.0)
+            for fault in self._faults:
+                if fault.start <= t < fault.end:
+                    self._stuck[fault.channel] = 1.0
+        dac_write(
+            self._tau_command.Eval(context),
+            self._stuck,
+            self.lsb,
+            self.code_min,
+            self.code_max,
+            state.get_mutable_value(self._tau),
+            state.get_mutable_value(self._valid),
+            state.get_mutable_value(self._saturated),
+        )

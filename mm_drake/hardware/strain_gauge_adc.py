@@ -5,10 +5,20 @@ from __future__ import annotations
 import copy
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from mm_drake.jit import kernel
+from mm_drake.layouts import (
+    FORCE_READING,
+    FORCE_READING_F,
+    FORCE_READING_F_VALID,
+    GAUGE_CODES,
+    GAUGE_CODES_CHANNEL_VALID,
+    GAUGE_CODES_COUNTS,
+    GAUGE_CODES_HELD,
+)
 from mm_drake.params.base import validate
-from mm_drake.params.hardware import GAUGE_CHANNELS, StrainGaugeParams
+from mm_drake.params.hardware import GAUGE_CHANNELS, GAUGE_FAULT_KINDS, StrainGaugeParams
 
 WRENCH_SIZE = 6
 # Rows of the 6-vector wrench [m_x, m_y, m_z, f_x, f_y, f_z] that the gauge channels
@@ -18,6 +28,12 @@ NOISE_BLOCK = 4096
 """Reads per block of gauge noise: block b holds the standard normals of reads b * NOISE_BLOCK
 .. (b + 1) * NOISE_BLOCK - 1, drawn at once from numpy's generator seeded with (noise_seed, b)
 (one generator per 2 s at 2 kHz instead of one per read, which costs ~15 us)."""
+FAULT_NONE = 0.0
+FAULT_STUCK = 1.0
+FAULT_SATURATED = 2.0
+FAULT_NAN = 3.0
+FAULT_CODES = dict(zip(GAUGE_FAULT_KINDS, (FAULT_STUCK, FAULT_SATURATED, FAULT_NAN), strict=True))
+"""The kernel's code of each ``GaugeFault.kind``."""
 
 
 def gauge_matrix(params: StrainGaugeParams) -> np.ndarray:
@@ -30,6 +46,94 @@ def gauge_matrix(params: StrainGaugeParams) -> np.ndarray:
     g = np.zeros((GAUGE_CHANNELS, WRENCH_SIZE))
     g[:, SENSED_ROWS] = params.full_scale * coupling / full
     return g
+
+
+@kernel
+def gauge_volts(wrench: np.ndarray, gauge: np.ndarray, volts: np.ndarray) -> None:
+    """The bridge voltages v = G w [V] (``gauge`` G row-major, 5 x 6) into ``volts``."""
+    for i in range(volts.shape[0]):
+        total = 0.0
+        for j in range(wrench.shape[0]):
+            total += gauge[i * wrench.shape[0] + j] * wrench[j]
+        volts[i] = total
+
+
+@kernel
+def gauge_reading(
+    lsb: float,
+    code_min: float,
+    code_max: float,
+    calibration: np.ndarray,
+    codes: np.ndarray,
+    reading: np.ndarray,
+) -> None:
+    """What the controller computes from the converter's codes, in place.
+
+    ``codes`` (GAUGE_CODES) holds the new codes and, in channel_valid, the converter's own
+    verdict (1.0 = a number was converted); a channel is valid when that holds and its code is
+    inside the rails, code_min < code < code_max; valid codes become the held codes. Then
+    f_j = sum_i C_ji q held_i [N, N*m] (``calibration`` C row-major, 5 x 5) and f_valid_j = 1
+    when every channel i with C_ji != 0 is valid; an invalid f_j holds its last value in
+    ``reading`` (FORCE_READING).
+    """
+    n = GAUGE_CHANNELS
+    for i in range(n):
+        code = codes[GAUGE_CODES_COUNTS + i]
+        ok = codes[GAUGE_CODES_CHANNEL_VALID + i] > 0.5 and code_min < code < code_max
+        codes[GAUGE_CODES_CHANNEL_VALID + i] = 1.0 if ok else 0.0
+        if ok:
+            codes[GAUGE_CODES_HELD + i] = code
+    for j in range(n):
+        total = 0.0
+        row_ok = True
+        for i in range(n):
+            weight = calibration[j * n + i]
+            if weight != 0.0:
+                row_ok = row_ok and codes[GAUGE_CODES_CHANNEL_VALID + i] > 0.5
+                total += weight * (lsb * codes[GAUGE_CODES_HELD + i])
+        if row_ok:
+            reading[FORCE_READING_F + j] = total
+        reading[FORCE_READING_F_VALID + j] = 1.0 if row_ok else 0.0
+
+
+@kernel
+def adc_convert(
+    volts: np.ndarray,
+    noise: np.ndarray,
+    noise_std: float,
+    fault: np.ndarray,
+    first: bool,
+    full_scale: float,
+    lsb: float,
+    code_min: float,
+    code_max: float,
+    calibration: np.ndarray,
+    codes: np.ndarray,
+    reading: np.ndarray,
+) -> None:
+    """One conversion of the gauge channels and the controller's reading of it, in place.
+
+    Per channel: v = volts + sigma n (``noise`` the read's standard normals), replaced by
+    2 V_fs for a saturated fault and NaN for an open bridge (``fault`` per channel: FAULT_NONE,
+    FAULT_STUCK, FAULT_SATURATED or FAULT_NAN); code = clip(floor(v / q + 1/2), code_min,
+    code_max). A non-finite v keeps the previous code, and so does a stuck channel (except at
+    the ``first`` conversion, which has no previous code); either marks the channel invalid.
+    Then ``gauge_reading``.
+    """
+    for i in range(GAUGE_CHANNELS):
+        v = volts[i]
+        if noise_std > 0.0:
+            v = v + noise_std * noise[i]
+        if fault[i] == FAULT_SATURATED:
+            v = 2.0 * full_scale
+        elif fault[i] == FAULT_NAN:
+            v = np.nan
+        stuck = fault[i] == FAULT_STUCK
+        finite = np.isfinite(v)
+        if finite and not (stuck and not first):
+            codes[GAUGE_CODES_COUNTS + i] = min(max(np.floor(v / lsb + 0.5), code_min), code_max)
+        codes[GAUGE_CODES_CHANNEL_VALID + i] = 1.0 if finite and not stuck else 0.0
+    gauge_reading(lsb, code_min, code_max, calibration, codes, reading)
 
 
 class StrainGaugeADC(LeafSystem):
@@ -46,30 +150,39 @@ class StrainGaugeADC(LeafSystem):
     generator seeded with (noise_seed, k // NOISE_BLOCK), so every run is bitwise reproducible.
 
     Multiplexer: the converter scans the n = 5 enabled channels in ``scan_order``, 3 us
-    (``conversion_time`` tau) each, finishing as the controller reads at t_k = k T. The channel
-    in scan place p (0-based) is sampled at t_i = t_k - (n - p) tau: the first is the oldest,
-    n tau old, the paper's "maximum delay ... 3 us x number of selected channels".
+    (``conversion_time`` tau) each, continuously and asynchronously (§2.0), so the controller
+    reading at t_k = k T finds the channel in scan place p (0-based) sampled at
+    t_i = t_k - (n - p) tau (``sample_age``): the first is the oldest, n tau old, the paper's
+    "maximum delay ... 3 us x number of selected channels". The conversion costs the
+    controller no waiting, only the register reads.
 
-    Sampling modes (``input_period`` h):
-      * h = 0: each place has its own periodic sampling event at its instant, so the age is
-        exact for any input (n events per read);
-      * h > 0 (the default, h = the plant step): the input is declared piecewise constant on
-        the grid j h, so one event at the oldest place, t_k - n tau, samples every channel:
-        no grid instant falls inside (t_k - n tau, t_k - tau] (the parameters check that
-        gcd(T, h) >= n tau), so each channel gets the value it would have sampled at its own
-        place, exactly, with one event per read.
-    The initialization event samples every channel at t = 0 (age 0 for that first reading).
+    Sampling instants (``input_period`` h):
+      * h > 0 (the default, h = the plant step): the input is the output of a discrete plant,
+        which changes only at its steps j h. Every channel is converted at the read instant
+        t_k, in the read's own event, like the encoders: both see the plant's state after its
+        step at t_k (a discrete update at a plant-step instant sees the post-step state), the
+        plant state nearest to each channel's sample instant, since the ages (<= n tau =
+        15 us) are below the step (the parameters check that no step falls inside a scan,
+        gcd(T, h) >= n tau). No event at an offset of its own: the sampling adds no
+        simulator instant. The ages stay a documented latency, below the model's resolution.
+      * h = 0: each channel has its own periodic sampling event at t_k - (n - p) tau, so the
+        age is exact for any input (n more events, at their own instants, per read); the read
+        at t_k converts the samples.
+    The initialization event converts every channel at t = 0 (age 0 for that first reading).
 
     Invalid readings: a code at either rail (clipped), a non-finite v (the converter's code is
     then held) or an injected fault sets channel_valid = 0; a stuck channel repeats its code.
     valid[j] = 0 when any channel with a non-zero calibration weight in row j is invalid, and
-    f[j] then holds its last valid value.
+    f[j] then holds its last valid value. The law is the kernel ``adc_convert`` (faults enter
+    it as data); its controller part ``gauge_reading`` is what the compute partition counts.
 
     Input port:  wrench (6) [torque; force] on the tool in frame M, N*m and N.
-    Output ports (sampled at T = sample_period, from discrete state, no direct feedthrough):
+    Output ports (sampled at T = sample_period, no direct feedthrough):
       counts (5) converter codes;  f (5) [f_x, f_y, f_z, m_x, m_y] N, N*m;
-      valid (5) per element of f;  channel_valid (5) per code.
-    Discrete state groups: samples (5) V, counts, f, valid, channel_valid, held codes (5 each).
+      valid (5) per element of f;  channel_valid (5) per code;
+      force_reading (10) the message [f; valid] (``mm_drake.layouts.FORCE_READING``), a state
+      output port (counts, f, valid and channel_valid are slices of the state, for loggers).
+    Discrete state groups: samples (5) V, codes (``GAUGE_CODES``), force_reading.
     """
 
     def __init__(self, params: StrainGaugeParams | None = None) -> None:
@@ -85,53 +198,46 @@ class StrainGaugeADC(LeafSystem):
         self.gauge = gauge_matrix(p)
         self.calibration = np.linalg.inv(self.gauge[:, SENSED_ROWS])
         self.scan_order = list(p.scan_order)
-        self._weights = np.abs(self.calibration) > 0.0
-        self._all_ok = np.ones(n)
+        self._gauge_flat = self.gauge.ravel().copy()
+        self._calibration_flat = self.calibration.ravel().copy()
         self._noise_block: tuple[int | None, np.ndarray | None] = (None, None)
+        # Kernel inputs rewritten before every use (no state).
+        self._fault = np.zeros(n)
+        self._no_noise = np.zeros(n)
+        self._volts = np.zeros(n)
         self._wrench = self.DeclareVectorInputPort("wrench", WRENCH_SIZE)
         self._samples = self.DeclareDiscreteState(n)
-        self._counts = self.DeclareDiscreteState(n)
-        self._f = self.DeclareDiscreteState(n)
-        self._valid = self.DeclareDiscreteState(n)
-        self._channel_valid = self.DeclareDiscreteState(n)
-        self._held = self.DeclareDiscreteState(n)
-        self.DeclareStateOutputPort("counts", self._counts)
-        self.DeclareStateOutputPort("f", self._f)
-        self.DeclareStateOutputPort("valid", self._valid)
-        self.DeclareStateOutputPort("channel_valid", self._channel_valid)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        if p.input_period > 0.0:
-            oldest = GAUGE_CHANNELS * p.conversion_time
-            self.DeclarePeriodicDiscreteUpdateEvent(
-                self.period, self.period - oldest, self._sample_all
+        self._codes = self.DeclareDiscreteState(GAUGE_CODES.size)
+        self._reading = self.DeclareDiscreteState(FORCE_READING.size)
+        for name, group, layout, field in (
+            ("counts", self._codes, GAUGE_CODES, "counts"),
+            ("f", self._reading, FORCE_READING, "f"),
+            ("valid", self._reading, FORCE_READING, "f_valid"),
+            ("channel_valid", self._codes, GAUGE_CODES, "channel_valid"),
+        ):
+            self.DeclareVectorOutputPort(
+                name,
+                n,
+                self._slice_of(group, layout.slice(field)),
+                prerequisites_of_calc={self.discrete_state_ticket(group)},
             )
-        else:
+        self.DeclareStateOutputPort("force_reading", self._reading)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        if p.input_period == 0.0:
             for channel in self.scan_order:
                 self.DeclarePeriodicDiscreteUpdateEvent(
                     self.period,
                     self.period - self.sample_age(channel),
                     self._make_sampler(channel),
                 )
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._read)
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._read)
+        else:
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample_and_read)
 
     def sample_age(self, channel: int) -> float:
         """How long before each read channel ``channel`` is sampled: (n - p) tau, s."""
         place = self.scan_order.index(channel)
         return (GAUGE_CHANNELS - place) * self._params.conversion_time
-
-    def _voltages(self, context: Context) -> np.ndarray:
-        return self.gauge @ np.asarray(self._wrench.Eval(context), dtype=float)
-
-    def _make_sampler(self, channel: int):
-        def sample(context: Context, state: DiscreteValues) -> None:
-            state.get_mutable_vector(self._samples).SetAtIndex(
-                channel, self._voltages(context)[channel]
-            )
-
-        return sample
-
-    def _sample_all(self, context: Context, state: DiscreteValues) -> None:
-        state.get_mutable_vector(self._samples).SetFromVector(self._voltages(context))
 
     def noise(self, k: int) -> np.ndarray:
         """The 5 standard normals of read k (see NOISE_BLOCK)."""
@@ -143,64 +249,54 @@ class StrainGaugeADC(LeafSystem):
             self._noise_block = (block, normals)  # one assignment: a consistent pair
         return normals[row]
 
+    def _slice_of(self, group: int, rows: slice):
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(context.get_discrete_state(group).value()[rows])
+
+        return calc
+
+    def _make_sampler(self, channel: int):
+        def sample(context: Context, state: DiscreteValues) -> None:
+            gauge_volts(self._wrench.Eval(context), self._gauge_flat, self._volts)
+            state.get_mutable_value(self._samples)[channel] = self._volts[channel]
+
+        return sample
+
+    def _sample_all(self, context: Context, state: DiscreteValues) -> None:
+        gauge_volts(
+            self._wrench.Eval(context), self._gauge_flat, state.get_mutable_value(self._samples)
+        )
+
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
-        state.get_mutable_vector(self._samples).SetFromVector(self._voltages(context))
-        state.get_mutable_vector(self._counts).SetFromVector(np.zeros(GAUGE_CHANNELS))
+        self._sample_all(context, state)
         self._convert(context.get_time(), state, first=True)
 
     def _read(self, context: Context, state: DiscreteValues) -> None:
         self._convert(context.get_time(), state, first=False)
 
+    def _sample_and_read(self, context: Context, state: DiscreteValues) -> None:
+        self._sample_all(context, state)
+        self._convert(context.get_time(), state, first=False)
+
     def _convert(self, t: float, state: DiscreteValues, first: bool) -> None:
         p = self._params
-        k = int(round(t / self.period))
-        volts = np.array(state.get_value(self._samples))
-        if p.noise_std > 0.0:
-            volts = volts + p.noise_std * self.noise(k)
-        if not p.faults and np.isfinite(volts).all():
-            # No fault configured and every voltage finite: the first branch below.
-            code = np.clip(np.floor(volts / self.lsb + 0.5), self.code_min, self.code_max)
-            if self.code_min < code.min() and code.max() < self.code_max:
-                state.set_value(self._counts, code)
-                state.set_value(self._held, code)
-                state.set_value(self._f, self.calibration @ (self.lsb * code))
-                state.set_value(self._valid, self._all_ok)
-                state.set_value(self._channel_valid, self._all_ok)
-                return
-        previous = state.get_vector(self._counts).CopyToVector()
-        stuck = np.zeros(GAUGE_CHANNELS, dtype=bool)
-        for fault in p.faults:
-            if fault.start <= t < fault.end:
-                if fault.kind == "stuck":
-                    stuck[fault.channel] = True
-                elif fault.kind == "saturated":
-                    volts[fault.channel] = 2.0 * p.full_scale
-                else:
-                    volts[fault.channel] = np.nan
-        finite = np.isfinite(volts)
-        held = state.get_vector(self._held).CopyToVector()
-        if finite.all() and not stuck.any():
-            code = np.clip(np.floor(volts / self.lsb + 0.5), self.code_min, self.code_max)
-        else:
-            code = np.clip(
-                np.floor(np.where(finite, volts, 0.0) / self.lsb + 0.5),
-                self.code_min,
-                self.code_max,
-            )
-            keep = stuck & ~first
-            code = np.where(finite & ~keep, code, previous)
-        channel_ok = finite & ~stuck & (code > self.code_min) & (code < self.code_max)
-        if channel_ok.all():
-            held = code
-            f_ok = np.ones(GAUGE_CHANNELS, dtype=bool)
-            f = self.calibration @ (self.lsb * held)
-        else:
-            held = np.where(channel_ok, code, held)
-            f_ok = ~np.any(self._weights & ~channel_ok[np.newaxis, :], axis=1)
-            f_held = state.get_vector(self._f).CopyToVector()
-            f = np.where(f_ok, self.calibration @ (self.lsb * held), f_held)
-        state.get_mutable_vector(self._counts).SetFromVector(code)
-        state.get_mutable_vector(self._held).SetFromVector(held)
-        state.get_mutable_vector(self._f).SetFromVector(f)
-        state.get_mutable_vector(self._valid).SetFromVector(f_ok.astype(float))
-        state.get_mutable_vector(self._channel_valid).SetFromVector(channel_ok.astype(float))
+        noise = self.noise(int(round(t / self.period))) if p.noise_std > 0.0 else self._no_noise
+        if p.faults:
+            self._fault.fill(FAULT_NONE)
+            for fault in p.faults:
+                if fault.start <= t < fault.end:
+                    self._fault[fault.channel] = FAULT_CODES[fault.kind]
+        adc_convert(
+            state.get_value(self._samples),
+            noise,
+            p.noise_std,
+            self._fault,
+            first,
+            p.full_scale,
+            self.lsb,
+            self.code_min,
+            self.code_max,
+            self._calibration_flat,
+            state.get_mutable_value(self._codes),
+            state.get_mutable_value(self._reading),
+        )

@@ -262,13 +262,14 @@ class StrainGaugeParams:
         5.0e-4,
         unit="s",
         check=NONNEGATIVE,
-        source=_ASSUMED + "the wrench input changes only at multiples of this period, so one "
-        "sample per read at the oldest scan place gives every channel the value it would have "
-        "sampled at its own place (exact when gcd(sample_period, input_period) >= one scan, "
-        "checked); 0.5 ms is the step of the diagram's discrete MultibodyPlant, whose contact "
-        "results and body poses (ToolWrench's inputs) change only at its steps. 0 = unknown: "
-        "every channel is sampled at its own instant (exact for any input, one event per "
-        "channel)",
+        source=_ASSUMED + "the wrench input changes only at multiples of this period: 0.5 ms is "
+        "the step of the diagram's discrete MultibodyPlant, whose contact results and body "
+        "poses (ToolWrench's inputs) change only at its steps. Every channel is then "
+        "converted at the read instant, from the plant's state after its step there (as the "
+        "encoders see it), the plant state nearest to each channel's sample instant because "
+        "no step falls inside a scan (checked: gcd(sample_period, input_period) >= one "
+        "scan); the scan ages stay a latency below the step. 0 = unknown: every channel is "
+        "sampled at its own instant (exact for any input, one more event per channel)",
     )
     faults: list[GaugeFault] = dataclasses.field(default_factory=list)
 

@@ -52,8 +52,9 @@ def test_ports():
     dut = StrainGaugeADC()
     assert dut.get_input_port().get_name() == "wrench" and dut.get_input_port().size() == 6
     names = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
-    assert names == ["counts", "f", "valid", "channel_valid"]
+    assert names == ["counts", "f", "valid", "channel_valid", "force_reading"]
     assert all(dut.get_output_port(i).size() == 5 for i in range(4))
+    assert dut.GetOutputPort("force_reading").size() == 10
     assert not dut.HasAnyDirectFeedthrough()
 
 
@@ -149,35 +150,47 @@ def hold_counts(source_system, params, reads):
 
 
 @pytest.mark.parametrize("h_over_t", [1.0, 0.2, 2.0])
-def test_per_read_sampling_equals_per_channel_for_a_held_input(h_over_t):
+def test_per_read_sampling_converts_the_held_input_at_the_read(h_over_t):
     # A wrench that jumps at every multiple of h (a zero-order hold on the grid, as a discrete
-    # plant's output) and moves codes at each jump: one sample at the oldest scan place gives
-    # exactly the per-channel samples, read after read.
+    # plant's output) and moves codes at each jump: each read k converts every channel from
+    # the value held at t_k, the one after a jump at t_k (as a discrete plant's post-step
+    # output), not the one of t_k - 5 tau.
     h = h_over_t * T
     reads = 40
     breaks = np.arange(0.0, (reads + 2) * T + h, h)
     values = np.random.default_rng(7).uniform(-1.0, 1.0, (6, len(breaks)))
     values *= np.array([4.0, 4.0, 1.0, 40.0, 40.0, 40.0])[:, None]
-    source = TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values))
-    per_channel = hold_counts(source, quiet(input_period=0.0), reads)
-    source = TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, values))
-    per_read = hold_counts(source, quiet(input_period=h), reads)
-    np.testing.assert_array_equal(per_read, per_channel)
+    hold = PiecewisePolynomial.ZeroOrderHold(breaks, values)
+    per_read = hold_counts(TrajectorySource(hold), quiet(input_period=h), reads)
+    for k in range(1, reads + 1):
+        held = hold.value(k * T).ravel()
+        np.testing.assert_array_equal(per_read[k - 1], quantise(G5 @ sensed(held)), str(k))
+        if h_over_t == 1.0:  # a jump at every read: the scan's oldest instant saw another value
+            before = hold.value(k * T - 5 * TAU).ravel()
+            assert np.any(quantise(G5 @ sensed(before)) != per_read[k - 1])
     changes = min(reads, reads / h_over_t)  # reads that see a new input value
-    assert len(np.unique(per_channel, axis=0)) >= changes - 1  # the input did move the codes
+    assert len(np.unique(per_read, axis=0)) >= changes - 1  # the input did move the codes
 
 
-def test_per_read_sampling_takes_every_channel_at_the_oldest_place():
+def test_per_read_sampling_takes_every_channel_at_the_read():
     # On an input that is NOT held (the declared input_period is then wrong), the per-read mode
-    # shows what it does: every channel sampled at t_k - 5 tau, and so differs from the exact
-    # per-channel samples.
+    # shows what it does: every channel converted at t_k, and so differs from the exact
+    # per-channel samples by the ages' worth of ramp.
     k = round(0.003 / T)
     exact = ramp_counts(quiet(input_period=0.0), k)[-1]
     per_read = ramp_counts(quiet(input_period=T), k)[-1]
-    rate = np.array([3.0e3, -2.0e3, 0.0, 3.0e4, -2.5e4, 2.0e4])
     w_read = np.array([0.1, -0.2, 0.0, 5.0, -3.0, 10.0])
-    np.testing.assert_array_equal(per_read, quantise(G5 @ sensed(w_read - rate * 5 * TAU)))
+    np.testing.assert_array_equal(per_read, quantise(G5 @ sensed(w_read)))
     assert np.any(per_read != exact)
+
+
+def test_per_read_sampling_adds_no_simulator_instant():
+    # Sampled with the read: a run of 10 reads takes the 10 read instants only; per-channel
+    # sampling adds the 5 scan instants before each read.
+    for input_period, steps in ((T, 10), (0.0, 60)):
+        dut, context, simulator = fixed(np.zeros(6), quiet(input_period=input_period))
+        simulator.AdvanceTo(10 * T)
+        assert simulator.get_num_steps_taken() == steps, input_period
 
 
 def test_noise_blocks_are_seeded_by_block():
