@@ -8,7 +8,52 @@ from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
-from mm_drake.vec import cross3_floats, mat_t_vec3
+from mm_drake.jit import kernel
+
+CONTACT_SUMS_SIZE = 6
+"""[f_W (3), m_Wo (3)]: the summed contact force on the tool and its moment about W's origin."""
+
+
+@kernel
+def add_contact(sums: np.ndarray, force: np.ndarray, point: np.ndarray, sign: float) -> None:
+    """Adds the contact force sign * force [N] at ``point`` [m] (both in W) to ``sums``
+    ([f_W; m_Wo]): f_W += F, m_Wo += p x F."""
+    f0, f1, f2 = sign * force[0], sign * force[1], sign * force[2]
+    p0, p1, p2 = point[0], point[1], point[2]
+    sums[0] += f0
+    sums[1] += f1
+    sums[2] += f2
+    sums[3] += p1 * f2 - p2 * f1
+    sums[4] += p2 * f0 - p0 * f2
+    sums[5] += p0 * f1 - p1 * f0
+
+
+@kernel
+def wrench_about_tip(
+    sums: np.ndarray,
+    p_WT: np.ndarray,
+    p_WP: np.ndarray,
+    R_WM: np.ndarray,
+    f_d: np.ndarray,
+    wrench: np.ndarray,
+) -> None:
+    """The wrench on the tool about the tip T in frame M, [m_M; f_M] (Drake's SpatialForce
+    order), from the contact ``sums`` [f_c; m_Wo], the disturbance f_d applied at the pad
+    centre P and R_WM (row-major): f = f_c + f_d, m = m_Wo - p_WT x f_c + (p_WP - p_WT) x f_d,
+    then R_WM^T m, R_WM^T f [N*m, N]."""
+    f0, f1, f2 = sums[0], sums[1], sums[2]
+    d0, d1, d2 = f_d[0], f_d[1], f_d[2]
+    t0, t1, t2 = p_WT[0], p_WT[1], p_WT[2]
+    l0, l1, l2 = p_WP[0] - t0, p_WP[1] - t1, p_WP[2] - t2
+    force = (f0 + d0, f1 + d1, f2 + d2)
+    moment = (
+        sums[3] - (t1 * f2 - t2 * f1) + (l1 * d2 - l2 * d1),
+        sums[4] - (t2 * f0 - t0 * f2) + (l2 * d0 - l0 * d2),
+        sums[5] - (t0 * f1 - t1 * f0) + (l0 * d1 - l1 * d0),
+    )
+    for k in range(3):
+        wrench[k] = R_WM[k] * moment[0] + R_WM[3 + k] * moment[1] + R_WM[6 + k] * moment[2]
+        wrench[3 + k] = R_WM[k] * force[0] + R_WM[3 + k] * force[1] + R_WM[6 + k] * force[2]
 
 
 class ToolWrench(LeafSystem):
@@ -27,7 +72,8 @@ class ToolWrench(LeafSystem):
       body_poses (abstract list of RigidTransform) from the plant;
       f_disturbance_W (3) the force pushed onto the pad centre, N.
     Output ports (evaluated on demand and cached on the inputs alone, the contact sums in a
-    cache entry both share; the plant is discrete, so they change only at its steps):
+    cache entry both share; the plant is discrete, so they change only at its steps; the
+    arithmetic is the kernels ``add_contact`` and ``wrench_about_tip``):
       wrench (6) on the tool about the tip, in M [N*m, N] (the strain gauges' input);
       contact_force_W (3) the force of the work piece on the tool, N (logged).
     """
@@ -84,45 +130,29 @@ class ToolWrench(LeafSystem):
         )
 
     def _calc_contact_sums(self, context: Context, value) -> None:
-        """(sum of contact forces on the tool, their moment about the origin of W), as two
-        lists of 3 floats."""
+        """[f_W; m_Wo] of the contacts on the tool (``add_contact`` per point pair)."""
         results = self._contact_results.Eval(context)
         tool = self._tool
-        fx = fy = fz = mx = my = mz = 0.0
+        sums = np.zeros(CONTACT_SUMS_SIZE)
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             if info.bodyB_index() == tool:
-                f0, f1, f2 = info.contact_force().tolist()
+                add_contact(sums, info.contact_force(), info.contact_point(), 1.0)
             elif info.bodyA_index() == tool:
-                f0, f1, f2 = (-info.contact_force()).tolist()
-            else:
-                continue
-            p0, p1, p2 = info.contact_point().tolist()
-            fx, fy, fz = fx + f0, fy + f1, fz + f2
-            mx, my, mz = (
-                mx + (p1 * f2 - p2 * f1),
-                my + (p2 * f0 - p0 * f2),
-                mz + (p0 * f1 - p1 * f0),
-            )
-        value.set_value(([fx, fy, fz], [mx, my, mz]))
-
-    def _contacts(self, context: Context) -> tuple[list[float], list[float]]:
-        """The cached contact sums (``_calc_contact_sums``)."""
-        return self._contact_sums.Eval(context)
+                add_contact(sums, info.contact_force(), info.contact_point(), -1.0)
+        value.set_value(sums)
 
     def _calc_contact_force(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._contacts(context)[0])
+        output.SetFromVector(self._contact_sums.Eval(context)[0:3])
 
     def _calc_wrench(self, context: Context, output: BasicVector) -> None:
         poses = self._body_poses.Eval(context)
         X_WT = poses[self._tip_position]
-        R = poses[self._micro_position].rotation().matrix().tolist()
-        p_WT = X_WT.translation().tolist()
-        p_WP = X_WT.multiply(self._p_TipPad).tolist()
-        f_d = self._f_disturbance.Eval(context).tolist()
-        contact_force, contact_moment_Wo = self._contacts(context)
-        force = [contact_force[k] + f_d[k] for k in range(3)]
-        lever = cross3_floats(p_WT, contact_force)
-        pad = cross3_floats([p_WP[k] - p_WT[k] for k in range(3)], f_d)
-        moment = [contact_moment_Wo[k] - lever[k] + pad[k] for k in range(3)]
-        output.SetFromVector(np.array(mat_t_vec3(R, moment) + mat_t_vec3(R, force)))
+        wrench_about_tip(
+            self._contact_sums.Eval(context),
+            X_WT.translation(),
+            X_WT.multiply(self._p_TipPad),
+            poses[self._micro_position].rotation().matrix().ravel(),
+            self._f_disturbance.Eval(context),
+            output.get_mutable_value(),
+        )
