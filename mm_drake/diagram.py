@@ -15,6 +15,11 @@ Two layers, in the style of Drake's hardware station:
              theta, theta_dot (3)  micro arm joints, likewise
              encoder_valid, velocity_valid (8)   flags of the position/velocity unit
              f, f_valid (5)    strain-gauge force/moment readings and their flags
+             macro_sensors (10), micro_sensors (6), force_reading (10)   the same readings as
+                               the controllers' messages, one port each (layouts
+                               MACRO_SENSORS: q, q_dot; MICRO_SENSORS: theta, theta_dot;
+                               FORCE_READING: f, f_valid), all sampled at the plant's steps
+                               from its post-step state
              tau (9)           the torque the D/A and amplifiers apply, N*m
              spindle_command (1)  the spindle drive's torque request (wire it to tau_command[8])
              state (24)        plant state (ground truth: log it, never feed it back)
@@ -51,8 +56,9 @@ from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
 from mm_drake.hardware.velocity_estimator import VelocityEstimator
 from mm_drake.kinematics.macro import MacroKinematics
+from mm_drake.layouts import MACRO_SENSORS, MICRO_SENSORS
 from mm_drake.params import validate
-from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
+from mm_drake.params.hardware import ENCODER_CHANNELS, dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
 from mm_drake.physics.tool_wrench import ToolWrench
 from mm_drake.plan import EquilibriumPlan
@@ -130,6 +136,32 @@ class Station:
         )
 
 
+def _export_joint_messages(builder: DiagramBuilder, encoder, velocity) -> None:
+    """Exports the position/velocity unit's readings: the messages ``macro_sensors``
+    (MACRO_SENSORS: q, q_dot of the macro's channels 0-4) and ``micro_sensors``
+    (MICRO_SENSORS: theta, theta_dot of channels 5-7), each one port for one Eval, and the
+    per-quantity ports q, q_dot, theta, theta_dot. All are selections (Drake's C++
+    MatrixGain) of [theta_measured; theta_dot] (one Multiplexer), the two sampled states."""
+    n = ENCODER_CHANNELS
+    unit = builder.AddNamedSystem("position_velocity_unit", Multiplexer([n, n]))
+    builder.Connect(encoder.GetOutputPort("theta_measured"), unit.get_input_port(0))
+    builder.Connect(velocity.GetOutputPort("theta_dot"), unit.get_input_port(1))
+    joints = MACRO_SENSORS.field_size("q")
+    macro = list(range(joints))
+    micro = list(range(joints, joints + MICRO_SENSORS.field_size("theta")))
+    for name, rows in (
+        ("macro_sensors", macro + [n + i for i in macro]),
+        ("micro_sensors", micro + [n + i for i in micro]),
+        ("q", macro),
+        ("q_dot", [n + i for i in macro]),
+        ("theta", micro),
+        ("theta_dot", [n + i for i in micro]),
+    ):
+        pick = builder.AddNamedSystem(f"{name}_channels", MatrixGain(_selector(rows, 2 * n)))
+        builder.Connect(unit.get_output_port(), pick.get_input_port())
+        builder.ExportOutput(pick.get_output_port(), name)
+
+
 def MakeMacroMicroStation(scenario: Scenario) -> Station:
     """The robot, its sensors and its actuators as one Diagram (see the module docstring)."""
     validate(scenario)
@@ -149,15 +181,7 @@ def MakeMacroMicroStation(scenario: Scenario) -> Station:
     )
     builder.Connect(joints.get_output_port(), encoder.GetInputPort("theta"))
     builder.Connect(joints.get_output_port(), velocity.GetInputPort("theta"))
-    for name, source, rows in (
-        ("q", encoder.GetOutputPort("theta_measured"), range(0, 5)),
-        ("q_dot", velocity.GetOutputPort("theta_dot"), range(0, 5)),
-        ("theta", encoder.GetOutputPort("theta_measured"), range(5, 8)),
-        ("theta_dot", velocity.GetOutputPort("theta_dot"), range(5, 8)),
-    ):
-        pick = builder.AddNamedSystem(f"{name}_channels", MatrixGain(_selector(list(rows), 8)))
-        builder.Connect(source, pick.get_input_port())
-        builder.ExportOutput(pick.get_output_port(), name)
+    _export_joint_messages(builder, encoder, velocity)
     builder.ExportOutput(encoder.GetOutputPort("valid"), "encoder_valid")
     builder.ExportOutput(velocity.GetOutputPort("valid"), "velocity_valid")
 
@@ -177,6 +201,7 @@ def MakeMacroMicroStation(scenario: Scenario) -> Station:
     builder.ConnectInput("f_disturbance_W", wrench.GetInputPort("f_disturbance_W"))
     gauges = builder.AddNamedSystem("strain_gauge_adc", StrainGaugeADC(hardware.gauges))
     builder.Connect(wrench.GetOutputPort("wrench"), gauges.GetInputPort("wrench"))
+    builder.ExportOutput(gauges.GetOutputPort("force_reading"), "force_reading")
     builder.ExportOutput(gauges.GetOutputPort("f"), "f")
     builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
 
