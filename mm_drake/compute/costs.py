@@ -21,7 +21,7 @@ import dataclasses
 import numpy as np
 import scipy.optimize
 
-from mm_drake.compute.flops import OpCounts, count, counted
+from mm_drake.compute.flops import Counted, OpCounts, count, counted
 
 SE3_PRODUCT = OpCounts(add=27.0, mul=36.0)
 """X_AC = X_AB X_BC: R_AB R_BC (27 mul + 18 add) and R_AB p_BC + p_AB (9 mul + 9 add)."""
@@ -417,25 +417,93 @@ def planner_cost(planner, period: float) -> TaskCost:
 
 
 def encoder_read_cost(channels: int, io_word_time: float) -> TaskCost:
-    """Per channel: read the position and the velocity registers (two I/O words), scale the
-    count to rad (1 mul), choose the velocity scheme (1 cmp) and compute it (the slow scheme's
-    1 / period is a divide, the fast one a subtract and a multiply: worst case 1 div + 1 add)."""
-    ops = OpCounts(add=1.0, mul=1.0, div=1.0, cmp=1.0).scaled(channels)
-    return TaskCost(ops, 2.0 * channels * io_word_time, f"formula, {channels} channels")
+    """Per channel: read the position and the velocity registers (two I/O words), then what the
+    controller computes from them, counted on the kernels that run in the simulation: the
+    angle ``register_angle`` and the velocity ``dual_mode_velocity`` in its costliest branch
+    (the timer's f / (kappa P))."""
+    from mm_drake.hardware.quadrature_encoder import register_angle
+    from mm_drake.hardware.velocity_estimator import dual_mode_velocity
+    from mm_drake.jit import interpreted
 
-
-def adc_read_cost(channels: int, adc_channel_time: float, io_word_time: float) -> TaskCost:
-    """The gauge scan: per channel one conversion (3 us, §2.0, the CPU waits for it), one I/O
-    read, a range check (2 cmp) and the offset (1 add); then the calibration f = G^-1 v, a 5x5
-    mat-vec (25 mul + 20 add)."""
-    ops = OpCounts(add=1.0, cmp=2.0).scaled(channels) + OpCounts(
-        mul=float(channels * channels), add=float(channels * (channels - 1))
+    angle = np.empty(channels, dtype=object)
+    positions, angles = count(
+        interpreted(register_angle),
+        counted(np.full(channels, 1234.0)),
+        counted(np.full(channels, 1.0e4), known=True),
+        np.ones(channels),
+        angle,
     )
-    io = channels * (adc_channel_time + io_word_time)
-    return TaskCost(ops, io, f"formula, {channels} channels x 3 us conversion")
+    velocity, _ = count(
+        interpreted(dual_mode_velocity),
+        Counted(1.0),
+        Counted(20.0),
+        Counted(1.0),
+        Counted(1.0e4, known=True),
+        Counted(1.0e5, known=True),
+        Counted(5.0, known=True),
+        Counted(7.5, known=True),
+        Counted(1023.0, known=True),
+    )
+    ops = positions + velocity.scaled(channels)
+    return TaskCost(
+        ops,
+        2.0 * channels * io_word_time,
+        f"instrumented register_angle and dual_mode_velocity (timer branch), {channels} channels",
+    )
+
+
+def adc_read_cost(channels: int, io_word_time: float) -> TaskCost:
+    """The gauge reading: one I/O read per channel (the multiplexed conversion runs
+    continuously and asynchronously in the A/D unit, §2.0: the controller never waits for it;
+    its scan ages are a latency of the reading, not CPU time), then ``gauge_reading``
+    instrumented: the range check of every code and the calibration f = q C code."""
+    from mm_drake.hardware.strain_gauge_adc import SENSED_ROWS, gauge_matrix, gauge_reading
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import FORCE_READING, GAUGE_CODES, GAUGE_CODES_COUNTS
+    from mm_drake.params.hardware import GAUGE_CHANNELS, StrainGaugeParams
+
+    if channels != GAUGE_CHANNELS:
+        raise ValueError(f"adc_read_cost: channels = {channels}: the gauges have {GAUGE_CHANNELS}")
+    params = StrainGaugeParams()
+    gauge = gauge_matrix(params)
+    calibration = np.linalg.inv(gauge[:, SENSED_ROWS]).ravel()
+    codes = np.ones(GAUGE_CODES.size, dtype=object)
+    codes[GAUGE_CODES_COUNTS : GAUGE_CODES_COUNTS + channels] = counted(
+        [120.0, -340.0, 56.0, 800.0, -20.0]
+    )
+    reading = np.zeros(FORCE_READING.size, dtype=object)
+    lsb = params.full_scale / 2.0 ** (params.adc_bits - 1)
+    ops, _ = count(
+        interpreted(gauge_reading),
+        counted(lsb, known=True),
+        Counted(-2048.0, known=True),
+        Counted(2047.0, known=True),
+        counted(calibration, known=True),
+        codes,
+        reading,
+    )
+    return TaskCost(
+        ops, channels * io_word_time, f"instrumented gauge_reading, {channels} channels"
+    )
 
 
 def dac_write_cost(channels: int, io_word_time: float) -> TaskCost:
-    """Per channel: torque to volts (1 mul), clip to full scale (2 cmp), one I/O write."""
-    ops = OpCounts(mul=1.0, cmp=2.0).scaled(channels)
-    return TaskCost(ops, channels * io_word_time, f"formula, {channels} channels")
+    """Per channel one I/O write, and ``dac_write`` instrumented: the finiteness check, torque
+    to code (a divide by the LSB and a rounding), the clip to the rails and the code's
+    torque."""
+    from mm_drake.hardware.dac_amplifier import dac_write
+    from mm_drake.jit import interpreted
+
+    tau = np.zeros(channels, dtype=object)
+    ops, _ = count(
+        interpreted(dac_write),
+        counted(np.linspace(-1.0, 1.0, channels)),
+        np.zeros(channels),
+        counted(np.full(channels, 1.0e-3), known=True),
+        Counted(-2048.0, known=True),
+        Counted(2047.0, known=True),
+        tau,
+        np.zeros(channels),
+        np.zeros(channels),
+    )
+    return TaskCost(ops, channels * io_word_time, f"instrumented dac_write, {channels} channels")

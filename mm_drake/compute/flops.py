@@ -30,7 +30,7 @@ from collections.abc import Callable, Iterator
 import numpy as np
 
 KINDS = ("add", "mul", "div", "sqrt", "trig", "cmp")
-"""Operation kinds: add (add, subtract, abs), mul, div, sqrt, trig (sin, cos, tan, atan, exp,
+"""Operation kinds: add (add, subtract, abs, floor), mul, div, sqrt, trig (sin, cos, tan, atan, exp,
 log, pow with a non-integer exponent), cmp (compare, min, max)."""
 
 
@@ -257,6 +257,11 @@ class Counted:
 
     def conjugate(self):
         return self
+
+    def __floor__(self):
+        """Rounding down to an integer (numpy's floor on an object calls ``math.floor``): one
+        operation of the "add" kind (a float-to-integer conversion on the ALU)."""
+        return self._unary("add", math.floor)
 
 
 def counted(values, known: bool = False) -> np.ndarray:

@@ -72,7 +72,7 @@ def gauge_reading(
     ``codes`` (GAUGE_CODES) holds the new codes and, in channel_valid, the converter's own
     verdict (1.0 = a number was converted); a channel is valid when that holds and its code is
     inside the rails, code_min < code < code_max; valid codes become the held codes. Then
-    f_j = sum_i C_ji q held_i [N, N*m] (``calibration`` C row-major, 5 x 5) and f_valid_j = 1
+    f_j = q sum_i C_ji held_i [N, N*m] (``calibration`` C row-major, 5 x 5) and f_valid_j = 1
     when every channel i with C_ji != 0 is valid; an invalid f_j holds its last value in
     ``reading`` (FORCE_READING).
     """
@@ -90,9 +90,9 @@ def gauge_reading(
             weight = calibration[j * n + i]
             if weight != 0.0:
                 row_ok = row_ok and codes[GAUGE_CODES_CHANNEL_VALID + i] > 0.5
-                total += weight * (lsb * codes[GAUGE_CODES_HELD + i])
+                total += weight * codes[GAUGE_CODES_HELD + i]
         if row_ok:
-            reading[FORCE_READING_F + j] = total
+            reading[FORCE_READING_F + j] = lsb * total
         reading[FORCE_READING_F_VALID + j] = 1.0 if row_ok else 0.0
 
 

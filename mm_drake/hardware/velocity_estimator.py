@@ -45,20 +45,22 @@ def dual_mode_velocity(
     counts: float,
     period: float,
     direction: float,
-    stopped: bool,
     kappa: float,
     clock: float,
     count_scale: float,
     threshold: float,
+    period_max: float,
 ) -> tuple[float, float]:
-    """What the controller computes from the unit's registers: (theta_dot [rad/s], mode).
+    """What the controller computes from the unit's registers: (theta_dot [rad/s], mode), from
+    the counts of the last sample period, the period register P [tick] (P_max when the channel
+    has not counted for P_max ticks) and the direction of the last count:
 
-    stopped:             theta_dot = 0,                          mode 1 (timer)
-    period >= threshold: theta_dot = direction f / (kappa P),    mode 1 (timer)
+    P >= P_max:          theta_dot = 0,                          mode 1 (timer, stopped)
+    P >= threshold:      theta_dot = direction f / (kappa P),    mode 1 (timer)
     otherwise:           theta_dot = counts / (kappa T),         mode 0 (count difference)
     with count_scale = kappa T [count s/rad].
     """
-    if stopped:
+    if period >= period_max:
         return 0.0, MODE_TIMER
     if period >= threshold:
         return direction * clock / (kappa * max(period, 1.0)), MODE_TIMER
@@ -126,8 +128,9 @@ def velocity_update(
                 direction = sign
                 have_edge = True
             stopped = period >= period_max or not have_edge or now_tick - last_tick >= period_max
+            register = period_max if stopped else period
             theta_dot[i], mode[i] = dual_mode_velocity(
-                counts, period, direction, stopped, k, clock, count_scale[i], threshold
+                counts, register, direction, k, clock, count_scale[i], threshold, period_max
             )
         else:
             # Lost signal or a glitch: theta_dot and mode hold, the edge timing starts again.
