@@ -56,7 +56,7 @@ from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
 from mm_drake.hardware.velocity_estimator import VelocityEstimator
 from mm_drake.kinematics.macro import MacroKinematics
-from mm_drake.layouts import MACRO_SENSORS, MICRO_SENSORS
+from mm_drake.layouts import FORCE_READING, MACRO_SENSORS, MICRO_SENSORS
 from mm_drake.params import validate
 from mm_drake.params.hardware import ENCODER_CHANNELS, dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
@@ -201,9 +201,15 @@ def MakeMacroMicroStation(scenario: Scenario) -> Station:
     builder.ConnectInput("f_disturbance_W", wrench.GetInputPort("f_disturbance_W"))
     gauges = builder.AddNamedSystem("strain_gauge_adc", StrainGaugeADC(hardware.gauges))
     builder.Connect(wrench.GetOutputPort("wrench"), gauges.GetInputPort("wrench"))
-    builder.ExportOutput(gauges.GetOutputPort("force_reading"), "force_reading")
-    builder.ExportOutput(gauges.GetOutputPort("f"), "f")
-    builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
+    reading = gauges.GetOutputPort("force_reading")
+    builder.ExportOutput(reading, "force_reading")
+    for name, field in (("f", "f"), ("f_valid", "f_valid")):
+        rows = list(range(FORCE_READING.size))[FORCE_READING.slice(field)]
+        pick = builder.AddNamedSystem(
+            f"{name}_channels", MatrixGain(_selector(rows, FORCE_READING.size))
+        )
+        builder.Connect(reading, pick.get_input_port())
+        builder.ExportOutput(pick.get_output_port(), name)
 
     dac = builder.AddNamedSystem(
         "dac", DacAmplifier(hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))

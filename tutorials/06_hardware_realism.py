@@ -143,6 +143,13 @@ print(
 # A slow ramp of f_z from 0 to 1 N: the reading steps by one code (50 N full scale over 2048
 # codes, 0.024 N, times the calibration) and carries about half an LSB of amplifier noise.
 
+#
+# Here the input is a continuous ramp, so the A/D is asked to sample every channel at its own
+# instant of the multiplexer's scan (`input_period=0`). In the station its input comes from the
+# discrete plant, whose state changes only at its 0.5 ms steps: there the A/D converts every
+# channel at the read instant from the plant's state after its step, the state the encoders
+# see too, and the scan's ages (at most 15 us, below the step) remain a documented latency.
+
 # %%
 t_end = 0.05 if SHORT else 0.2
 times = np.array([0.0, t_end])
