@@ -117,10 +117,7 @@ def tasks_from_params(
     sensor_period = min(hardware.encoder.sample_period, hardware.velocity.sample_period)
     entries = {
         "micro_sensor_read": (sensor_period, costs.encoder_read_cost(3, io_word)),
-        "adc_read": (
-            hardware.gauges.sample_period,
-            costs.adc_read_cost(5, hardware.gauges.conversion_time, io_word),
-        ),
+        "adc_read": (hardware.gauges.sample_period, costs.adc_read_cost(5, io_word)),
         "macro_sensor_read": (sensor_period, costs.encoder_read_cost(5, io_word)),
         "planner": (
             planner.period,
