@@ -266,7 +266,7 @@ class VelocityEstimator(LeafSystem):
     def _faults(self, t: float) -> None:
         if self._faulty:
             encoder_faults(self._encoder, t, self.period, self._dropped, self._glitch_counts)
-            np.not_equal(self._glitch_counts, 0.0, out=self._glitched, casting="unsafe")
+            self._glitched[:] = self._glitch_counts != 0.0
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
         self._faults(context.get_time())
