@@ -144,6 +144,74 @@ def encoder_faults(
             glitch_counts[glitch.channel] += glitch.counts
 
 
+def checked_gear_ratio(gear_ratio: Sequence[float] | None, prefix: str) -> np.ndarray:
+    """The motor-to-joint ratio per encoder channel (default: ``MacroParams().gear_ratio``
+    then 1 for the micro arms).
+
+    Raises:
+      ValueError: unless there are ENCODER_CHANNELS finite values > 0 (naming the field).
+    """
+    if gear_ratio is None:
+        gear_ratio = encoder_gear_ratios(MacroParams().gear_ratio)
+    ratio = np.asarray(gear_ratio, dtype=float)
+    if ratio.shape != (ENCODER_CHANNELS,) or not np.all(np.isfinite(ratio) & (ratio > 0)):
+        raise ValueError(
+            f"{prefix}gear_ratio = {list(ratio)}: expected {ENCODER_CHANNELS} values in (0, inf)"
+        )
+    return ratio
+
+
+class EncoderChannels:
+    """The encoder law's constants and fault inputs for the N channels, shared by the systems
+    that sample encoders (``QuadratureEncoder``, ``PositionVelocityUnit``); it holds no state
+    (the registers live in the caller's Context)."""
+
+    def __init__(self, params: EncoderParams | None, gear_ratio: Sequence[float] | None) -> None:
+        self.params = copy.deepcopy(params if params is not None else EncoderParams())
+        validate(self.params, prefix="encoder.")
+        ratio = checked_gear_ratio(gear_ratio, "encoder.")
+        self.kappa = np.asarray(counts_per_radian(self.params, list(ratio)))
+        self.bits = self.params.position_bits
+        self.period = self.params.sample_period
+        self.index_angle = np.asarray(self.params.index_angle, dtype=float)
+        self._half = 2.0 ** (self.bits - 1)
+        self.faulty = bool(self.params.glitches or self.params.dropouts)
+        # Fault inputs of the kernel (rewritten before every use).
+        self.dropped = np.zeros(ENCODER_CHANNELS)
+        self.glitch_counts = np.zeros(ENCODER_CHANNELS)
+
+    def sample(
+        self,
+        t: float,
+        theta: np.ndarray,
+        first: bool,
+        counts: np.ndarray,
+        theta_measured: np.ndarray,
+        homed: np.ndarray,
+        valid: np.ndarray,
+        internal: np.ndarray,
+    ) -> None:
+        """``encoder_update`` at t on the state views given (written in place)."""
+        if self.faulty:
+            encoder_faults(self.params, t, self.period, self.dropped, self.glitch_counts)
+        if first:
+            homed.fill(1.0 if self.params.already_homed else 0.0)
+        encoder_update(
+            theta,
+            self.dropped,
+            self.glitch_counts,
+            self.kappa,
+            self.index_angle,
+            self._half,
+            first,
+            counts,
+            theta_measured,
+            homed,
+            valid,
+            internal,
+        )
+
+
 class QuadratureEncoder(LeafSystem):
     """N quadrature encoder channels with 4x decoding, a wrapping position register, index
     homing and fault injection (dropouts, count glitches).
@@ -192,26 +260,13 @@ class QuadratureEncoder(LeafSystem):
           ``MacroParams().gear_ratio`` then 1 for the micro arms.
         """
         super().__init__()
-        self._params = copy.deepcopy(params if params is not None else EncoderParams())
-        validate(self._params, prefix="encoder.")
-        if gear_ratio is None:
-            gear_ratio = encoder_gear_ratios(MacroParams().gear_ratio)
-        ratio = np.asarray(gear_ratio, dtype=float)
-        if ratio.shape != (ENCODER_CHANNELS,) or not np.all(np.isfinite(ratio) & (ratio > 0)):
-            raise ValueError(
-                f"encoder.gear_ratio = {list(ratio)}: expected {ENCODER_CHANNELS} values "
-                "in (0, inf)"
-            )
+        self._channels = EncoderChannels(params, gear_ratio)
+        self._params = self._channels.params
+        self.kappa = self._channels.kappa
+        self.bits = self._channels.bits
+        self.period = self._channels.period
+        self.index_angle = self._channels.index_angle
         n = ENCODER_CHANNELS
-        self.kappa = np.asarray(counts_per_radian(self._params, list(ratio)))
-        self.bits = self._params.position_bits
-        self.period = self._params.sample_period
-        self.index_angle = np.asarray(self._params.index_angle, dtype=float)
-        self._half = 2.0 ** (self.bits - 1)
-        self._faulty = bool(self._params.glitches or self._params.dropouts)
-        # Fault inputs of the kernel (no state: rewritten before every use).
-        self._dropped = np.zeros(n)
-        self._glitch_counts = np.zeros(n)
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._counts = self.DeclareDiscreteState(n)
         self._theta_measured = self.DeclareDiscreteState(n)
@@ -231,25 +286,13 @@ class QuadratureEncoder(LeafSystem):
         return copy.deepcopy(self._params)
 
     def _sample(self, context: Context, state: DiscreteValues, first: bool) -> None:
-        theta = self._theta.Eval(context)
-        if self._faulty:
-            encoder_faults(
-                self._params, context.get_time(), self.period, self._dropped, self._glitch_counts
-            )
-        homed = state.get_mutable_value(self._homed)
-        if first:
-            homed.fill(1.0 if self._params.already_homed else 0.0)
-        encoder_update(
-            theta,
-            self._dropped,
-            self._glitch_counts,
-            self.kappa,
-            self.index_angle,
-            self._half,
+        self._channels.sample(
+            context.get_time(),
+            self._theta.Eval(context),
             first,
             state.get_mutable_value(self._counts),
             state.get_mutable_value(self._theta_measured),
-            homed,
+            state.get_mutable_value(self._homed),
             state.get_mutable_value(self._valid),
             state.get_mutable_value(self._internal),
         )

@@ -8,7 +8,11 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
-from mm_drake.hardware.quadrature_encoder import count_of_angle, encoder_faults
+from mm_drake.hardware.quadrature_encoder import (
+    checked_gear_ratio,
+    count_of_angle,
+    encoder_faults,
+)
 from mm_drake.jit import kernel
 from mm_drake.layouts import (
     VELOCITY_INTERNAL,
@@ -25,9 +29,7 @@ from mm_drake.params.hardware import (
     EncoderParams,
     VelocityParams,
     counts_per_radian,
-    encoder_gear_ratios,
 )
-from mm_drake.params.robot import MacroParams
 
 TICK_EPSILON = 1e-9  # ticks; keeps floor(t f) exact where t f is an integer up to rounding
 MODE_COUNT_DIFFERENCE = 0.0
@@ -170,6 +172,81 @@ def velocity_initialize(
         internal[VELOCITY_INTERNAL_HAVE_EDGE + i] = 0.0
 
 
+class VelocityChannels:
+    """The dual-mode velocity law's constants and fault inputs for the N channels, shared by
+    the systems that read the velocity unit (``VelocityEstimator``, ``PositionVelocityUnit``);
+    it holds no state (the registers live in the caller's Context)."""
+
+    def __init__(
+        self,
+        params: VelocityParams | None,
+        encoder: EncoderParams | None,
+        gear_ratio: Sequence[float] | None,
+    ) -> None:
+        self.params = copy.deepcopy(params if params is not None else VelocityParams())
+        self.encoder = copy.deepcopy(encoder if encoder is not None else EncoderParams())
+        validate(self.params, prefix="velocity.")
+        validate(self.encoder, prefix="encoder.")
+        ratio = checked_gear_ratio(gear_ratio, "velocity.")
+        self.kappa = np.asarray(counts_per_radian(self.encoder, list(ratio)))
+        self.period = self.params.sample_period
+        self.clock = self.params.timer_clock
+        self.threshold = self.params.threshold
+        self.period_max = float(2**self.params.velocity_bits - 1)
+        self.count_scale = self.kappa * self.period
+        self.faulty = bool(self.encoder.glitches or self.encoder.dropouts)
+        # Fault inputs of the kernels (rewritten before every use).
+        self.dropped = np.zeros(ENCODER_CHANNELS)
+        self.glitch_counts = np.zeros(ENCODER_CHANNELS)
+        self.glitched = np.zeros(ENCODER_CHANNELS)
+
+    def _faults(self, t: float) -> None:
+        if self.faulty:
+            encoder_faults(self.encoder, t, self.period, self.dropped, self.glitch_counts)
+            self.glitched[:] = self.glitch_counts != 0.0
+
+    def initialize(
+        self,
+        t: float,
+        theta: np.ndarray,
+        theta_dot: np.ndarray,
+        mode: np.ndarray,
+        valid: np.ndarray,
+        internal: np.ndarray,
+    ) -> None:
+        """``velocity_initialize`` at t on the state views given (written in place)."""
+        self._faults(t)
+        velocity_initialize(theta, self.dropped, self.period_max, theta_dot, mode, valid, internal)
+
+    def read(
+        self,
+        t: float,
+        theta: np.ndarray,
+        theta_dot: np.ndarray,
+        mode: np.ndarray,
+        valid: np.ndarray,
+        internal: np.ndarray,
+    ) -> None:
+        """``velocity_update`` at t on the state views given (written in place)."""
+        self._faults(t)
+        velocity_update(
+            t,
+            theta,
+            self.dropped,
+            self.glitched,
+            self.kappa,
+            self.count_scale,
+            self.period,
+            self.clock,
+            self.threshold,
+            self.period_max,
+            theta_dot,
+            mode,
+            valid,
+            internal,
+        )
+
+
 class VelocityEstimator(LeafSystem):
     """Joint velocity from the encoder signal, by timer at low speed and by count difference at
     high speed, chosen per read as in the paper (§2.0).
@@ -224,30 +301,13 @@ class VelocityEstimator(LeafSystem):
           then 1 for the micro arms.
         """
         super().__init__()
-        self._params = copy.deepcopy(params if params is not None else VelocityParams())
-        self._encoder = copy.deepcopy(encoder if encoder is not None else EncoderParams())
-        validate(self._params, prefix="velocity.")
-        validate(self._encoder, prefix="encoder.")
-        if gear_ratio is None:
-            gear_ratio = encoder_gear_ratios(MacroParams().gear_ratio)
-        ratio = np.asarray(gear_ratio, dtype=float)
-        if ratio.shape != (ENCODER_CHANNELS,) or not np.all(np.isfinite(ratio) & (ratio > 0)):
-            raise ValueError(
-                f"velocity.gear_ratio = {list(ratio)}: expected {ENCODER_CHANNELS} values "
-                "in (0, inf)"
-            )
+        self._channels = VelocityChannels(params, encoder, gear_ratio)
+        self.kappa = self._channels.kappa
+        self.period = self._channels.period
+        self.clock = self._channels.clock
+        self.threshold = self._channels.threshold
+        self.period_max = self._channels.period_max
         n = ENCODER_CHANNELS
-        self.kappa = np.asarray(counts_per_radian(self._encoder, list(ratio)))
-        self.period = self._params.sample_period
-        self.clock = self._params.timer_clock
-        self.threshold = self._params.threshold
-        self.period_max = float(2**self._params.velocity_bits - 1)
-        self.count_scale = self.kappa * self.period
-        self._faulty = bool(self._encoder.glitches or self._encoder.dropouts)
-        # Fault inputs of the kernel (no state: rewritten before every use).
-        self._dropped = np.zeros(n)
-        self._glitch_counts = np.zeros(n)
-        self._glitched = np.zeros(n)
         self._theta = self.DeclareVectorInputPort("theta", n)
         self._theta_dot = self.DeclareDiscreteState(n)
         self._mode = self.DeclareDiscreteState(n)
@@ -263,39 +323,16 @@ class VelocityEstimator(LeafSystem):
         """Smallest |theta_dot| the timer resolves, kappa^-1 f / P_max, rad/s per channel."""
         return self.clock / (self.kappa * self.period_max)
 
-    def _faults(self, t: float) -> None:
-        if self._faulty:
-            encoder_faults(self._encoder, t, self.period, self._dropped, self._glitch_counts)
-            self._glitched[:] = self._glitch_counts != 0.0
-
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
-        self._faults(context.get_time())
-        velocity_initialize(
-            self._theta.Eval(context),
-            self._dropped,
-            self.period_max,
-            state.get_mutable_value(self._theta_dot),
-            state.get_mutable_value(self._mode),
-            state.get_mutable_value(self._valid),
-            state.get_mutable_value(self._internal),
+        self._channels.initialize(
+            context.get_time(), self._theta.Eval(context), *self._views(state)
         )
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        t = context.get_time()
-        self._faults(t)
-        velocity_update(
-            t,
-            self._theta.Eval(context),
-            self._dropped,
-            self._glitched,
-            self.kappa,
-            self.count_scale,
-            self.period,
-            self.clock,
-            self.threshold,
-            self.period_max,
-            state.get_mutable_value(self._theta_dot),
-            state.get_mutable_value(self._mode),
-            state.get_mutable_value(self._valid),
-            state.get_mutable_value(self._internal),
+        self._channels.read(context.get_time(), self._theta.Eval(context), *self._views(state))
+
+    def _views(self, state: DiscreteValues) -> tuple[np.ndarray, ...]:
+        return tuple(
+            state.get_mutable_value(group)
+            for group in (self._theta_dot, self._mode, self._valid, self._internal)
         )
