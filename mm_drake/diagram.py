@@ -18,8 +18,9 @@ Two layers, in the style of Drake's hardware station:
              macro_sensors (10), micro_sensors (6), force_reading (10)   the same readings as
                                the controllers' messages, one port each (layouts
                                MACRO_SENSORS: q, q_dot; MICRO_SENSORS: theta, theta_dot;
-                               FORCE_READING: f, f_valid), all sampled at the plant's steps
-                               from its post-step state
+                               FORCE_READING: f, f_valid), state output ports of the
+                               position/velocity unit and the A/D, all sampled at the
+                               plant's steps from its post-step state
              tau (9)           the torque the D/A and amplifiers apply, N*m
              spindle_command (1)  the spindle drive's torque request (wire it to tau_command[8])
              state (24)        plant state (ground truth: log it, never feed it back)
@@ -52,13 +53,12 @@ from pydrake.trajectories import PiecewisePolynomial
 from mm_drake.compute.apply import connect_with_latency
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
 from mm_drake.hardware.dac_amplifier import DacAmplifier
-from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
+from mm_drake.hardware.position_velocity_unit import PositionVelocityUnit
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
-from mm_drake.hardware.velocity_estimator import VelocityEstimator
 from mm_drake.kinematics.macro import MacroKinematics
 from mm_drake.layouts import FORCE_READING, MACRO_SENSORS, MICRO_SENSORS
 from mm_drake.params import validate
-from mm_drake.params.hardware import ENCODER_CHANNELS, dac_gear_ratios, encoder_gear_ratios
+from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
 from mm_drake.physics.tool_wrench import ToolWrench
 from mm_drake.plan import EquilibriumPlan
@@ -136,30 +136,25 @@ class Station:
         )
 
 
-def _export_joint_messages(builder: DiagramBuilder, encoder, velocity) -> None:
-    """Exports the position/velocity unit's readings: the messages ``macro_sensors``
-    (MACRO_SENSORS: q, q_dot of the macro's channels 0-4) and ``micro_sensors``
-    (MICRO_SENSORS: theta, theta_dot of channels 5-7), each one port for one Eval, and the
-    per-quantity ports q, q_dot, theta, theta_dot. All are selections (Drake's C++
-    MatrixGain) of [theta_measured; theta_dot] (one Multiplexer), the two sampled states."""
-    n = ENCODER_CHANNELS
-    unit = builder.AddNamedSystem("position_velocity_unit", Multiplexer([n, n]))
-    builder.Connect(encoder.GetOutputPort("theta_measured"), unit.get_input_port(0))
-    builder.Connect(velocity.GetOutputPort("theta_dot"), unit.get_input_port(1))
-    joints = MACRO_SENSORS.field_size("q")
-    macro = list(range(joints))
-    micro = list(range(joints, joints + MICRO_SENSORS.field_size("theta")))
-    for name, rows in (
-        ("macro_sensors", macro + [n + i for i in macro]),
-        ("micro_sensors", micro + [n + i for i in micro]),
-        ("q", macro),
-        ("q_dot", [n + i for i in macro]),
-        ("theta", micro),
-        ("theta_dot", [n + i for i in micro]),
+def _export_joint_messages(builder: DiagramBuilder, unit: PositionVelocityUnit) -> None:
+    """Exports the position/velocity unit's messages ``macro_sensors`` and ``micro_sensors``
+    (its state output ports) and, for loggers and users, the per-quantity ports q, q_dot,
+    theta, theta_dot (Drake's C++ MatrixGain selections of the messages) and the flags."""
+    for message, layout, fields in (
+        ("macro_sensors", MACRO_SENSORS, ("q", "q_dot")),
+        ("micro_sensors", MICRO_SENSORS, ("theta", "theta_dot")),
     ):
-        pick = builder.AddNamedSystem(f"{name}_channels", MatrixGain(_selector(rows, 2 * n)))
-        builder.Connect(unit.get_output_port(), pick.get_input_port())
-        builder.ExportOutput(pick.get_output_port(), name)
+        port = unit.GetOutputPort(message)
+        builder.ExportOutput(port, message)
+        for field in fields:
+            rows = list(range(layout.size))[layout.slice(field)]
+            pick = builder.AddNamedSystem(
+                f"{field}_channels", MatrixGain(_selector(rows, layout.size))
+            )
+            builder.Connect(port, pick.get_input_port())
+            builder.ExportOutput(pick.get_output_port(), field)
+    builder.ExportOutput(unit.GetOutputPort("encoder_valid"), "encoder_valid")
+    builder.ExportOutput(unit.GetOutputPort("velocity_valid"), "velocity_valid")
 
 
 def MakeMacroMicroStation(scenario: Scenario) -> Station:
@@ -174,16 +169,16 @@ def MakeMacroMicroStation(scenario: Scenario) -> Station:
     joint_rows = np.concatenate([robot.macro_q, robot.theta_q])
     joints = builder.AddNamedSystem("joint_angles", MatrixGain(_selector(joint_rows, nx)))
     builder.Connect(plant.get_state_output_port(), joints.get_input_port())
-    gear = encoder_gear_ratios(scenario.robot.macro.gear_ratio)
-    encoder = builder.AddNamedSystem("encoders", QuadratureEncoder(hardware.encoder, gear))
-    velocity = builder.AddNamedSystem(
-        "velocity_unit", VelocityEstimator(hardware.velocity, hardware.encoder, gear)
+    unit = builder.AddNamedSystem(
+        "position_velocity_unit",
+        PositionVelocityUnit(
+            hardware.encoder,
+            hardware.velocity,
+            encoder_gear_ratios(scenario.robot.macro.gear_ratio),
+        ),
     )
-    builder.Connect(joints.get_output_port(), encoder.GetInputPort("theta"))
-    builder.Connect(joints.get_output_port(), velocity.GetInputPort("theta"))
-    _export_joint_messages(builder, encoder, velocity)
-    builder.ExportOutput(encoder.GetOutputPort("valid"), "encoder_valid")
-    builder.ExportOutput(velocity.GetOutputPort("valid"), "velocity_valid")
+    builder.Connect(joints.get_output_port(), unit.GetInputPort("theta"))
+    _export_joint_messages(builder, unit)
 
     micro = robot.micro_handles
     p_TipPad = np.array([0.0, 0.0, scenario.robot.tool.tool_length])

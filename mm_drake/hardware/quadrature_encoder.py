@@ -229,9 +229,10 @@ class QuadratureEncoder(LeafSystem):
     added by glitches; either latches ``valid = 0`` until the next index passage re-homes the
     channel. A non-finite theta counts as a dropout of that sample (never a number).
 
-    Sampling: at t_k = k T, the same instant as the plant's step when T is a multiple of it; a
-    discrete update at a plant-step instant sees the plant's state after that step, i.e. the
-    angle at t_k.
+    Sampling: at t_k = k T, an instant of the plant's steps when T is a multiple of the step h;
+    a discrete update there sees the plant's post-step state, that of t_k + h, and the
+    controllers read the result at t_k + h (updates at one instant see each other's previous
+    values): the reading is the angle at the instant it is read.
 
     Limits: the index is detected from consecutive samples, so an index passed and re-crossed
     within one sample period is missed. With the default parameters the 24-bit register wraps

@@ -158,13 +158,16 @@ class StrainGaugeADC(LeafSystem):
 
     Sampling instants (``input_period`` h):
       * h > 0 (the default, h = the plant step): the input is the output of a discrete plant,
-        which changes only at its steps j h. Every channel is converted at the read instant
-        t_k, in the read's own event, like the encoders: both see the plant's state after its
-        step at t_k (a discrete update at a plant-step instant sees the post-step state), the
-        plant state nearest to each channel's sample instant, since the ages (<= n tau =
-        15 us) are below the step (the parameters check that no step falls inside a scan,
-        gcd(T, h) >= n tau). No event at an offset of its own: the sampling adds no
-        simulator instant. The ages stay a documented latency, below the model's resolution.
+        which changes only at its steps. Every channel is converted in the read's own event at
+        t_k, like the encoders: a discrete update at a plant-step instant sees the plant's
+        post-step state, that of t_k + h, and the controllers read the result at t_k + h
+        (updates at one instant see each other's previous values). So the reading is the
+        plant state nearest to each channel's physical sample instant t_k + h - (n - p) tau,
+        since the ages (<= n tau = 15 us) are below the step; they remain a documented
+        latency (``sample_age``) below the model's time resolution. Sampling at
+        t_k - (n - p) tau instead would see the pre-step state, one step older than the
+        encoders' reading, and add a simulator instant per read. The parameters check that
+        no plant step falls inside a scan (gcd(T, h) >= n tau).
       * h = 0: each channel has its own periodic sampling event at t_k - (n - p) tau, so the
         age is exact for any input (n more events, at their own instants, per read); the read
         at t_k converts the samples.

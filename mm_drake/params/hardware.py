@@ -265,10 +265,10 @@ class StrainGaugeParams:
         source=_ASSUMED + "the wrench input changes only at multiples of this period: 0.5 ms is "
         "the step of the diagram's discrete MultibodyPlant, whose contact results and body "
         "poses (ToolWrench's inputs) change only at its steps. Every channel is then "
-        "converted at the read instant, from the plant's state after its step there (as the "
-        "encoders see it), the plant state nearest to each channel's sample instant because "
-        "no step falls inside a scan (checked: gcd(sample_period, input_period) >= one "
-        "scan); the scan ages stay a latency below the step. 0 = unknown: every channel is "
+        "converted in the read's event from the plant's post-step state (as the encoders see "
+        "it), the plant state nearest to each channel's sample instant because no step falls "
+        "inside a scan (checked: gcd(sample_period, input_period) >= one scan); the scan "
+        "ages stay a latency below the step. 0 = unknown: every channel is "
         "sampled at its own instant (exact for any input, one more event per channel)",
     )
     faults: list[GaugeFault] = dataclasses.field(default_factory=list)

@@ -67,7 +67,7 @@ def test_encoders_and_adc_see_the_post_step_plant_state():
     diagram = station.diagram
     wrench_system = diagram.GetSubsystemByName("tool_wrench")
     rows = list(station.robot.macro_q)
-    kappa = diagram.GetSubsystemByName("encoders").kappa[: len(rows)]  # counts/rad
+    kappa = diagram.GetSubsystemByName("position_velocity_unit").kappa[: len(rows)]  # counts/rad
     lsb_force = 50.0 / 2**23  # N (moments: 5 N*m / 2^23), plus the 2 % cross-talk inverse
     previous = None
     for k in range(1, 40):
