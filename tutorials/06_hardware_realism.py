@@ -58,7 +58,9 @@ def drive(system, input_name: str, trajectory, outputs: list[str], t_end: float,
 # ## Encoder quantisation
 #
 # A micro arm's encoder: 10000 lines, 4x decoding, so kappa = 40000 / (2 pi) = 6366 counts per
-# radian; the reading is a whole number of counts, within half a count of the truth.
+# radian; the reading is a whole number of counts, within half a count of the truth. (In the
+# station, `PositionVelocityUnit` samples the encoders and the velocity unit below together and
+# hands the controllers the messages `macro_sensors` and `micro_sensors`.)
 
 # %%
 t_end = 0.05 if SHORT else 0.2
