@@ -26,11 +26,11 @@ STATION_OUTPUTS = {
     "velocity_valid": 8,
     "f": 5,
     "f_valid": 5,
-    "tau": 9,
-    "spindle_command": 1,
+    "macro_sensors": 10,
     "micro_sensors": 6,
     "force_reading": 10,
-    "macro_sensors": 10,
+    "tau": 9,
+    "spindle_command": 1,
 }
 TRUTH = {"state", "contact_force_W", "contact_results", "body_poses", "query_object"}
 START = 0.5
@@ -62,7 +62,7 @@ def test_station_ports():
     }
     assert inputs == STATION_INPUTS
     outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
-    assert outputs >= set(STATION_OUTPUTS) | TRUTH
+    assert outputs == set(STATION_OUTPUTS) | TRUTH
     for name, size in STATION_OUTPUTS.items():
         assert station.GetOutputPort(name).size() == size, name
 
