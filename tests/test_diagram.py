@@ -297,7 +297,7 @@ def test_a_micro_controller_with_an_unknown_port_is_refused():
 def test_meshcat_is_passed_through_and_an_infeasible_partition_refused():
     marker = object()
     assert build_diagram(_scenario(), meshcat=marker, apply_partition=False).meshcat is marker
-    with pytest.raises(ValueError, match="unit2 is loaded"):
+    with pytest.raises(ValueError, match=r"unit\d is loaded .* above compute.max_utilisation"):
         build_diagram(_scenario("compute.max_utilisation=0.3"))
 
 

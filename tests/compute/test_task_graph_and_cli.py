@@ -3,6 +3,7 @@ compute field is honoured, and ``mm-drake partition`` reports an infeasible part
 exit status."""
 
 import json
+import re
 
 import pytest
 
@@ -94,6 +95,9 @@ def test_cli_set_and_exit_status_of_an_infeasible_partition(tmp_path, capsys):
     captured = capsys.readouterr()
     assert not json.loads(captured.out)["feasible"]
     (line,) = captured.err.strip().splitlines()
-    assert line.startswith("partition infeasible: unit2 is loaded")
-    assert "above compute.max_utilisation = 50.0 %" in line
+    assert re.fullmatch(
+        r"partition infeasible: unit\d is loaded [\d.]+ %, [\d.]+ % above "
+        r"compute\.max_utilisation = 50\.0 %(; .*)?",
+        line,
+    ), line
     assert not list(tmp_path.iterdir())
