@@ -106,10 +106,12 @@ def test_bad_cases_are_refused_with_the_field():
 
 
 def test_4khz_is_beyond_the_c31s_and_the_remote_gauges_cross_units():
-    # The force update costs ~297 us on a C31 (mm-drake partition), more than 250 us.
+    # The force update costs ~216 us on a C31 (mm-drake partition): with its sensor reads and
+    # D/A write every 250 us unit 2 is loaded ~99 %, far above the 70 % limit.
     summary_4k = partition_summary(make_case("rate", 4000.0))
     assert not summary_4k["feasible"]
-    assert "unit2 is over" in summary_4k["violations"][0]
+    assert summary_4k["violations"][0].startswith("unit2 is ")
+    assert "above compute.max_utilisation = 70.0 %" in summary_4k["violations"][0]
     paper = partition_summary(make_case("latency", 2000.0, extra_latency=2e-3))
     remote = partition_summary(
         make_case("latency", 2000.0, extra_latency=2e-3, partition="gauges_remote")
@@ -289,9 +291,11 @@ def test_full_diagram_puts_the_extra_on_the_force_feedback_wire():
     latency = robot.partition.delays[("adc_read", "impedance_force")]
     block = robot.diagram.GetSubsystemByName("delay_adc_read_impedance_force_force_reading")
     assert isinstance(block, TransportDelay)
-    # TransportDelay(L - T, T): whole periods m and remainder r of L - T, T = 0.5 ms.
+    # TransportDelay(L' - T, T), T = 0.5 ms: whole periods m and remainder r of L' - T, L' the
+    # middle of L's interval of the gcd of the sender's and receiver's periods (0.5 ms).
     period = scenario.hardware.gauges.sample_period
-    assert block.steps * period + block.remainder == pytest.approx(latency - period, abs=1e-12)
+    hold_latency = (np.floor(latency / period) + 0.5) * period
+    assert block.steps * period + block.remainder == pytest.approx(hold_latency - period, abs=1e-12)
     assert latency > extra
     paper = build_diagram(case_scenario(make_case("latency", 2000.0, extra_latency=extra)))
     names = {s.get_name() for s in paper.diagram.GetSystems()}
