@@ -3,13 +3,14 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
+PIP_INSTALL := $(BIN)/python -m pip install --quiet -c constraints.txt
 
-.PHONY: install demo test test-slow lint bench tutorials
+.PHONY: install demo test test-slow lint docs wheel bench tutorials
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip==26.0.1
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(PIP_INSTALL) -e '.[dev]'
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -26,6 +27,16 @@ test-slow: install
 lint: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# The API reference from the docstrings; a warning is an error.
+docs: install
+	rm -rf out/docs/api
+	PYTHONWARNINGS=error::UserWarning $(BIN)/pdoc --docformat google -o out/docs/api mm_drake
+
+# The wheel and the sdist, into dist/.
+wheel: install
+	rm -rf dist
+	$(BIN)/python -m pip wheel --quiet --no-deps -c constraints.txt -w dist .
 
 bench: install
 	$(BIN)/python benchmarks/bench.py --out benchmarks/results.json

@@ -14,36 +14,46 @@ The log (``log.npz``, SI units, W frame unless the name says otherwise, one row 
   x_a_W (N,3)            true macro tip (origin of M), m
   link_length_error (N,3)  |X_R - P_k| - L_k of the micro's closed chain in the plant, m
   theta (N,3), q (N,5)   true micro arm and macro joint angles, rad
-  f_measured (N,5)       the strain-gauge readings the controller saw, N and N*m
+  f_measured (N,5)       the strain-gauge readings the controller saw (force in M, moment), N
+                         and N*m
+  f_measured_W (N,3)     their force part turned into W with the true R_WM, N
   tau_micro (N,3), tau_macro (N,5), tau_spindle (N,)   torques applied after the D/A, N*m
   phase (N,)             the planner's phase index (``plan.PHASE_NAMES``)
   o_d (N,3)              desired tool axis; positions (N,nq) the plant's positions (replay)
   f_disturbance_W (N,3), x_ad, xd_ad, xdd_ad (N,3) the macro trajectory generator's output,
   limit_active (N,2) its [acceleration, velocity] limit flags, impedance_fault (N,4)
 
-Outputs are written under temporary names and renamed into place, so a failed run leaves no
-half-written file in the output directory.
+A run folder holds scenario.yaml (the resolved scenario, after ``--set``), log.npz (compressed,
+with its metadata under ``_meta``), summary.json (the figures, the units of the log keys, the
+versions and git commit that produced it), plots.png and animation.html. The folder is written
+as a temporary sibling and renamed into place as a whole, so no file of an earlier run
+survives and a failed run leaves no half-written file.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import os
+import platform
+import shutil
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import yaml
-from pydrake.common.yaml import yaml_dump_typed
 from pydrake.systems.analysis import Simulator
 from tqdm import tqdm
 
+from mm_drake import PACKAGE_DIR, __version__
 from mm_drake.diagram import MacroMicroDiagram, build_diagram
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
-from mm_drake.scenario import Scenario, scenario_from_dict
+from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
 
 SETTLE_S = 0.2
-"""Time after the slide starts before the force-tracking figures are taken, s (issue 6)."""
+"""Time after the slide starts before the force-tracking figures are taken, s."""
 PROGRESS_STEP_S = 0.05
 """Simulated time between progress-bar updates, s."""
 
@@ -99,6 +109,7 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         theta=positions[:, handles.theta_q],
         q=positions[:, handles.macro_q],
         f_measured=data["f_measured"],
+        f_measured_W=np.einsum("nij,nj->ni", truth["R_WM"], data["f_measured"][:, :3]),
         tau_micro=tau[:, 5:8],
         tau_macro=tau[:, 0:5],
         tau_spindle=tau[:, 8],
@@ -124,15 +135,18 @@ def _truth(robot: MacroMicroDiagram, positions: np.ndarray) -> dict[str, np.ndar
     p_TipToolTip = np.array([0.0, 0.0, tool.tool_length + tool.pad_radius])
     micro = handles.micro_handles
     lengths = np.asarray(handles.params.micro.link_length)
-    names = ("p_WTool", "X_R_W", "x_a_W", "link_length_error")
+    names = ("p_WTool", "X_R_W", "x_a_W", "link_length_error", "R_WM")
     out = {name: np.zeros((len(positions), 3)) for name in names}
+    out["R_WM"] = np.zeros((len(positions), 3, 3))
     for row, q in enumerate(positions):
         plant.SetPositions(context, q)
         X_WT = handles.tip_carriage.EvalPoseInWorld(context)
         p_WTip = X_WT.translation()
         out["X_R_W"][row] = p_WTip
         out["p_WTool"][row] = X_WT.multiply(p_TipToolTip)
-        out["x_a_W"][row] = micro.housing.EvalPoseInWorld(context).translation()
+        X_WM = micro.housing.EvalPoseInWorld(context)
+        out["x_a_W"][row] = X_WM.translation()
+        out["R_WM"][row] = X_WM.rotation().matrix()
         for k, arm in enumerate(micro.arm_bodies):
             p_WP = arm.EvalPoseInWorld(context).multiply(micro.p_ArmEnd[k])
             out["link_length_error"][row, k] = np.linalg.norm(p_WTip - p_WP) - lengths[k]
@@ -140,7 +154,7 @@ def _truth(robot: MacroMicroDiagram, positions: np.ndarray) -> dict[str, np.ndar
 
 
 def task_figures(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
-    """The task's figures of merit (issue 6): force tracking in the slide, first-touch peak,
+    """The task's figures of merit: force tracking in the slide, first-touch peak,
     micro offset, largest force; for a disturbance, the deflection against F / K_s."""
     t, phase = log["t"], log["phase"]
     force = log["contact_force_W"]
@@ -202,69 +216,216 @@ def task_figures(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
     return figures
 
 
-class _Outputs:
-    """Files written under temporary names and renamed into place together at ``commit``;
-    on failure ``discard`` removes them, so no half-written output is left behind."""
+LOG_UNITS = {
+    "t": "s",
+    "contact_force_W": "N",
+    "desired_force_W": "N",
+    "p_WTool": "m",
+    "X0_W": "m",
+    "X_R_W": "m",
+    "x_i": "m",
+    "x_a_W": "m",
+    "link_length_error": "m",
+    "theta": "rad",
+    "q": "rad",
+    "f_measured": "N (0-2), N*m (3-4)",
+    "f_measured_W": "N",
+    "tau_micro": "N*m",
+    "tau_macro": "N*m",
+    "tau_spindle": "N*m",
+    "phase": "index into phases",
+    "o_d": "1 (unit vector)",
+    "positions": "m or rad (the plant's generalized positions)",
+    "f_disturbance_W": "N",
+    "x_ad": "m",
+    "xd_ad": "m/s",
+    "xdd_ad": "m/s^2",
+    "limit_active": "1 (flag)",
+    "impedance_fault": "1 (flag)",
+}
+"""The unit of every log key (written into summary.json and log.npz)."""
+SCHEMA_VERSION = 2
+"""Version of the run folder's layout (summary.json, log.npz, scenario.yaml); 2 adds the
+provenance, the units and scenario.yaml."""
+META_KEY = "_meta"
+"""The entry of log.npz holding its metadata as a JSON string (schema, units, versions)."""
+DEPENDENCIES = ("drake", "pin", "numpy", "scipy", "numba", "osqp", "matplotlib", "PyYAML")
+"""The distributions whose versions a run records."""
 
-    def __init__(self, directory: Path):
-        self._directory = directory
-        self._pending: list[tuple[Path, Path]] = []
 
-    def write(self, name: str, write) -> None:
-        path = self._directory / name
-        temporary = path.with_name(f".{name}.partial")
-        self._pending.append((temporary, path))
-        write(temporary)
+def _git_commit() -> str | None:
+    """The commit of the source checkout mm_drake runs from (with "-dirty" for local changes),
+    or None outside a git checkout."""
+    source = PACKAGE_DIR.parent
+    if not (source / ".git").exists():
+        return None
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(source), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(source), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+            timeout=10,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return commit + ("-dirty" if dirty else "")
 
-    def commit(self) -> None:
-        for temporary, path in self._pending:
-            os.replace(temporary, path)
-        self._pending.clear()
 
-    def discard(self) -> None:
-        for temporary, _ in self._pending:
-            temporary.unlink(missing_ok=True)
-        self._pending.clear()
+def provenance() -> dict:
+    """What produced a run: mm_drake's version, Python's, the dependencies' and the git commit."""
+    versions = {}
+    for name in DEPENDENCIES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return dict(
+        mm_drake=__version__,
+        python=platform.python_version(),
+        dependencies=versions,
+        git_commit=_git_commit(),
+    )
 
 
-def _write_npz(path: Path, log: dict[str, np.ndarray]) -> None:
+def log_units(log: dict[str, np.ndarray]) -> dict[str, str]:
+    """The unit of every key of ``log``."""
+    return {key: LOG_UNITS.get(key, "unknown") for key in log}
+
+
+def _write_npz(path: Path, log: dict[str, np.ndarray], meta: dict) -> None:
     with open(path, "wb") as stream:
-        np.savez(stream, **log)
+        np.savez_compressed(stream, **log, **{META_KEY: np.array(json.dumps(meta))})
+
+
+def load_log(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
+    """The log arrays of a run folder and the log's metadata (empty for an old log).
+
+    Raises:
+      ValueError: if ``run_dir/log.npz`` does not exist.
+    """
+    path = Path(run_dir) / "log.npz"
+    if not path.is_file():
+        raise ValueError(f"{path} does not exist (run the scenario first)")
+    with np.load(path, allow_pickle=False) as data:
+        log = {name: data[name] for name in data.files if name != META_KEY}
+        meta = json.loads(str(data[META_KEY])) if META_KEY in data.files else {}
+    return log, meta
 
 
 def scenario_dict(scenario: Scenario) -> dict:
     """The scenario as plain data (round-trips through ``scenario_from_dict``)."""
-    return yaml.safe_load(yaml_dump_typed(scenario))
+    return yaml.safe_load(dump_scenario(scenario))
+
+
+def _is_run_folder(directory: Path) -> bool:
+    entries = {path.name for path in directory.iterdir()}
+    return not entries or bool(entries & {"summary.json", "log.npz"})
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """Raises ValueError if ``out_dir`` exists and is neither empty nor a run folder (so a
+    mistyped ``--out`` never removes unrelated files)."""
+    if out_dir.exists() and (not out_dir.is_dir() or not _is_run_folder(out_dir)):
+        raise ValueError(
+            f"out = {out_dir}: exists and is not a run folder (no summary.json or log.npz); "
+            "choose a new or empty folder"
+        )
+
+
+def _replace_folder(out_dir: Path, write) -> None:
+    """Calls ``write(folder)`` on a new temporary sibling of ``out_dir``, then puts that folder
+    in the place of ``out_dir`` as a whole: nothing of an earlier run survives, and a failed
+    run leaves the earlier one as it was.
+
+    Raises:
+      ValueError: if ``out_dir`` exists and is neither empty nor a run folder.
+    """
+    _check_out_dir(out_dir)
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    staging.chmod(0o777 & ~umask)
+    try:
+        write(staging)
+        if out_dir.exists():
+            retired = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old.", dir=out_dir.parent))
+            os.replace(out_dir, retired / out_dir.name)
+            os.replace(staging, out_dir)
+            shutil.rmtree(retired)
+        else:
+            os.replace(staging, out_dir)
+    finally:
+        if staging.exists():
+            shutil.rmtree(staging)
+
+
+def _write_file(path: Path, write) -> None:
+    """Writes one file under a temporary name and renames it into place."""
+    temporary = path.with_name(f".{path.name}.partial")
+    try:
+        write(temporary)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
 
 
 def run_scenario(
-    scenario: Scenario, out_dir: Path, *, html: bool = True, progress: bool = True
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    html: bool = True,
+    progress: bool = True,
+    **build_options,
 ) -> dict:
-    """Simulates ``scenario`` and writes log.npz, summary.json, plots.png and (unless
-    ``html`` is false) animation.html into ``out_dir``; returns the summary."""
+    """Simulates ``scenario`` and writes the run folder ``out_dir``: scenario.yaml (the resolved
+    scenario, loadable with ``load_scenario``), log.npz, summary.json, plots.png and (unless
+    ``html`` is false) animation.html, replacing any earlier run there as a whole; returns the
+    summary. ``build_options`` go to ``diagram.build_diagram``.
+
+    Raises:
+      ValueError: for a bad scenario, or an ``out_dir`` that is not a run folder.
+    """
     from mm_drake.plots import plot_run
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    log, wall = simulate(scenario, progress=progress)
+    _check_out_dir(out_dir)
+    log, wall = simulate(scenario, progress=progress, **build_options)
+    origin = provenance()
+    units = log_units(log)
     summary = dict(
+        schema_version=SCHEMA_VERSION,
+        provenance=origin,
         scenario=scenario_dict(scenario),
+        build_options={
+            key: value for key, value in build_options.items() if isinstance(value, bool)
+        },
         sim_time_s=scenario.duration_s,
         wall_time_s=wall,
         realtime_factor=scenario.duration_s / wall,
         phases=list(PHASE_NAMES),
+        log_units=units,
         figures=task_figures(scenario, log),
     )
-    outputs = _Outputs(out_dir)
-    try:
-        outputs.write("log.npz", lambda p: _write_npz(p, log))
-        outputs.write("plots.png", lambda p: plot_run(scenario, log, p))
+    meta = dict(schema_version=SCHEMA_VERSION, provenance=origin, units=units)
+
+    def write(folder: Path) -> None:
+        (folder / "scenario.yaml").write_text(dump_scenario(scenario))
+        _write_npz(folder / "log.npz", log, meta)
+        plot_run(scenario, log, folder / "plots.png")
         if html:
-            outputs.write("animation.html", lambda p: p.write_text(_animation(scenario, log)))
-        outputs.write("summary.json", lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"))
-        outputs.commit()
-    finally:
-        outputs.discard()
+            (folder / "animation.html").write_text(_animation(scenario, log))
+        (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+    _replace_folder(out_dir, write)
     return summary
 
 
@@ -278,26 +439,29 @@ def _animation(scenario: Scenario, log: dict[str, np.ndarray]) -> str:
 
 def write_animation(scenario: Scenario, log: dict[str, np.ndarray], path: Path) -> None:
     """Writes the MeshCat animation of a log to ``path`` (atomically)."""
-    path = Path(path)
-    outputs = _Outputs(path.parent)
-    try:
-        outputs.write(path.name, lambda p: p.write_text(_animation(scenario, log)))
-        outputs.commit()
-    finally:
-        outputs.discard()
+    _write_file(Path(path), lambda p: p.write_text(_animation(scenario, log)))
+
+
+def load_run_scenario(run_dir: Path) -> Scenario:
+    """The scenario of a run folder (its scenario.yaml, or the summary of an older run).
+
+    Raises:
+      ValueError: if the folder holds neither.
+    """
+    run_dir = Path(run_dir)
+    if (run_dir / "scenario.yaml").is_file():
+        return load_scenario(str(run_dir / "scenario.yaml"))
+    if (run_dir / "summary.json").is_file():
+        return scenario_from_dict(json.loads((run_dir / "summary.json").read_text())["scenario"])
+    raise ValueError(f"{run_dir}: no scenario.yaml or summary.json (run the scenario first)")
 
 
 def replay(out_dir: Path) -> Path:
     """Redraws ``out_dir/animation.html`` from ``out_dir/log.npz`` and ``summary.json``
     without simulating again; returns the HTML's path."""
     out_dir = Path(out_dir)
-    for name in ("log.npz", "summary.json"):
-        if not (out_dir / name).is_file():
-            raise ValueError(f"replay: {out_dir / name} does not exist (run the scenario first)")
-    summary = json.loads((out_dir / "summary.json").read_text())
-    scenario = scenario_from_dict(summary["scenario"])
-    with np.load(out_dir / "log.npz") as data:
-        log = {name: data[name] for name in data.files}
+    scenario = load_run_scenario(out_dir)
+    log, _ = load_log(out_dir)
     path = out_dir / "animation.html"
     write_animation(scenario, log, path)
     return path

@@ -4,23 +4,28 @@ A scenario is read with Drake's ``yaml_load_typed`` (unknown keys are refused) a
 is then validated with an error that names the field. Bundled scenarios live in
 ``mm_drake/scenarios/*.yaml``; ``load_scenario`` takes a bundled name or a path, and
 ``--set key.path=value`` overrides (``apply_overrides``) go through the same validation.
+``dump_scenario`` writes a resolved scenario back as YAML (a run folder's scenario.yaml), and
+``scenario_json_schema`` gives the JSON Schema of a scenario file (``mm-drake schema``).
 """
 
 import dataclasses
 import math
+import types
+import typing
 from pathlib import Path
 
 import yaml
-from pydrake.common.yaml import yaml_load_typed
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from mm_drake.params import (
     HardwareParams,
     ImpedanceParams,
     MacroControlParams,
     RobotParams,
+    WorkpieceParams,
     validate,
 )
-from mm_drake.params.base import FINITE, NONNEGATIVE, param
+from mm_drake.params.base import FINITE, NONNEGATIVE, POSITIVE, param
 from mm_drake.params.compute import ComputeConfig
 from mm_drake.params.planner import PlannerParams
 
@@ -140,7 +145,7 @@ class Scenario:
         unit="s",
         upper=0.01,
         source="assumption: the plant's discrete step, 2 kHz, the rate of the fastest "
-        "control group (DESIGN §8: a SAP step of the contact model at ~70 us)",
+        "control group (a SAP step of the contact model takes about 70 us)",
     )
     hardware: HardwareParams = dataclasses.field(default_factory=HardwareParams)
     impedance: ImpedanceParams = dataclasses.field(default_factory=ImpedanceParams)
@@ -223,3 +228,100 @@ def _apply_override(data: dict, override: str) -> None:
             raise ValueError(f"override {override!r}: {part!r} is not a mapping")
         node = child
     node[parts[-1]] = yaml.safe_load(text)
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The resolved scenario as YAML, every field written out; ``load_scenario`` of the
+    written file gives the same scenario."""
+    return yaml_dump_typed(scenario)
+
+
+SCHEMA_DIALECT = "https://json-schema.org/draft/2020-12/schema"
+"""The JSON Schema dialect ``scenario_json_schema`` writes."""
+_ENUMS = {
+    (TaskConfig, "kind"): TASK_KINDS,
+    (WorkpieceParams, "kind"): WorkpieceParams.KINDS,
+}
+"""String fields with a fixed set of values."""
+
+
+def _number_schema(meta: dict) -> dict:
+    schema: dict = {"type": "number"}
+    if meta.get("check") == POSITIVE:
+        schema["exclusiveMinimum"] = 0
+    elif meta.get("check") == NONNEGATIVE:
+        schema["minimum"] = 0
+    if meta.get("upper") is not None:
+        schema["maximum"] = meta["upper"]
+    return schema
+
+
+def _type_schema(annotation, meta: dict) -> dict:
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType):
+        return {"anyOf": [_type_schema(arg, meta) for arg in typing.get_args(annotation)]}
+    if annotation is type(None):
+        return {"type": "null"}
+    if dataclasses.is_dataclass(annotation):
+        return _dataclass_schema(annotation)
+    if origin is list:
+        (item,) = typing.get_args(annotation)
+        schema = {"type": "array", "items": _type_schema(item, meta)}
+        if meta.get("size") is not None and typing.get_origin(item) is not list:
+            schema["minItems"] = schema["maxItems"] = meta["size"]
+        return schema
+    if annotation is bool:
+        return {"type": "boolean"}
+    if annotation is int:
+        schema = _number_schema(meta)
+        schema["type"] = "integer"
+        return schema
+    if annotation is float:
+        return _number_schema(meta)
+    if annotation is str:
+        return {"type": "string"}
+    raise TypeError(f"scenario_json_schema: no JSON Schema for the type {annotation!r}")
+
+
+def _plain(value):
+    """A field's default as plain JSON data."""
+    if dataclasses.is_dataclass(value):
+        return dataclasses.asdict(value)
+    if isinstance(value, list):
+        return [_plain(item) for item in value]
+    return value
+
+
+def _dataclass_schema(cls) -> dict:
+    hints = typing.get_type_hints(cls)
+    properties = {}
+    defaults = cls()
+    for f in dataclasses.fields(cls):
+        schema = _type_schema(hints[f.name], dict(f.metadata))
+        if (cls, f.name) in _ENUMS:
+            schema["enum"] = list(_ENUMS[(cls, f.name)])
+        text = []
+        if f.metadata.get("unit"):
+            text.append(f"unit: {f.metadata['unit']}")
+        if f.metadata.get("source"):
+            text.append(f"source: {f.metadata['source']}")
+        if text:
+            schema["description"] = "; ".join(text)
+        default = getattr(defaults, f.name)
+        if not dataclasses.is_dataclass(default):
+            schema["default"] = _plain(default)
+        properties[f.name] = schema
+    out = {"type": "object", "properties": properties, "additionalProperties": False}
+    doc = (cls.__doc__ or "").strip()
+    if doc:
+        out["description"] = " ".join(doc.split())
+    return out
+
+
+def scenario_json_schema() -> dict:
+    """The JSON Schema of a scenario file, made from the Scenario dataclasses: every key, its
+    type, range, unit, default and provenance; unknown keys are refused, as by the loader."""
+    schema = _dataclass_schema(Scenario)
+    schema["$schema"] = SCHEMA_DIALECT
+    schema["title"] = "mm_drake scenario"
+    return schema
