@@ -1,13 +1,84 @@
-"""The ``mm-drake`` command line. Each sub-command lives in the module that does the work."""
+"""The ``mm-drake`` command line: run the macro-micro robot's scenarios and look at the results.
+
+Each sub-command lives in the module that does the work; ``mm-drake COMMAND --help`` describes
+it with its defaults and examples. Messages go through Python's ``logging`` (Drake's own
+messages too, through the "drake" logger): ``--quiet`` shows warnings and errors only,
+``--verbose`` adds debugging detail and Drake's informational messages.
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import logging
+import os
 import sys
 from pathlib import Path
 
+from mm_drake import __version__
 from mm_drake.compute.cli import add_partition_parser
 from mm_drake.studies.cli import add_study_parser
+
+logger = logging.getLogger("mm_drake")
+
+EXAMPLES = """\
+examples:
+  mm-drake scenarios                                  list the bundled scenarios
+  mm-drake run approach_slide_leave                   Figure 8: approach, slide, leave
+  mm-drake run polish_incline --duration 2 --out out/incline
+  mm-drake run approach_slide_leave --set 'impedance.stiffness=[800,800,1500]'
+  mm-drake run approach_slide_leave --ideal-compute --out out/ideal
+  mm-drake compare out/approach_slide_leave out/ideal --out out/compare
+  mm-drake export out/approach_slide_leave --format csv
+  mm-drake replay out/incline                         the animation again from the log
+  mm-drake schema > scenario.schema.json              JSON Schema of a scenario file
+  mm-drake params                                     every parameter, unit, provenance
+  mm-drake study rates --quick                        force tracking vs rate and latency
+"""
+
+
+DESCRIPTION = """\
+Runs the Wang et al. macro-micro robot model (Drake) on its scenarios and shows the results.
+'mm-drake COMMAND --help' describes each command with its defaults and examples. Messages go
+through Python's logging, Drake's own too: --quiet shows warnings and errors only, --verbose
+adds debugging detail and Drake's informational messages."""
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the descriptions' and examples' line breaks and appends each option's default
+    where it has one worth showing (not None, False or empty)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "%(default)" in text
+            or default in (None, False, [], argparse.SUPPRESS)
+            or isinstance(action, argparse._StoreConstAction)
+            or not action.option_strings
+        ):
+            return text
+        return text + " (default: %(default)s)"
+
+
+def _versions() -> str:
+    import importlib.metadata
+    import platform
+
+    try:
+        drake = importlib.metadata.version("drake")
+    except importlib.metadata.PackageNotFoundError:
+        drake = "not installed"
+    return f"mm-drake {__version__} (drake {drake}, Python {platform.python_version()})"
+
+
+def configure_logging(verbosity: int) -> None:
+    """Routes mm_drake's and Drake's messages to stderr: -1 warnings only, 0 mm_drake's
+    information and Drake's warnings, 1 debugging detail and Drake's information."""
+    level = {-1: logging.WARNING, 0: logging.INFO}.get(verbosity, logging.DEBUG)
+    logging.basicConfig(format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("mm_drake").setLevel(level)
+    logging.getLogger("drake").setLevel(logging.INFO if verbosity > 0 else logging.WARNING)
 
 
 def _show(args: argparse.Namespace) -> None:
@@ -37,6 +108,18 @@ def _scenarios(args: argparse.Namespace) -> None:
         print(f"{name:<{width}}  {scenario.duration_s:5.1f} s  {scenario.description}")
 
 
+RUN_FIGURES = (
+    "normal_force_rms_error_N",
+    "normal_force_max_error_N",
+    "first_touch_peak_ratio",
+    "max_force_N",
+    "max_micro_offset_m",
+    "deflection_m",
+    "expected_deflection_m",
+)
+"""The figures of merit ``mm-drake run`` prints (all are in summary.json)."""
+
+
 def _run(args: argparse.Namespace) -> None:
     from mm_drake.run import run_scenario
     from mm_drake.scenario import load_scenario
@@ -46,25 +129,31 @@ def _run(args: argparse.Namespace) -> None:
         overrides.append(f"duration_s={args.duration}")
     scenario = load_scenario(args.scenario, overrides)
     out = Path(args.out or f"out/{scenario.name}")
-    summary = run_scenario(scenario, out, html=not args.no_html, progress=not args.quiet)
+    options = dict(
+        apply_partition=not args.ideal_compute,
+        centring=not args.no_centring,
+        base_motion_terms=not args.no_base_motion_terms,
+    )
+    if args.meshcat:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+        logger.info("MeshCat is live at %s", meshcat.web_url())
+        options["meshcat"] = meshcat
+    logger.debug("build options: %s", options)
+    summary = run_scenario(
+        scenario, out, html=not args.no_html, progress=args.verbosity >= 0, **options
+    )
     figures = summary["figures"]
     print(
         f"{scenario.name}: {summary['sim_time_s']:.2f} s simulated in "
         f"{summary['wall_time_s']:.1f} s (real-time factor {summary['realtime_factor']:.2f})"
     )
-    for key in (
-        "normal_force_rms_error_N",
-        "normal_force_max_error_N",
-        "first_touch_peak_ratio",
-        "max_force_N",
-        "max_micro_offset_m",
-        "deflection_m",
-        "expected_deflection_m",
-    ):
+    for key in RUN_FIGURES:
         if key in figures:
             print(f"  {key}: {figures[key]}")
     print(
-        f"wrote {out}/log.npz, summary.json, plots.png"
+        f"wrote {out}/scenario.yaml, log.npz, summary.json, plots.png"
         + ("" if args.no_html else ", animation.html")
     )
 
@@ -75,56 +164,254 @@ def _replay(args: argparse.Namespace) -> None:
     print(f"wrote {replay(Path(args.dir))}")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="mm-drake", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
+def _export(args: argparse.Namespace) -> None:
+    from mm_drake.export import export_run
 
-    show = sub.add_parser("show", help="write a MeshCat HTML of the robot over a work piece")
+    print(f"wrote {export_run(Path(args.dir), args.format)}")
+
+
+def _compare(args: argparse.Namespace) -> None:
+    from mm_drake.compare import compare_runs
+
+    data = compare_runs([Path(d) for d in args.dirs], Path(args.out))
+    print(data["table"])
+    print(f"wrote {args.out}/compare.json, compare.png")
+
+
+def _schema(args: argparse.Namespace) -> None:
+    from mm_drake.scenario import scenario_json_schema
+
+    print(json.dumps(scenario_json_schema(), indent=2))
+
+
+def _params(args: argparse.Namespace) -> None:
+    from mm_drake.params import provenance
+    from mm_drake.scenario import Scenario, load_scenario
+
+    scenario = load_scenario(args.scenario, args.set) if args.scenario else Scenario()
+    rows = provenance(scenario)
+    if args.json:
+        data = [dict(name=n, value=v, unit=u, source=s) for n, v, u, s in rows]
+        print(json.dumps(data, indent=2))
+        return
+    width = max(len(name) for name, *_ in rows)
+    for name, value, unit, source in rows:
+        print(f"{name:<{width}}  {value!s:>18} {unit:<10} {source}")
+
+
+def _add(sub, name: str, *, help: str, description: str, epilog: str | None = None):
+    return sub.add_parser(
+        name, help=help, description=description, epilog=epilog, formatter_class=HelpFormatter
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``mm-drake`` argument parser and its sub-commands."""
+    parser = argparse.ArgumentParser(
+        prog="mm-drake", description=DESCRIPTION, epilog=EXAMPLES, formatter_class=HelpFormatter
+    )
+    parser.add_argument("--version", action="version", version=_versions())
+    noise = parser.add_mutually_exclusive_group()
+    noise.add_argument(
+        "-q",
+        "--quiet",
+        dest="verbosity",
+        action="store_const",
+        const=-1,
+        default=0,
+        help="warnings and errors only, no progress bar",
+    )
+    noise.add_argument(
+        "-v",
+        "--verbose",
+        dest="verbosity",
+        action="store_const",
+        const=1,
+        help="debugging detail, and Drake's informational messages",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    show = _add(
+        sub,
+        "show",
+        help="write a MeshCat HTML of the robot over a work piece",
+        description="Simulates 1 s of the robot holding its home pose over a work piece and "
+        "writes OUT/robot.html\n(a self-contained MeshCat recording).",
+        epilog="example:\n  mm-drake show --workpiece curved_surface --out out/curved",
+    )
     show.add_argument("--out", default="out/demo", help="output directory")
     show.add_argument(
         "--workpiece",
         default="flat_plate",
         choices=["flat_plate", "inclined_plate", "curved_surface", "burr_plate"],
+        help="the work piece under the tool",
     )
     show.set_defaults(func=_show)
 
-    fig10 = sub.add_parser("fig10", help="reproduce the paper's Figure 10 (approx. vs exact)")
+    fig10 = _add(
+        sub,
+        "fig10",
+        help="reproduce the paper's Figure 10 (approximate vs exact micro kinematics)",
+        description="The force error of the micro's approximate kinematics over its workspace "
+        "(paper Figure 10):\nOUT/fig10.png and OUT/fig10.json.",
+    )
     fig10.add_argument("--out", default="out/fig10", help="output directory")
     fig10.set_defaults(func=_fig10)
     add_partition_parser(sub)
     add_study_parser(sub)
 
-    scenarios = sub.add_parser("scenarios", help="list the bundled scenarios")
+    scenarios = _add(
+        sub,
+        "scenarios",
+        help="list the bundled scenarios",
+        description="One line per bundled scenario: name, duration and description.",
+    )
     scenarios.set_defaults(func=_scenarios)
 
-    run = sub.add_parser("run", help="run a scenario headless: log, summary, plots, animation")
-    run.add_argument("scenario", help="a bundled scenario name or a .yaml path")
-    run.add_argument("--duration", type=float, help="simulated time, s (overrides duration_s)")
-    run.add_argument("--out", help="output directory (default out/<scenario>)")
+    run = _add(
+        sub,
+        "run",
+        help="run a scenario headless: log, summary, plots, animation",
+        description="Simulates the Figure 9 diagram on a scenario and writes the run folder "
+        "OUT:\n  scenario.yaml   the resolved scenario (after --set), loadable again\n"
+        "  log.npz         the log (SI units; units and versions in summary.json)\n"
+        "  summary.json    figures of merit, versions, git commit, units of the log keys\n"
+        "  plots.png       forces, errors, micro offset and torques against time\n"
+        "  animation.html  a self-contained MeshCat recording (unless --no-html)\n"
+        "An earlier run in OUT is replaced as a whole.",
+        epilog="examples:\n"
+        "  mm-drake run approach_slide_leave\n"
+        "  mm-drake run polish_plate --duration 2 --out out/polish\n"
+        "  mm-drake run approach_slide_leave --set 'impedance.stiffness=[800,800,1500]'\n"
+        "  mm-drake run my_task.yaml --ideal-compute --no-html",
+    )
+    run.add_argument("scenario", help="a bundled scenario name (mm-drake scenarios) or a .yaml")
+    run.add_argument(
+        "--duration", type=float, help="simulated time, s (overrides the scenario's duration_s)"
+    )
+    run.add_argument("--out", help="output directory (default: out/<scenario name>)")
     run.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="KEY.PATH=VALUE",
-        help="override a scenario field, e.g. impedance.stiffness=[800,800,1500]",
+        help="override a scenario field (repeatable; VALUE is YAML), "
+        "e.g. 'impedance.stiffness=[800,800,1500]'",
     )
     run.add_argument("--no-html", action="store_true", help="skip the MeshCat animation")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument(
+        "--ideal-compute",
+        action="store_true",
+        help="connect the control tasks directly, without the compute partition's latencies",
+    )
+    run.add_argument(
+        "--no-centring",
+        action="store_true",
+        help="hold the macro's desired tip at its start (the redundancy unused)",
+    )
+    run.add_argument(
+        "--no-base-motion-terms",
+        action="store_true",
+        help="drop the impedance law's base-motion terms (section 1.2)",
+    )
+    run.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="also show the run live in a MeshCat browser window",
+    )
+    run.add_argument(
+        "--quiet",
+        dest="verbosity",
+        action="store_const",
+        const=-1,
+        default=argparse.SUPPRESS,
+        help="as mm-drake --quiet: no progress bar, warnings only",
+    )
     run.set_defaults(func=_run)
 
-    replay = sub.add_parser("replay", help="redraw DIR/animation.html from DIR/log.npz")
-    replay.add_argument("dir", help="a run's output directory")
+    replay = _add(
+        sub,
+        "replay",
+        help="redraw DIR/animation.html from DIR/log.npz",
+        description="Draws a run's animation again from its saved log, without simulating.",
+        epilog="example:\n  mm-drake replay out/approach_slide_leave",
+    )
+    replay.add_argument("dir", help="a run folder (written by mm-drake run)")
     replay.set_defaults(func=_replay)
+
+    export = _add(
+        sub,
+        "export",
+        help="write a run's log as CSV, Parquet or MAT",
+        description="Writes DIR/log.<format> from DIR/log.npz. CSV and Parquet have one "
+        "column per scalar,\nnamed key (for a key of shape (N,)) or key[i] (shape (N, k)); "
+        "MAT keeps the arrays and a units struct.\nParquet needs pyarrow "
+        "(pip install 'mm_drake[parquet]').",
+        epilog="examples:\n  mm-drake export out/approach_slide_leave\n"
+        "  mm-drake export out/approach_slide_leave --format mat",
+    )
+    export.add_argument("dir", help="a run folder (written by mm-drake run)")
+    export.add_argument(
+        "--format", default="csv", choices=["csv", "parquet", "mat"], help="file format"
+    )
+    export.set_defaults(func=_export)
+
+    compare = _add(
+        sub,
+        "compare",
+        help="overlay several runs and tabulate their figures' differences",
+        description="Overlays the runs' normal force, normal-force error and micro offset in "
+        "OUT/compare.png and\nwrites each figure of merit, per run and as the difference from "
+        "the first run, to OUT/compare.json.",
+        epilog="example:\n  mm-drake run approach_slide_leave --out out/a\n"
+        "  mm-drake run approach_slide_leave --ideal-compute --out out/b\n"
+        "  mm-drake compare out/a out/b --out out/a_vs_b",
+    )
+    compare.add_argument("dirs", nargs="+", metavar="DIR", help="two or more run folders")
+    compare.add_argument("--out", default="out/compare", help="output directory")
+    compare.set_defaults(func=_compare)
+
+    schema = _add(
+        sub,
+        "schema",
+        help="print the JSON Schema of a scenario file",
+        description="The JSON Schema (draft 2020-12) of a scenario YAML file, made from the "
+        "Scenario dataclasses:\nevery key with its type, range, unit, default and provenance.",
+        epilog="example:\n  mm-drake schema > scenario.schema.json",
+    )
+    schema.set_defaults(func=_schema)
+
+    params = _add(
+        sub,
+        "params",
+        help="list every parameter with its value, unit and provenance",
+        description="Lists every parameter of a scenario (default: the defaults) with its "
+        "value, unit and source\n(the paper's section, or the assumption and its reason).",
+        epilog="examples:\n  mm-drake params\n  mm-drake params polish_incline --json\n"
+        "  mm-drake params approach_slide_leave --set task.desired_force_N=5",
+    )
+    params.add_argument("scenario", nargs="?", help="a bundled scenario name or a .yaml path")
+    params.add_argument(
+        "--set", action="append", default=[], metavar="KEY.PATH=VALUE", help="as for run"
+    )
+    params.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    params.set_defaults(func=_params)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Runs ``mm-drake`` with ``argv`` (default: the command line); returns the exit code."""
     args = build_parser().parse_args(argv)
+    configure_logging(args.verbosity)
     try:
         args.func(args)
     except ValueError as error:
         print(f"mm-drake: error: {error}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader went away (``mm-drake params | head``): stop quietly.
+        sys.stdout = open(os.devnull, "w")
+        return 0
     return 0
 
 

@@ -20,6 +20,7 @@ LOG_KEYS = {
     "theta": 3,
     "q": 5,
     "f_measured": 5,
+    "f_measured_W": 3,
     "tau_micro": 3,
     "tau_macro": 5,
     "phase": None,
@@ -74,6 +75,7 @@ def test_cli_run_writes_the_outputs_and_replay_redraws(tmp_path, capsys):
     )
     assert code == 0
     assert {p.name for p in out.iterdir()} == {
+        "scenario.yaml",
         "log.npz",
         "summary.json",
         "plots.png",
@@ -82,7 +84,7 @@ def test_cli_run_writes_the_outputs_and_replay_redraws(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["scenario"]["disturbance"]["start_s"] == 0.1
     assert summary["realtime_factor"] > 0
-    with np.load(out / "log.npz") as log:
+    with np.load(out / "log.npz", allow_pickle=False) as log:
         assert log["t"].shape == (301,)
         assert np.any(log["f_disturbance_W"][:, 0] == 5.0)
     (out / "animation.html").unlink()

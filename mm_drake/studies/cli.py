@@ -1,4 +1,5 @@
-"""``mm-drake study partition [--out DIR] [--quick]``: the rate and latency study of issue 7."""
+"""``mm-drake study rates [--out DIR] [--quick]``: force tracking against the force group's rate
+and the inter-unit latency (``mm_drake.studies.partition``)."""
 
 import argparse
 from pathlib import Path
@@ -9,7 +10,7 @@ def add_study_parser(subparsers) -> None:
     study = subparsers.add_parser("study", help="parameter studies over closed-loop runs")
     studies = study.add_subparsers(dest="study", required=True)
     partition = studies.add_parser(
-        "partition",
+        "rates",
         help="force tracking vs force-group rate and inter-unit latency; stability boundary",
     )
     partition.add_argument("--out", default="out/study_partition", help="output directory")

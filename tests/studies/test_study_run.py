@@ -51,7 +51,7 @@ def test_short_study_writes_json_and_png(tmp_path):
 
 @pytest.mark.slow
 def test_quick_cli(tmp_path, capsys):
-    assert main(["study", "partition", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
+    assert main(["study", "rates", "--quick", "--quiet", "--out", str(tmp_path)]) == 0
     assert "boundary latency_paper" in capsys.readouterr().out
     data = json.loads((tmp_path / "partition_study.json").read_text())
     assert len(data["cases"]) == 8
