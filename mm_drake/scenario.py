@@ -97,7 +97,7 @@ class TaskConfig:
         0.05,
         unit="m/s",
         upper=0.5,
-        source="issue: 'at least 0.15 m at 50 mm/s' for the slide of Figure 8",
+        source="requirement: 'at least 0.15 m at 50 mm/s' for the slide of Figure 8",
     )
     ramp_s: float = param(0.3, unit="s", source="assumption: smooth speed ramps at each leg's ends")
     leave_s: float = param(0.6, unit="s", source="assumption: min-jerk lift-off")

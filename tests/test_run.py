@@ -1,4 +1,4 @@
-"""End to end: every bundled scenario runs, logs what the issue names, and is deterministic."""
+"""End to end: every bundled scenario runs, logs every documented key, and is deterministic."""
 
 import json
 
