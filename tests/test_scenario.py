@@ -2,7 +2,7 @@
 
 import pytest
 
-from mm_drake.scenario import bundled_scenarios, load_scenario
+from mm_drake.scenario import bundled_scenarios, dump_scenario, load_scenario
 
 REQUIRED = {
     "approach_slide_leave",
@@ -65,3 +65,14 @@ def test_yaml_file_with_unknown_key_is_refused(tmp_path):
     path.write_text("duration_s: 1.0\ntask: {kind: hold, colour: red}\n")
     with pytest.raises(ValueError, match="colour"):
         load_scenario(str(path))
+
+
+def test_a_dumped_scenario_loads_back_the_same(tmp_path):
+    scenario = load_scenario(
+        "polish_incline", ["impedance.stiffness=[800,800,1500]", "task.desired_force_N=4"]
+    )
+    path = tmp_path / "resolved.yaml"
+    path.write_text(dump_scenario(scenario))
+    again = load_scenario(str(path))
+    assert again == scenario
+    assert again.name == "polish_incline" and again.impedance.stiffness == [800.0, 800.0, 1500.0]
