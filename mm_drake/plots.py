@@ -4,8 +4,8 @@ Seven panels against time, every planner phase shaded and named in the legend:
 
 1. the force along the surface normal n = -o_d: true (plant contact), measured (the strain
    gauges, turned into W), desired, and the micro's force capacity;
-2. the normal-force error F_n - F_d while a force is commanded, with the slide window the
-   figures of merit are taken over and their RMS and maximum written on the panel;
+2. the normal-force error F_n - F_d (true and measured) while a force is commanded, with the
+   slide window the figures of merit are taken over and their RMS and maximum written on it;
 3. along the normal, the heights above the surface of the pad and of X_0 carried to the pad
    (X_0 + l o_d, l the tool reach): in contact X_0 sits F_d / K_s inside the surface;
 4. the tangential contact force in surface coordinates (u, v; see ``mm_drake.surfaces``);
@@ -109,6 +109,8 @@ def plot_run(scenario: Scenario, log: dict[str, np.ndarray], path: Path) -> None
     force = log["contact_force_W"]
     f_normal = np.einsum("ij,ij->i", force, normal)
     f_desired = np.einsum("ij,ij->i", log["desired_force_W"], normal)
+    if "f_measured_W" in log:
+        f_measured = np.einsum("ij,ij->i", log["f_measured_W"], normal)
     fig, axes = plt.subplots(7, 1, figsize=(12, 17), sharex=True, layout="constrained")
     for ax in axes:
         _shade_phases(ax, t, phase)
@@ -117,7 +119,6 @@ def plot_run(scenario: Scenario, log: dict[str, np.ndarray], path: Path) -> None
     ax = axes[0]
     ax.plot(t, f_normal, lw=1.2, label="true (plant contact)")
     if "f_measured_W" in log:
-        f_measured = np.einsum("ij,ij->i", log["f_measured_W"], normal)
         ax.plot(t, f_measured, lw=0.8, alpha=0.8, label="measured (strain gauges)")
     ax.plot(t, f_desired, "k--", lw=1.0, label="desired F_d")
     ax.axhline(micro.force_capacity, color="r", lw=0.8, ls=":")
@@ -139,14 +140,17 @@ def plot_run(scenario: Scenario, log: dict[str, np.ndarray], path: Path) -> None
     commanded = f_desired > 0.0
     error = np.where(commanded, f_normal - f_desired, np.nan)
     window = force_window(log)
-    ax.plot(t, error, lw=0.9, label="F_n - F_d (force commanded)")
+    ax.plot(t, error, lw=0.9, label="true F_n - F_d (force commanded)")
+    if "f_measured_W" in log:
+        measured_error = np.where(commanded, f_measured - f_desired, np.nan)
+        ax.plot(t, measured_error, lw=0.6, alpha=0.7, label="measured F_n - F_d")
     ax.axhline(0.0, color="k", lw=0.6)
     if window.any():
         ax.axvspan(t[window][0], t[window][-1], fc="none", ec="0.45", hatch="//", lw=0.0)
         in_window = error[window]
         rms = float(np.sqrt(np.mean(in_window**2)))
         peak = float(np.abs(in_window).max())
-        text = f"slide window (hatched): RMS {rms:.3f} N, max |error| {peak:.3f} N"
+        text = f"true force, slide window (hatched): RMS {rms:.3f} N, max |error| {peak:.3f} N"
         bound = max(3.0 * peak, 0.1)
         finite = error[np.isfinite(error)]
         ax.set_ylim(-bound, bound)
