@@ -33,7 +33,7 @@ docs: install
 	rm -rf out/docs/api
 	PYTHONWARNINGS=error::UserWarning $(BIN)/pdoc --docformat google -o out/docs/api mm_drake
 
-# The wheel and the sdist, into dist/.
+# The wheel, into dist/ (CI installs it into a clean venv and uses it from outside the repo).
 wheel: install
 	rm -rf dist
 	$(BIN)/python -m pip wheel --quiet --no-deps -c constraints.txt -w dist .
