@@ -75,6 +75,8 @@ def _versions() -> str:
 def configure_logging(verbosity: int) -> None:
     """Routes mm_drake's and Drake's messages to stderr: -1 warnings only, 0 mm_drake's
     information and Drake's warnings, 1 debugging detail and Drake's information."""
+    import pydrake.common  # noqa: F401 (pydrake sets the "drake" logger's level on import)
+
     level = {-1: logging.WARNING, 0: logging.INFO}.get(verbosity, logging.DEBUG)
     logging.basicConfig(format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("mm_drake").setLevel(level)

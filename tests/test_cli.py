@@ -3,6 +3,8 @@ scenario schema, the parameter listing and the rate study's name."""
 
 import json
 import logging
+import subprocess
+import sys
 
 import jsonschema
 import pytest
@@ -103,3 +105,16 @@ def test_params_lists_every_parameter_with_unit_and_source(capsys):
 def test_the_rate_study_is_named_rates():
     args = cli.build_parser().parse_args(["study", "rates", "--quick"])
     assert args.study == "rates"
+
+
+def test_drake_info_is_quiet_by_default_in_a_fresh_process():
+    # pydrake sets its logger's level when first imported: the CLI's setting must survive it.
+    code = (
+        "import logging; from mm_drake.cli import configure_logging; configure_logging(0); "
+        "from pydrake.geometry import Meshcat; "
+        "print(logging.getLogger('drake').getEffectiveLevel())"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert result.stdout.strip() == str(logging.WARNING)
