@@ -152,3 +152,11 @@ MICRO_GEOMETRY_R = MICRO_GEOMETRY.offset("r")
 MICRO_GEOMETRY_AXIS = MICRO_GEOMETRY.offset("axis")
 MICRO_GEOMETRY_PIVOT = MICRO_GEOMETRY.offset("pivot")
 MICRO_GEOMETRY_SIZE = MICRO_GEOMETRY.size
+
+# --- Run log (mm_drake.run): the logged hardware vectors it splits into log keys.
+
+ACTUATION = Layout("actuation", macro=5, micro=3, spindle=1)
+"""The nine D/A channels (the station's ``tau_command`` and ``tau``), joint-side N*m: macro
+joints 1-5, micro arms 1-3, spindle."""
+GAUGE_READING = Layout("gauge_reading", force=3, moment=2)
+"""The strain-gauge readings ``f`` (5): f_x, f_y, f_z [N] and m_x, m_y [N*m], frame M."""

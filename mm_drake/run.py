@@ -49,6 +49,7 @@ from tqdm import tqdm
 
 from mm_drake import PACKAGE_DIR, __version__
 from mm_drake.diagram import MacroMicroDiagram, build_diagram
+from mm_drake.layouts import ACTUATION, GAUGE_READING
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
 from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
 
@@ -109,10 +110,12 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         theta=positions[:, handles.theta_q],
         q=positions[:, handles.macro_q],
         f_measured=data["f_measured"],
-        f_measured_W=np.einsum("nij,nj->ni", truth["R_WM"], data["f_measured"][:, :3]),
-        tau_micro=tau[:, 5:8],
-        tau_macro=tau[:, 0:5],
-        tau_spindle=tau[:, 8],
+        f_measured_W=np.einsum(
+            "nij,nj->ni", truth["R_WM"], data["f_measured"][:, GAUGE_READING.slice("force")]
+        ),
+        tau_micro=tau[:, ACTUATION.slice("micro")],
+        tau_macro=tau[:, ACTUATION.slice("macro")],
+        tau_spindle=tau[:, ACTUATION.offset("spindle")],
         phase=data["phase"][:, 0],
         o_d=data["o_d"],
         positions=positions,

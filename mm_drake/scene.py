@@ -18,6 +18,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from mm_drake.animation import FRAMES_PER_SECOND, animation_html
+from mm_drake.layouts import ACTUATION
 from mm_drake.params import RobotParams, WorkpieceParams
 from mm_drake.plant import HOME_Q, add_robot
 from mm_drake.scenario import Scenario
@@ -51,7 +52,7 @@ def write_scene_html(
     handles.spindle_joint.set_angular_rate(plant_context, scenario.robot.tool.speed)
     tau_g = plant.CalcGravityGeneralizedForces(plant_context)
     u = np.zeros(plant.num_actuators())
-    u[:5] = -tau_g[[joint.velocity_start() for joint in handles.macro_joints]]
+    u[ACTUATION.slice("macro")] = -tau_g[[joint.velocity_start() for joint in handles.macro_joints]]
     plant.get_actuation_input_port().FixValue(plant_context, u)
     Simulator(diagram, context).AdvanceTo(DURATION)
     samples = log.FindLog(context)
