@@ -105,19 +105,26 @@ def test_mat_keeps_the_arrays_and_units(run_dir, tmp_path):
     assert str(mat["units"]["x_i"][0, 0][0]) == "m"
 
 
-def test_parquet_or_a_clear_error(run_dir, tmp_path):
-    folder = tmp_path / "copy"
-    shutil.copytree(run_dir, folder)
-    if importlib.util.find_spec("pyarrow") is None:
-        with pytest.raises(ValueError, match="pyarrow"):
-            export_run(folder, "parquet")
-        return
+@pytest.mark.skipif(importlib.util.find_spec("pyarrow") is None, reason="needs pyarrow")
+def test_parquet_has_the_columns_and_their_units(run_dir, tmp_path):
     import pyarrow.parquet as pq
 
+    folder = tmp_path / "copy"
+    shutil.copytree(run_dir, folder)
     table = pq.read_table(export_run(folder, "parquet"))
     log, _ = load_log(folder)
     assert table.column_names == list(columns(log))
     assert table.schema.field("x_i[0]").metadata[b"unit"] == b"m"
+    np.testing.assert_array_equal(table.column("q[4]").to_numpy(), log["q"][:, 4])
+
+
+def test_parquet_without_pyarrow_is_a_clear_error(run_dir, monkeypatch):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        "importlib.util.find_spec", lambda name, *a: None if name == "pyarrow" else real(name, *a)
+    )
+    with pytest.raises(ValueError, match=r"pip install 'mm_drake\[parquet\]'"):
+        export_run(run_dir, "parquet")
 
 
 def test_export_refuses_an_unknown_format(run_dir):
