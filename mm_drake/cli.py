@@ -52,9 +52,9 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         text = action.help or ""
         default = action.default
         if (
-            "%(default)" in text
+            "default" in text
             or default in (None, False, [], argparse.SUPPRESS)
-            or isinstance(action, argparse._StoreConstAction)
+            or action.nargs == 0
             or not action.option_strings
         ):
             return text
@@ -201,6 +201,19 @@ def _params(args: argparse.Namespace) -> None:
         print(f"{name:<{width}}  {value!s:>18} {unit:<10} {source}")
 
 
+def _subcommand(parser: argparse.ArgumentParser, name: str) -> argparse.ArgumentParser:
+    """The parser of the sub-command ``name`` of ``parser``."""
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    return action.choices[name]
+
+
+def _describe(parser: argparse.ArgumentParser, description: str, epilog: str | None) -> None:
+    """Gives a sub-command registered by another module this CLI's description and help."""
+    parser.description = description
+    parser.epilog = epilog
+    parser.formatter_class = HelpFormatter
+
+
 def _add(sub, name: str, *, help: str, description: str, epilog: str | None = None):
     return sub.add_parser(
         name, help=help, description=description, epilog=epilog, formatter_class=HelpFormatter
@@ -261,6 +274,23 @@ def build_parser() -> argparse.ArgumentParser:
     fig10.set_defaults(func=_fig10)
     add_partition_parser(sub)
     add_study_parser(sub)
+    _describe(
+        sub.choices["partition"],
+        "Loads, response times and latencies of the four-processor compute partition "
+        "(Figure 11, section 4.0)\nfor a scenario's rates and costs; writes the timeline of "
+        "one major cycle to OUT/partition_timeline.png.",
+        "examples:\n  mm-drake partition\n  mm-drake partition polish_incline --json\n"
+        "  mm-drake partition --balance",
+    )
+    study = sub.choices["study"]
+    _describe(study, "Parameter studies over whole closed-loop runs.", None)
+    _describe(
+        _subcommand(study, "rates"),
+        "Force tracking against the impedance force group's rate and the inter-unit latency, "
+        "ideal and\npartitioned, and the stability boundary: OUT/partition_study.json and "
+        "OUT/partition_study.png.",
+        "examples:\n  mm-drake study rates --quick\n  mm-drake study rates --out out/rates",
+    )
 
     scenarios = _add(
         sub,

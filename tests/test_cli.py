@@ -23,7 +23,9 @@ def test_version(capsys):
     assert capsys.readouterr().out.startswith(f"mm-drake {mm_drake.__version__} (drake 1.51.1")
 
 
-@pytest.mark.parametrize("command", ["run", "export", "compare", "params", "replay"])
+@pytest.mark.parametrize(
+    "command", ["run", "export", "compare", "params", "replay", "partition", "schema", "show"]
+)
 def test_help_has_a_description_and_examples(capsys, command):
     with pytest.raises(SystemExit):
         cli.main([command, "--help"])
