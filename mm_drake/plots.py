@@ -81,9 +81,18 @@ def run_title(scenario: Scenario) -> str:
         return "[" + ", ".join(f"{v:g}" for v in values) + "]"
 
     task = scenario.task
+    force = "" if task.kind in ("hold", "transfer") else f", F_d = {task.desired_force_N:g} N"
+    if task.kind == "deburr":
+        force += f", edge {task.edge_force_N:g} N"
+    disturbance = scenario.disturbance
+    if disturbance.duration_s > 0.0 and any(disturbance.force_W):
+        force += (
+            f", push {triple(disturbance.force_W)} N from {disturbance.start_s:g} s "
+            f"for {disturbance.duration_s:g} s"
+        )
     return (
-        f"{scenario.name}: {task.kind} on {scenario.robot.workpiece.kind}, "
-        f"F_d = {task.desired_force_N:g} N, {scenario.duration_s:g} s\n"
+        f"{scenario.name}: {task.kind} on {scenario.robot.workpiece.kind}{force}, "
+        f"{scenario.duration_s:g} s\n"
         f"M_s = {triple(impedance.mass)} kg, C_s = {triple(impedance.damping)} N*s/m, "
         f"K_s = {triple(impedance.stiffness)} N/m"
     )

@@ -70,3 +70,9 @@ def test_plot_of_a_contact_run(tmp_path):
     plot_run(scenario, log, path)
     image = matplotlib.image.imread(path)
     assert image.shape[0] > image.shape[1] > 600
+
+
+def test_title_names_what_the_task_commands():
+    hold = run_title(load_scenario("disturbance"))
+    assert "F_d" not in hold and "push [5, 0, 0] N from 0.5 s for 0.8 s" in hold
+    assert "edge 4 N" in run_title(load_scenario("deburr_edge", ["task.edge_force_N=4"]))
