@@ -4,24 +4,27 @@ and the animation (``mm-drake run``), or redraw the animation from a saved log (
 The log (``log.npz``, SI units, W frame unless the name says otherwise, one row per sample at
 ``diagram.LOG_PERIOD``):
 
-  t (N,)                 time, s
-  contact_force_W (N,3)  the force of the work piece on the tool (plant contact results), N
-  desired_force_W (N,3)  the planner's nominal force of the surface on the tool, N
-  p_WTool (N,3)          true tool tip: the pad's point on the tool axis, m
-  X0_W (N,3)             equilibrium point X_0, m
-  X_R_W (N,3)            true micro tip X_R, m
-  x_i (N,3)              true micro tip offset from its workspace centre, micro frame M, m
-  x_a_W (N,3)            true macro tip (origin of M), m
-  link_length_error (N,3)  |X_R - P_k| - L_k of the micro's closed chain in the plant, m
-  theta (N,3), q (N,5)   true micro arm and macro joint angles, rad
-  f_measured (N,5)       the strain-gauge readings the controller saw (force in M, moment), N
-                         and N*m
-  f_measured_W (N,3)     their force part turned into W with the true R_WM, N
-  tau_micro (N,3), tau_macro (N,5), tau_spindle (N,)   torques applied after the D/A, N*m
-  phase (N,)             the planner's phase index (``plan.PHASE_NAMES``)
-  o_d (N,3)              desired tool axis; positions (N,nq) the plant's positions (replay)
-  f_disturbance_W (N,3), x_ad, xd_ad, xdd_ad (N,3) the macro trajectory generator's output,
-  limit_active (N,2) its [acceleration, velocity] limit flags, impedance_fault (N,4)
+    t (N,)                 time, s
+    contact_force_W (N,3)  the force of the work piece on the tool (plant contact results), N
+    desired_force_W (N,3)  the planner's nominal force of the surface on the tool, N
+    p_WTool (N,3)          true tool tip: the pad's point on the tool axis, m
+    X0_W (N,3)             equilibrium point X_0, m
+    X_R_W (N,3)            true micro tip X_R, m
+    x_i (N,3)              true micro tip offset from its workspace centre, micro frame M, m
+    x_a_W (N,3)            true macro tip (origin of M), m
+    link_length_error (N,3)  |X_R - P_k| - L_k of the micro's closed chain in the plant, m
+    theta (N,3), q (N,5)   true micro arm and macro joint angles, rad
+    f_measured (N,5)       the strain-gauge readings the controller saw (force in M, moment), N
+                           and N*m
+    f_measured_W (N,3)     their force part turned into W with the true R_WM, N
+    tau_micro (N,3), tau_macro (N,5), tau_spindle (N,)   torques applied after the D/A, N*m
+    phase (N,)             the planner's phase index (into plan.PHASE_NAMES)
+    o_d (N,3)              the planner's desired tool axis (unit vector)
+    positions (N,nq)       the plant's generalized positions (for replay)
+    f_disturbance_W (N,3)  the disturbance force pushed onto the pad, N
+    x_ad, xd_ad, xdd_ad (N,3)  the macro trajectory generator's desired macro tip, m, m/s, m/s^2
+    limit_active (N,2)     its [acceleration, velocity] limit flags
+    impedance_fault (N,4)  the impedance law's fault flags
 
 A run folder holds scenario.yaml (the resolved scenario, after ``--set``), log.npz (compressed,
 with its metadata under ``_meta``), summary.json (the figures, the units of the log keys, the
