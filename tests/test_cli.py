@@ -9,6 +9,7 @@ import sys
 import jsonschema
 import pytest
 import yaml
+from pydrake.geometry import Meshcat
 
 import mm_drake
 from mm_drake import cli
@@ -70,6 +71,8 @@ def test_run_maps_its_flags_to_the_build_options(monkeypatch, tmp_path, capsys):
     assert cli.main(argv) == 0
     assert not (seen["apply_partition"] or seen["centring"] or seen["base_motion_terms"])
     assert "meshcat" not in seen
+    assert cli.main([*argv, "--meshcat"]) == 0
+    assert isinstance(seen["meshcat"], Meshcat)
 
 
 def test_schema_validates_every_bundled_scenario(capsys):
