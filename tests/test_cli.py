@@ -17,6 +17,16 @@ from mm_drake.params import provenance
 from mm_drake.scenario import Scenario, bundled_scenarios
 
 
+@pytest.fixture(autouse=True)
+def _restore_logger_levels():
+    """main() sets the mm_drake and drake loggers' levels; other tests get theirs back."""
+    loggers = [logging.getLogger(name) for name in ("mm_drake", "drake")]
+    levels = [logger.level for logger in loggers]
+    yield
+    for logger, level in zip(loggers, levels, strict=True):
+        logger.setLevel(level)
+
+
 def test_version(capsys):
     with pytest.raises(SystemExit) as exit_:
         cli.main(["--version"])
