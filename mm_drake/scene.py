@@ -38,7 +38,11 @@ def write_scene_html(
     """
     if workpiece not in WorkpieceParams.KINDS:
         raise ValueError(f"workpiece = {workpiece!r}: must be one of {WorkpieceParams.KINDS}")
-    scenario = Scenario(robot=RobotParams() if params is None else params)
+    scenario = Scenario(
+        name=f"robot over the {workpiece}",
+        duration_s=DURATION,
+        robot=RobotParams() if params is None else params,
+    )
     scenario.robot.workpiece.kind = workpiece
     builder = DiagramBuilder()
     handles = add_robot(builder, scenario.robot, time_step=scenario.time_step)

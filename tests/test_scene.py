@@ -19,3 +19,8 @@ def test_scene_html_is_written_and_self_contained(tmp_path):
 def test_scene_rejects_unknown_workpiece(tmp_path):
     with pytest.raises(ValueError, match="workpiece"):
         write_scene_html(tmp_path, workpiece="sphere")
+
+
+def test_the_scene_page_names_the_work_piece(tmp_path):
+    html = write_scene_html(tmp_path, workpiece="inclined_plate").read_text()
+    assert "<title>mm_drake: robot over the inclined_plate (1 s)</title>" in html
