@@ -1,4 +1,4 @@
-"""The force-task acceptance figures of the whole robot (issue 6), full-length runs: slow."""
+"""The force-task acceptance figures of the whole robot, full-length runs: slow."""
 
 import numpy as np
 import pytest
@@ -63,7 +63,7 @@ def test_disturbance_deflection_is_f_over_k_and_returns(runs):
 
 
 def test_centring_keeps_the_micro_inside_half_its_workspace(runs):
-    """Issue 5: X_0 moves 0.3 m at 0.2 m/s; the micro's offset stays inside half its
+    """Centring: X_0 moves 0.3 m at 0.2 m/s; the micro's offset stays inside half its
     workspace and is back within 1 mm of the centre in under 1 s after X_0 stops; the QP's
     limits hold."""
     scenario, log, figures = _figures(runs, "transfer")

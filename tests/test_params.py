@@ -1,5 +1,5 @@
 """Parameter validation: every bad value raises ValueError naming the dotted field, before any
-value reaches Drake (some Drake errors abort the process, DESIGN §8)."""
+value reaches Drake (some Drake errors abort the process instead of raising)."""
 
 from __future__ import annotations
 

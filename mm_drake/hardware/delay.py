@@ -19,8 +19,9 @@ class TransportDelay(Diagram):
     value at t_j + r. For an input that changes only at the instants t_j (the
     output of a block sampled at period T) the result is exactly that input delayed by d.
     Sampling at the same instant as the block that produces the input reads its value from
-    before that block's update (DESIGN §8), one more period of latency: connect such inputs with
-    d reduced by T, or give the producer an offset.
+    before that block's update (updates at one instant all read the values from before any of
+    them), one more period of latency: connect such inputs with d reduced by T, or give the
+    producer an offset.
 
     Input port u (size), output port y (size).
     """

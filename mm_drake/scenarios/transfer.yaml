@@ -1,5 +1,5 @@
 # Free-space transfer: X_0 moves 0.3 m at 0.2 m/s, 5 cm above the plate; the macro trajectory
-# generator must keep the micro centred (issue 5's centring check).
+# generator must keep the micro centred (the centring check).
 description: "Free space: X_0 moves 0.3 m at 0.2 m/s; the macro keeps the micro centred"
 duration_s: 3.5
 robot:

@@ -71,7 +71,7 @@ def test_cli_json_shape(tmp_path, capsys):
 
 
 def test_default_partition_is_feasible_within_the_load_limit(tasks):
-    """Issue 7: the default scenario's partition meets its rates with every unit at most 70 %
+    """The default scenario's partition meets its rates with every unit at most 70 %
     loaded (the utilisations recomputed here from the execution times and periods)."""
     config = ComputeConfig()
     report = evaluate(tasks, config)
