@@ -28,7 +28,8 @@ which run warm.
 Writes ``--out`` (JSON): full_wall_s_per_sim_s, plant_wall_s_per_sim_s, ratio,
 realtime_factor, simulator_counts (steps and updates per simulated second), start (cold, warm,
 compile seconds), shares (per system: seconds per simulated second, share of the profiled wall
-time, calls into the system per simulated second, microseconds per call), and the machine with the packages' versions.
+time, calls into the system per simulated second, microseconds per call), and the machine
+with the packages' versions.
 """
 
 from __future__ import annotations
