@@ -260,3 +260,10 @@ GAUGE_CODES_COUNTS = GAUGE_CODES.offset("counts")
 GAUGE_CODES_HELD = GAUGE_CODES.offset("held")
 GAUGE_CODES_CHANNEL_VALID = GAUGE_CODES.offset("channel_valid")
 GAUGE_CODES_SIZE = GAUGE_CODES.size
+# --- Run log (mm_drake.run): the logged hardware vectors it splits into log keys.
+
+ACTUATION = Layout("actuation", macro=5, micro=3, spindle=1)
+"""The nine D/A channels (the station's ``tau_command`` and ``tau``), joint-side N*m: macro
+joints 1-5, micro arms 1-3, spindle."""
+GAUGE_READING = Layout("gauge_reading", force=3, moment=2)
+"""The strain-gauge readings ``f`` (5): f_x, f_y, f_z [N] and m_x, m_y [N*m], frame M."""
