@@ -1,13 +1,11 @@
 """``mm-drake partition [SCENARIO] [--set KEY=VALUE ...] [--json] [--out DIR] [--balance]``: the
-compute-partition report. Exits with status 2 (one line naming the unit or task) when the
-partition cannot meet its rates or ``compute.max_utilisation``."""
+compute-partition report. When the partition cannot meet its rates or
+``compute.max_utilisation`` the report is printed all the same and the command fails (``mm-drake``
+exits with status 2) with one line naming the unit or task."""
 
 import argparse
 import json
-import sys
 from pathlib import Path
-
-INFEASIBLE_STATUS = 2
 
 
 def add_partition_parser(subparsers) -> None:
@@ -40,7 +38,10 @@ def add_partition_parser(subparsers) -> None:
 
 def run_partition(args: argparse.Namespace) -> None:
     """Prints the table (or JSON); without ``--json`` writes DIR/partition_timeline.png.
-    Exits with INFEASIBLE_STATUS when the partition is refused."""
+
+    Raises:
+      ValueError: after the report, when the partition is refused (naming the unit or task).
+    """
     from mm_drake.compute.balance import balance
     from mm_drake.compute.partition import default_tasks, evaluate
     from mm_drake.compute.report import plot_timeline, summary, table
@@ -65,5 +66,4 @@ def run_partition(args: argparse.Namespace) -> None:
         plot = plot_timeline(report, Path(args.out) / "partition_timeline.png")
         print(f"\nwrote {plot}")
     if not report.feasible:
-        print("partition infeasible: " + "; ".join(report.violations), file=sys.stderr)
-        sys.exit(INFEASIBLE_STATUS)
+        raise ValueError("partition infeasible: " + "; ".join(report.violations))

@@ -89,14 +89,12 @@ def test_cli_set_and_exit_status_of_an_infeasible_partition(tmp_path, capsys):
     assert main(["partition", "--json", "--set", "compute.io_word_time=2e-7", "--out", out]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["feasible"]
-    with pytest.raises(SystemExit) as stop:
-        main(["partition", "--json", "--set", "compute.max_utilisation=0.5", "--out", out])
-    assert stop.value.code == 2
+    assert main(["partition", "--json", "--set", "compute.max_utilisation=0.5", "--out", out]) == 2
     captured = capsys.readouterr()
     assert not json.loads(captured.out)["feasible"]
     (line,) = captured.err.strip().splitlines()
     assert re.fullmatch(
-        r"partition infeasible: unit\d is loaded [\d.]+ %, [\d.]+ % above "
+        r"mm-drake: error: partition infeasible: unit\d is loaded [\d.]+ %, [\d.]+ % above "
         r"compute\.max_utilisation = 50\.0 %(; .*)?",
         line,
     ), line
