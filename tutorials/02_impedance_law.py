@@ -7,8 +7,9 @@
 #
 #     F_ext = M_s (X_R'' - X_0'') + C_s (X_R' - X_0') + K_s (X_R - X_0)
 #
-# `ImpedanceController` combines this target with the micro's §1.2 dynamics and outputs the
-# micro torques. Here we give each world axis its own M_s, C_s, K_s, push the tool in free space
+# The impedance law's two groups (`ImpedancePositionGroup` at 500 Hz, `ImpedanceForceGroup` at
+# 2 kHz, Figure 11) combine this target with the micro's §1.2 dynamics and output the micro
+# torques. Here we give each world axis its own M_s, C_s, K_s, push the tool in free space
 # with the same force along all three axes and compare each axis with the closed-form
 # mass-spring-damper: static deflection F / K_s, ringing at sqrt(K_s / M_s), damping ratio
 # C_s / (2 sqrt(K_s M_s)).

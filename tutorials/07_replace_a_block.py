@@ -27,10 +27,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from mm_drake.dynamics.micro_dynamics import MicroDynamics
 from mm_drake.kinematics import micro_approx
 from mm_drake.kinematics.micro_geometry import MicroGeometry
+from mm_drake.layouts import MACRO_STATE
 from mm_drake.plan import SLIDE, EquilibriumPlan
 from mm_drake.run import simulate
 from mm_drake.scenario import QUICK_TASK_OVERRIDES, load_scenario
-from mm_drake.systems.impedance import MACRO_STATE_LAYOUT, MACRO_STATE_SIZE
 
 OUT = Path(os.environ.get("MM_DRAKE_TUTORIAL_OUT", "out/tutorials/07_replace_a_block"))
 SHORT = os.environ.get("MM_DRAKE_TUTORIAL_SHORT", "0") == "1"
@@ -58,7 +58,7 @@ class HybridForcePosition(LeafSystem):
 
     Input ports: x_eq, xd_eq (3 each, W, m, m/s); theta, theta_dot (3, rad, rad/s); f (5, the
     strain-gauge readings, f[0:3] the force on the tip in M, N); macro_state (24,
-    MACRO_STATE_LAYOUT); o_d (3, desired tool axis); f_desired (3, W, N).
+    mm_drake.layouts.MACRO_STATE); o_d (3, desired tool axis); f_desired (3, W, N).
     Output ports: tau (3, N*m); x_i (3, m); mode (1: 1 = force control along the normal).
     Discrete state: tau (3), x_i (3), [mode, integral of the force error (N*s)] (2), updated
     every ``period`` s.
@@ -75,7 +75,7 @@ class HybridForcePosition(LeafSystem):
         self._theta = self.DeclareVectorInputPort("theta", 3)
         self._theta_dot = self.DeclareVectorInputPort("theta_dot", 3)
         self._f = self.DeclareVectorInputPort("f", 5)
-        self._macro_state = self.DeclareVectorInputPort("macro_state", MACRO_STATE_SIZE)
+        self._macro_state = self.DeclareVectorInputPort("macro_state", MACRO_STATE.size)
         self._o_d = self.DeclareVectorInputPort("o_d", 3)
         self._f_desired = self.DeclareVectorInputPort("f_desired", 3)
         self._tau = self.DeclareDiscreteState(3)
@@ -94,10 +94,10 @@ class HybridForcePosition(LeafSystem):
         theta = self._theta.Eval(context)
         theta_dot = self._theta_dot.Eval(context)
         macro = self._macro_state.Eval(context)
-        R_WM = macro[MACRO_STATE_LAYOUT["R_WM"]].reshape(3, 3)
-        x_a = macro[MACRO_STATE_LAYOUT["x_a"]]
-        xd_a = macro[MACRO_STATE_LAYOUT["xd_a"]]
-        omega = macro[MACRO_STATE_LAYOUT["omega_WM"]]
+        R_WM = macro[MACRO_STATE.slice("R_WM")].reshape(3, 3)
+        x_a = macro[MACRO_STATE.slice("x_a")]
+        xd_a = macro[MACRO_STATE.slice("xd_a")]
+        omega = macro[MACRO_STATE.slice("omega_WM")]
         kin = micro_approx.evaluate(self._geometry, theta, theta_dot)
         offset_W = R_WM @ kin.tip
         X_R = x_a + offset_W
@@ -121,8 +121,8 @@ class HybridForcePosition(LeafSystem):
             F_W = pd
         tau = (
             kin.J.T @ (R_WM.T @ F_W)
-            + self._dynamics.spring_torque(theta, theta_dot)
-            + self._dynamics.gravity_torque(kin.J, R_WM)
+            + self._dynamics.static_torque(theta, kin.J, R_WM)
+            + self._dynamics.damping * theta_dot
         )
         discrete_state.set_value(self._tau, tau)
         discrete_state.set_value(self._x_i, kin.tip)
