@@ -40,6 +40,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     Adder,
@@ -52,6 +53,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.trajectories import PiecewisePolynomial
 
+from mm_drake.animation import add_live_visualization
 from mm_drake.compute.apply import connect_with_latency, initialize_holds
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
 from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, task
@@ -170,9 +172,14 @@ def _export_joint_messages(builder: DiagramBuilder, unit: PositionVelocityUnit) 
     builder.ExportOutput(unit.GetOutputPort("velocity_valid"), "velocity_valid")
 
 
-def MakeMacroMicroStation(scenario: Scenario) -> Station:
-    """The robot, its sensors and its actuators as one Diagram (see the module docstring)."""
+def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None) -> Station:
+    """The robot, its sensors and its actuators as one Diagram (see the module docstring).
+
+    With ``meshcat``, the station also draws itself there live as it simulates (illustration
+    geometry and contact forces, ``mm_drake.animation.add_live_visualization``)."""
     validate(scenario)
+    if meshcat is not None and not isinstance(meshcat, Meshcat):
+        raise TypeError(f"meshcat = {meshcat!r}: must be a pydrake.geometry.Meshcat or None")
     builder = DiagramBuilder()
     robot = add_robot(builder, scenario.robot, time_step=scenario.time_step)
     plant = robot.plant
@@ -249,6 +256,8 @@ def MakeMacroMicroStation(scenario: Scenario) -> Station:
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(robot.scene_graph.get_query_output_port(), "query_object")
+    if meshcat is not None:
+        add_live_visualization(builder, (plant, robot.scene_graph), meshcat)
     diagram = builder.Build()
     diagram.set_name("macro_micro_station")
     return Station(diagram=diagram, robot=robot)
@@ -332,7 +341,8 @@ def build_diagram(
         Ms, Cs, Ks, o_d, f_desired, theta, theta_dot, f, f_valid), connected by name with the
         latency of their sender task. The partition's holds assume it samples its inputs
         every ``impedance.force_period`` at offset 0, as the force group does.
-      meshcat: a Meshcat instance for the live visualisation (kept on the result).
+      meshcat: a Meshcat to draw the simulation in live, as it runs (the station's
+        ``meshcat``; kept on the result).
       exact_holds: put a hold of the exact latency on every wire between units, also where
         the receiver cannot observe it (for tests); by default only the observable holds are
         built, each on its receiver's coarse grid (``mm_drake.compute.apply``).
@@ -344,7 +354,7 @@ def build_diagram(
     validate(scenario)
     report = partition_report(scenario) if apply_partition else None
     builder = DiagramBuilder()
-    station = MakeMacroMicroStation(scenario)
+    station = MakeMacroMicroStation(scenario, meshcat=meshcat)
     builder.AddNamedSystem("station", station.diagram)
     st = station.diagram
     kinematics = MacroKinematics.from_params(scenario.robot)

@@ -4,6 +4,7 @@ receivers see them in the simulated diagram."""
 
 import numpy as np
 import pytest
+from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import LeafSystem
 
@@ -294,9 +295,21 @@ def test_a_micro_controller_with_an_unknown_port_is_refused():
         build_diagram(_scenario(), micro_controller=Misspelled())
 
 
-def test_meshcat_is_passed_through_and_an_infeasible_partition_refused():
-    marker = object()
-    assert build_diagram(_scenario(), meshcat=marker, apply_partition=False).meshcat is marker
+def test_meshcat_draws_the_station_live_and_a_wrong_type_is_refused():
+    meshcat = Meshcat()
+    built = build_diagram(_scenario(), meshcat=meshcat)
+    assert built.meshcat is meshcat
+    kinds = {type(system).__name__ for system in built.station.diagram.GetSystems()}
+    assert {"MeshcatVisualizer", "ContactVisualizer"} <= kinds
+    simulator = Simulator(built.diagram)
+    built.initialize(simulator.get_mutable_context())
+    simulator.AdvanceTo(0.01)
+    assert meshcat.HasPath("/drake/illustration")
+    with pytest.raises(TypeError, match="meshcat = .*must be a pydrake.geometry.Meshcat"):
+        build_diagram(_scenario(), meshcat=object())
+
+
+def test_an_infeasible_partition_is_refused():
     with pytest.raises(ValueError, match=r"unit\d is loaded .* above compute.max_utilisation"):
         build_diagram(_scenario("compute.max_utilisation=0.3"))
 
