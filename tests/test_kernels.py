@@ -1,0 +1,78 @@
+"""Every law is one kernel: the code the operation counter counts is the code the diagram runs."""
+
+import importlib
+import pkgutil
+
+import pytest
+
+import mm_drake
+from mm_drake import jit
+from mm_drake.compute.partition import default_tasks
+from mm_drake.dynamics import impedance_law
+from mm_drake.hardware import dac_amplifier, position_velocity_unit, strain_gauge_adc
+from mm_drake.kinematics import macro as macro_kinematics
+from mm_drake.systems import (
+    impedance_force,
+    impedance_position,
+    joint_servo,
+    macro_state_estimator,
+)
+
+
+def _package_kernels() -> dict[str, object]:
+    kernels = {}
+    for module_info in pkgutil.walk_packages(mm_drake.__path__, "mm_drake."):
+        module = importlib.import_module(module_info.name)
+        for name, value in vars(module).items():
+            if jit.is_kernel(value) and value.py_func.__module__ == module.__name__:
+                kernels[f"{module.__name__}.{name}"] = value
+    return kernels
+
+
+KERNELS = _package_kernels()
+
+
+def test_the_package_has_its_kernels():
+    assert len(KERNELS) >= 50
+
+
+@pytest.mark.parametrize("name", sorted(KERNELS))
+def test_the_interpreted_form_runs_the_compiled_kernels_own_code(name):
+    kernel = KERNELS[name]
+    python = jit.interpreted(kernel)
+    assert python.__code__ is kernel.py_func.__code__
+    for callee in python.__code__.co_names:
+        value = kernel.py_func.__globals__.get(callee)
+        if jit.is_kernel(value):
+            assert python.__globals__[callee].__code__ is value.py_func.__code__
+
+
+def test_interpreted_refuses_a_plain_function():
+    with pytest.raises(TypeError, match="is not a kernel"):
+        jit.interpreted(len)
+
+
+def test_the_partition_counts_the_kernels_the_systems_run(monkeypatch):
+    """The cost model's counts come from ``interpreted`` of the very kernels each system's
+    event calls (the systems' modules hold the same dispatcher objects)."""
+    counted = set()
+    original = jit.interpreted
+
+    def recording(kernel):
+        counted.add(kernel)
+        return original(kernel)
+
+    monkeypatch.setattr(jit, "interpreted", recording)
+    default_tasks()
+    run_by_systems = {
+        impedance_force.force_group,
+        impedance_position.position_group,
+        joint_servo.servo_tick,
+        macro_state_estimator.base_acceleration,
+        strain_gauge_adc.gauge_reading,
+        dac_amplifier.dac_write,
+        macro_kinematics.closed_form_branches,
+    }
+    assert impedance_force.force_group is impedance_law.force_group
+    assert position_velocity_unit.sensor_messages in KERNELS.values()
+    assert run_by_systems <= counted
