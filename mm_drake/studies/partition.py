@@ -372,7 +372,7 @@ def run_cases(cases: list[StudyCase], *, workers: int = DEFAULT_WORKERS, progres
     records: list[dict | None] = [None] * len(cases)
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
         futures = {pool.submit(run_case, case): k for k, case in enumerate(cases)}
-        bar = tqdm(total=len(cases), disable=not progress, desc="study partition", unit="run")
+        bar = tqdm(total=len(cases), disable=not progress, desc="study rates", unit="run")
         for future in concurrent.futures.as_completed(futures):
             records[futures[future]] = future.result()
             bar.update()
