@@ -90,8 +90,9 @@ def run_title(scenario: Scenario) -> str:
             f", push {triple(disturbance.force_W)} N from {disturbance.start_s:g} s "
             f"for {disturbance.duration_s:g} s"
         )
+    kind = "" if task.kind == scenario.name else f": {task.kind}"
     return (
-        f"{scenario.name}: {task.kind} on {scenario.robot.workpiece.kind}{force}, "
+        f"{scenario.name}{kind} on {scenario.robot.workpiece.kind}{force}, "
         f"{scenario.duration_s:g} s\n"
         f"M_s = {triple(impedance.mass)} kg, C_s = {triple(impedance.damping)} N*s/m, "
         f"K_s = {triple(impedance.stiffness)} N/m"
