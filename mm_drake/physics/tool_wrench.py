@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import Value
+from pydrake.geometry import QueryObject
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
@@ -31,19 +32,25 @@ def add_contact(sums: np.ndarray, force: np.ndarray, point: np.ndarray, sign: fl
 @kernel
 def wrench_about_tip(
     sums: np.ndarray,
-    p_WT: np.ndarray,
-    p_WP: np.ndarray,
-    R_WM: np.ndarray,
+    X_WT: np.ndarray,
+    X_WM: np.ndarray,
+    p_TP: np.ndarray,
     f_d: np.ndarray,
     wrench: np.ndarray,
 ) -> None:
     """The wrench on the tool about the tip T in frame M, [m_M; f_M] (Drake's SpatialForce
     order), from the contact ``sums`` [f_c; m_Wo], the disturbance f_d applied at the pad
-    centre P and R_WM (row-major): f = f_c + f_d, m = m_Wo - p_WT x f_c + (p_WP - p_WT) x f_d,
+    centre P (``p_TP`` in T's frame) and the poses X_WT, X_WM (3 x 4, [R | p]):
+    p_WP = p_WT + R_WT p_TP, f = f_c + f_d, m = m_Wo - p_WT x f_c + (p_WP - p_WT) x f_d,
     then R_WM^T m, R_WM^T f [N*m, N]."""
     f0, f1, f2 = sums[0], sums[1], sums[2]
     d0, d1, d2 = f_d[0], f_d[1], f_d[2]
-    t0, t1, t2 = p_WT[0], p_WT[1], p_WT[2]
+    t0, t1, t2 = X_WT[0, 3], X_WT[1, 3], X_WT[2, 3]
+    p_WP = (
+        t0 + (X_WT[0, 0] * p_TP[0] + X_WT[0, 1] * p_TP[1] + X_WT[0, 2] * p_TP[2]),
+        t1 + (X_WT[1, 0] * p_TP[0] + X_WT[1, 1] * p_TP[1] + X_WT[1, 2] * p_TP[2]),
+        t2 + (X_WT[2, 0] * p_TP[0] + X_WT[2, 1] * p_TP[1] + X_WT[2, 2] * p_TP[2]),
+    )
     l0, l1, l2 = p_WP[0] - t0, p_WP[1] - t1, p_WP[2] - t2
     force = (f0 + d0, f1 + d1, f2 + d2)
     moment = (
@@ -52,8 +59,8 @@ def wrench_about_tip(
         sums[5] - (t0 * f1 - t1 * f0) + (l0 * d1 - l1 * d0),
     )
     for k in range(3):
-        wrench[k] = R_WM[k] * moment[0] + R_WM[3 + k] * moment[1] + R_WM[6 + k] * moment[2]
-        wrench[3 + k] = R_WM[k] * force[0] + R_WM[3 + k] * force[1] + R_WM[6 + k] * force[2]
+        wrench[k] = X_WM[0, k] * moment[0] + X_WM[1, k] * moment[1] + X_WM[2, k] * moment[2]
+        wrench[3 + k] = X_WM[0, k] * force[0] + X_WM[1, k] * force[1] + X_WM[2, k] * force[2]
 
 
 class ToolWrench(LeafSystem):
@@ -69,7 +76,9 @@ class ToolWrench(LeafSystem):
 
     Input ports:
       contact_results (abstract ContactResults) from the plant;
-      body_poses (abstract list of RigidTransform) from the plant;
+      query_object (abstract QueryObject) from the scene graph: the poses X_WT of the tip
+        carriage and X_WM of the micro housing (their geometry frames are the bodies' frames;
+        two poses, not the plant's list of every body's pose);
       f_disturbance_W (3) the force pushed onto the pad centre, N.
     Output ports (evaluated on demand and cached on the inputs alone, the contact sums in a
     cache entry both share; the plant is discrete, so they change only at its steps; the
@@ -95,16 +104,13 @@ class ToolWrench(LeafSystem):
         """
         super().__init__()
         self._tool = tool_body.index()
-        self._tip = tip_body.index()
-        self._micro = micro_body.index()
-        self._tip_position, self._micro_position = int(self._tip), int(self._micro)
+        self._tip_frame = plant.GetBodyFrameIdOrThrow(tip_body.index())
+        self._micro_frame = plant.GetBodyFrameIdOrThrow(micro_body.index())
         self._p_TipPad = np.asarray(p_TipPad, dtype=float)
         self._contact_results = self.DeclareAbstractInputPort(
             "contact_results", Value(ContactResults())
         )
-        self._body_poses = self.DeclareAbstractInputPort(
-            "body_poses", plant.get_body_poses_output_port().Allocate()
-        )
+        self._query_object = self.DeclareAbstractInputPort("query_object", Value(QueryObject()))
         self._f_disturbance = self.DeclareVectorInputPort("f_disturbance_W", 3)
         # Functions of the inputs only (not of time): evaluated once per change of the plant's
         # outputs, however many samplers read them between two plant steps. The contact sums
@@ -118,7 +124,7 @@ class ToolWrench(LeafSystem):
         )
         inputs = {
             self._contact_sums.ticket(),
-            self.input_port_ticket(self._body_poses.get_index()),
+            self.input_port_ticket(self._query_object.get_index()),
             self.input_port_ticket(self._f_disturbance.get_index()),
         }
         self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench, prerequisites_of_calc=inputs)
@@ -146,13 +152,12 @@ class ToolWrench(LeafSystem):
         output.SetFromVector(self._contact_sums.Eval(context)[0:3])
 
     def _calc_wrench(self, context: Context, output: BasicVector) -> None:
-        poses = self._body_poses.Eval(context)
-        X_WT = poses[self._tip_position]
+        query = self._query_object.Eval(context)
         wrench_about_tip(
             self._contact_sums.Eval(context),
-            X_WT.translation(),
-            X_WT.multiply(self._p_TipPad),
-            poses[self._micro_position].rotation().matrix().ravel(),
+            query.GetPoseInWorld(self._tip_frame).GetAsMatrix34(),
+            query.GetPoseInWorld(self._micro_frame).GetAsMatrix34(),
+            self._p_TipPad,
             self._f_disturbance.Eval(context),
             output.get_mutable_value(),
         )

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from pydrake.math import RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from mm_drake.compute.costs import adc_read_cost, dac_write_cost, encoder_read_cost
 from mm_drake.hardware.dac_amplifier import dac_write
@@ -62,14 +62,17 @@ def test_dac_write_saturates_and_holds():
     st.tuples(finite, finite, finite),
 )
 def test_wrench_about_tip_matches_the_closed_form(values, rpy):
-    force, point, p_WT, p_WP, f_d = (np.array(values[3 * k : 3 * k + 3]) for k in range(5))
+    force, point, p_WT, p_TP, f_d = (np.array(values[3 * k : 3 * k + 3]) for k in range(5))
     force2, point2 = np.array(values[15:18]), np.array(values[18:21])
     R_WM = RollPitchYaw(*rpy).ToRotationMatrix().matrix()
+    X_WT = RigidTransform(RollPitchYaw(rpy[2], rpy[0], rpy[1]), p_WT)
+    p_WP = X_WT.multiply(p_TP)
     sums = np.zeros(6)
     add_contact(sums, force, point, 1.0)
     add_contact(sums, force2, point2, -1.0)
     wrench = np.zeros(6)
-    wrench_about_tip(sums, p_WT, p_WP, R_WM.ravel(), f_d, wrench)
+    X_WM = RigidTransform(RotationMatrix(R_WM), np.zeros(3))
+    wrench_about_tip(sums, X_WT.GetAsMatrix34(), X_WM.GetAsMatrix34(), p_TP, f_d, wrench)
     # The moment about the tip of every force, from numpy's cross product, then into M.
     total_force = force - force2 + f_d
     moment = (
