@@ -267,3 +267,62 @@ ACTUATION = Layout("actuation", macro=5, micro=3, spindle=1)
 joints 1-5, micro arms 1-3, spindle."""
 GAUGE_READING = Layout("gauge_reading", force=3, moment=2)
 """The strain-gauge readings ``f`` (5): f_x, f_y, f_z [N] and m_x, m_y [N*m], frame M."""
+
+# --- Position/velocity unit (mm_drake.hardware.position_velocity_unit): its registers in one
+# state vector, its constants and its fault inputs in one array each (one kernel call a read).
+
+UNIT_REGISTERS = Layout(
+    "unit_registers",
+    counts=8,
+    theta_measured=8,
+    homed=8,
+    encoder_valid=8,
+    encoder_internal=ENCODER_INTERNAL.size,
+    theta_dot=8,
+    mode=8,
+    velocity_valid=8,
+    velocity_internal=VELOCITY_INTERNAL.size,
+)
+"""The unit's registers over its 8 channels: the encoders' counts [count], theta_measured
+[rad], homed and valid flags and internal state (ENCODER_INTERNAL), then the velocity unit's
+theta_dot [rad/s], mode, valid flags and internal state (VELOCITY_INTERNAL)."""
+UNIT_REGISTERS_COUNTS = UNIT_REGISTERS.offset("counts")
+UNIT_REGISTERS_THETA_MEASURED = UNIT_REGISTERS.offset("theta_measured")
+UNIT_REGISTERS_HOMED = UNIT_REGISTERS.offset("homed")
+UNIT_REGISTERS_ENCODER_VALID = UNIT_REGISTERS.offset("encoder_valid")
+UNIT_REGISTERS_ENCODER_INTERNAL = UNIT_REGISTERS.offset("encoder_internal")
+UNIT_REGISTERS_THETA_DOT = UNIT_REGISTERS.offset("theta_dot")
+UNIT_REGISTERS_MODE = UNIT_REGISTERS.offset("mode")
+UNIT_REGISTERS_VELOCITY_VALID = UNIT_REGISTERS.offset("velocity_valid")
+UNIT_REGISTERS_VELOCITY_INTERNAL = UNIT_REGISTERS.offset("velocity_internal")
+UNIT_REGISTERS_SIZE = UNIT_REGISTERS.size
+
+UNIT_CONSTANTS = Layout(
+    "unit_constants",
+    kappa=8,
+    index_angle=8,
+    count_scale=8,
+    half=1,
+    sample_period=1,
+    clock=1,
+    threshold=1,
+    period_max=1,
+)
+"""The unit's constants: counts per joint radian kappa [count/rad], the index angles [rad],
+kappa T [count s/rad], half the register range [count], the sample period T [s], the timer
+clock [Hz], the mode threshold and the saturated period register P_max [tick]."""
+UNIT_CONSTANTS_KAPPA = UNIT_CONSTANTS.offset("kappa")
+UNIT_CONSTANTS_INDEX_ANGLE = UNIT_CONSTANTS.offset("index_angle")
+UNIT_CONSTANTS_COUNT_SCALE = UNIT_CONSTANTS.offset("count_scale")
+UNIT_CONSTANTS_HALF = UNIT_CONSTANTS.offset("half")
+UNIT_CONSTANTS_SAMPLE_PERIOD = UNIT_CONSTANTS.offset("sample_period")
+UNIT_CONSTANTS_CLOCK = UNIT_CONSTANTS.offset("clock")
+UNIT_CONSTANTS_THRESHOLD = UNIT_CONSTANTS.offset("threshold")
+UNIT_CONSTANTS_PERIOD_MAX = UNIT_CONSTANTS.offset("period_max")
+
+UNIT_FAULTS = Layout("unit_faults", dropped=8, glitch_counts=8, glitched=8)
+"""The unit's fault inputs at a read, per channel: 1.0 when the signal is lost, the glitch
+counts since the last read [count], 1.0 when a glitch fell since the last read."""
+UNIT_FAULTS_DROPPED = UNIT_FAULTS.offset("dropped")
+UNIT_FAULTS_GLITCH_COUNTS = UNIT_FAULTS.offset("glitch_counts")
+UNIT_FAULTS_GLITCHED = UNIT_FAULTS.offset("glitched")

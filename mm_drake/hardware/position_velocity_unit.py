@@ -5,20 +5,45 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mm_drake.hardware.quadrature_encoder import EncoderChannels
-from mm_drake.hardware.velocity_estimator import VelocityChannels
+from mm_drake.hardware.quadrature_encoder import EncoderChannels, encoder_faults, encoder_update
+from mm_drake.hardware.velocity_estimator import (
+    VelocityChannels,
+    velocity_initialize,
+    velocity_update,
+)
 from mm_drake.jit import kernel
 from mm_drake.layouts import (
-    ENCODER_INTERNAL,
     MACRO_SENSORS,
     MACRO_SENSORS_Q,
     MACRO_SENSORS_Q_DOT,
     MICRO_SENSORS,
     MICRO_SENSORS_THETA,
     MICRO_SENSORS_THETA_DOT,
-    VELOCITY_INTERNAL,
+    UNIT_CONSTANTS,
+    UNIT_CONSTANTS_CLOCK,
+    UNIT_CONSTANTS_COUNT_SCALE,
+    UNIT_CONSTANTS_HALF,
+    UNIT_CONSTANTS_INDEX_ANGLE,
+    UNIT_CONSTANTS_KAPPA,
+    UNIT_CONSTANTS_PERIOD_MAX,
+    UNIT_CONSTANTS_SAMPLE_PERIOD,
+    UNIT_CONSTANTS_THRESHOLD,
+    UNIT_FAULTS,
+    UNIT_FAULTS_DROPPED,
+    UNIT_FAULTS_GLITCH_COUNTS,
+    UNIT_FAULTS_GLITCHED,
+    UNIT_REGISTERS,
+    UNIT_REGISTERS_COUNTS,
+    UNIT_REGISTERS_ENCODER_INTERNAL,
+    UNIT_REGISTERS_ENCODER_VALID,
+    UNIT_REGISTERS_HOMED,
+    UNIT_REGISTERS_MODE,
+    UNIT_REGISTERS_THETA_DOT,
+    UNIT_REGISTERS_THETA_MEASURED,
+    UNIT_REGISTERS_VELOCITY_INTERNAL,
+    UNIT_REGISTERS_VELOCITY_VALID,
 )
 from mm_drake.params.hardware import ENCODER_CHANNELS, EncoderParams, VelocityParams
 
@@ -44,6 +69,68 @@ def sensor_messages(
         micro_sensors[MICRO_SENSORS_THETA_DOT + i] = theta_dot[MACRO_CHANNELS + i]
 
 
+@kernel
+def unit_sample(
+    t: float,
+    first: bool,
+    theta: np.ndarray,
+    constants: np.ndarray,
+    faults: np.ndarray,
+    registers: np.ndarray,
+    macro_sensors: np.ndarray,
+    micro_sensors: np.ndarray,
+) -> None:
+    """One read of the unit at t [s], in place: ``encoder_update`` and then
+    ``velocity_initialize`` (the ``first`` read) or ``velocity_update`` on the angles
+    ``theta`` [rad], with the ``constants`` (UNIT_CONSTANTS) and the ``faults`` (UNIT_FAULTS),
+    on the ``registers`` (UNIT_REGISTERS); then ``sensor_messages``."""
+    n = theta.shape[0]
+    kappa = constants[UNIT_CONSTANTS_KAPPA : UNIT_CONSTANTS_KAPPA + n]
+    dropped = faults[UNIT_FAULTS_DROPPED : UNIT_FAULTS_DROPPED + n]
+    theta_measured = registers[UNIT_REGISTERS_THETA_MEASURED : UNIT_REGISTERS_THETA_MEASURED + n]
+    theta_dot = registers[UNIT_REGISTERS_THETA_DOT : UNIT_REGISTERS_THETA_DOT + n]
+    mode = registers[UNIT_REGISTERS_MODE : UNIT_REGISTERS_MODE + n]
+    velocity_valid = registers[UNIT_REGISTERS_VELOCITY_VALID : UNIT_REGISTERS_VELOCITY_VALID + n]
+    velocity_internal = registers[UNIT_REGISTERS_VELOCITY_INTERNAL:]
+    encoder_update(
+        theta,
+        dropped,
+        faults[UNIT_FAULTS_GLITCH_COUNTS : UNIT_FAULTS_GLITCH_COUNTS + n],
+        kappa,
+        constants[UNIT_CONSTANTS_INDEX_ANGLE : UNIT_CONSTANTS_INDEX_ANGLE + n],
+        constants[UNIT_CONSTANTS_HALF],
+        first,
+        registers[UNIT_REGISTERS_COUNTS : UNIT_REGISTERS_COUNTS + n],
+        theta_measured,
+        registers[UNIT_REGISTERS_HOMED : UNIT_REGISTERS_HOMED + n],
+        registers[UNIT_REGISTERS_ENCODER_VALID : UNIT_REGISTERS_ENCODER_VALID + n],
+        registers[UNIT_REGISTERS_ENCODER_INTERNAL:UNIT_REGISTERS_THETA_DOT],
+    )
+    period_max = constants[UNIT_CONSTANTS_PERIOD_MAX]
+    if first:
+        velocity_initialize(
+            theta, dropped, period_max, theta_dot, mode, velocity_valid, velocity_internal
+        )
+    else:
+        velocity_update(
+            t,
+            theta,
+            dropped,
+            faults[UNIT_FAULTS_GLITCHED : UNIT_FAULTS_GLITCHED + n],
+            kappa,
+            constants[UNIT_CONSTANTS_COUNT_SCALE : UNIT_CONSTANTS_COUNT_SCALE + n],
+            constants[UNIT_CONSTANTS_SAMPLE_PERIOD],
+            constants[UNIT_CONSTANTS_CLOCK],
+            constants[UNIT_CONSTANTS_THRESHOLD],
+            period_max,
+            theta_dot,
+            mode,
+            velocity_valid,
+            velocity_internal,
+        )
+    sensor_messages(theta_measured, theta_dot, macro_sensors, micro_sensors)
+
+
 class PositionVelocityUnit(LeafSystem):
     """The 8 joint channels read as the controllers receive them: each sample runs the
     encoder law (``QuadratureEncoder``'s ``encoder_update``) and the dual-mode velocity law
@@ -53,12 +140,16 @@ class PositionVelocityUnit(LeafSystem):
     The encoders and the velocity unit are sampled together, so their sample periods must be
     equal (at the plant's step, every discrete update there sees the plant's post-step state).
 
+    One read is one call of the kernel ``unit_sample`` on the unit's registers, one state
+    vector (``mm_drake.layouts.UNIT_REGISTERS``), and its two messages.
+
     Input port:  theta (8) true joint angles, rad (channels as ``mm_drake.params.hardware``).
-    Output ports (state output ports, no direct feedthrough):
+    Output ports (from discrete state, no direct feedthrough):
       macro_sensors (10) MACRO_SENSORS [q; q_dot];  micro_sensors (6) MICRO_SENSORS
-      [theta; theta_dot];  theta_measured, counts, homed, encoder_valid (8) as
-      QuadratureEncoder's theta_measured, counts, homed, valid;  theta_dot, mode,
-      velocity_valid (8) as VelocityEstimator's theta_dot, mode, valid.
+      [theta; theta_dot] (state output ports);  theta_measured, counts, homed, encoder_valid
+      (8) as QuadratureEncoder's theta_measured, counts, homed, valid;  theta_dot, mode,
+      velocity_valid (8) as VelocityEstimator's theta_dot, mode, valid (slices of the
+      registers).
     """
 
     def __init__(
@@ -86,44 +177,69 @@ class PositionVelocityUnit(LeafSystem):
             )
         self.period = self._encoder.period
         self.kappa = self._encoder.kappa
-        n = ENCODER_CHANNELS
-        self._theta = self.DeclareVectorInputPort("theta", n)
+        encoder_params = self._encoder.params
+        self._faulty = self._encoder.faulty
+        self._constants = UNIT_CONSTANTS.pack(
+            kappa=self.kappa,
+            index_angle=self._encoder.index_angle,
+            count_scale=self._velocity.count_scale,
+            half=2.0 ** (encoder_params.position_bits - 1),
+            sample_period=self._velocity.period,
+            clock=self._velocity.clock,
+            threshold=self._velocity.threshold,
+            period_max=self._velocity.period_max,
+        )
+        self._already_homed = 1.0 if encoder_params.already_homed else 0.0
+        # Kernel input rewritten before every faulty read (no state).
+        self._faults = np.zeros(UNIT_FAULTS.size)
+        self._theta = self.DeclareVectorInputPort("theta", ENCODER_CHANNELS)
         self._macro_sensors = self.DeclareDiscreteState(MACRO_SENSORS.size)
         self._micro_sensors = self.DeclareDiscreteState(MICRO_SENSORS.size)
-        self._encoder_groups = tuple(
-            self.DeclareDiscreteState(size) for size in (n, n, n, n, ENCODER_INTERNAL.size)
-        )
-        self._velocity_groups = tuple(
-            self.DeclareDiscreteState(size) for size in (n, n, n, VELOCITY_INTERNAL.size)
-        )
+        self._registers = self.DeclareDiscreteState(UNIT_REGISTERS.size)
         self.DeclareStateOutputPort("macro_sensors", self._macro_sensors)
         self.DeclareStateOutputPort("micro_sensors", self._micro_sensors)
-        for name, group in zip(
-            ("counts", "theta_measured", "homed", "encoder_valid"),
-            self._encoder_groups[:4],
-            strict=True,
+        for name in (
+            "counts",
+            "theta_measured",
+            "homed",
+            "encoder_valid",
+            "theta_dot",
+            "mode",
+            "velocity_valid",
         ):
-            self.DeclareStateOutputPort(name, group)
-        for name, group in zip(
-            ("theta_dot", "mode", "velocity_valid"), self._velocity_groups[:3], strict=True
-        ):
-            self.DeclareStateOutputPort(name, group)
+            self.DeclareVectorOutputPort(
+                name,
+                ENCODER_CHANNELS,
+                self._register(UNIT_REGISTERS.slice(name)),
+                prerequisites_of_calc={self.discrete_state_ticket(self._registers)},
+            )
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
+    def _register(self, rows: slice):
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(context.get_discrete_state(self._registers).value()[rows])
+
+        return calc
+
     def _sample(self, context: Context, state: DiscreteValues, first: bool) -> None:
         t = context.get_time()
-        theta = self._theta.Eval(context)
-        encoder = [state.get_mutable_value(group) for group in self._encoder_groups]
-        velocity = [state.get_mutable_value(group) for group in self._velocity_groups]
-        self._encoder.sample(t, theta, first, *encoder)
+        registers = state.get_mutable_value(self._registers)
+        if self._faulty:
+            faults = UNIT_FAULTS.unpack(self._faults)
+            encoder_faults(
+                self._encoder.params, t, self.period, faults["dropped"], faults["glitch_counts"]
+            )
+            faults["glitched"][:] = faults["glitch_counts"] != 0.0
         if first:
-            self._velocity.initialize(t, theta, *velocity)
-        else:
-            self._velocity.read(t, theta, *velocity)
-        sensor_messages(
-            encoder[1],
-            velocity[0],
+            registers[UNIT_REGISTERS.slice("homed")] = self._already_homed
+        unit_sample(
+            t,
+            first,
+            self._theta.Eval(context),
+            self._constants,
+            self._faults,
+            registers,
             state.get_mutable_value(self._macro_sensors),
             state.get_mutable_value(self._micro_sensors),
         )
