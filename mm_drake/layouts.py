@@ -253,12 +253,14 @@ VELOCITY_INTERNAL_DIRECTION = VELOCITY_INTERNAL.offset("direction")
 VELOCITY_INTERNAL_HAVE_EDGE = VELOCITY_INTERNAL.offset("have_edge")
 VELOCITY_INTERNAL_SIZE = VELOCITY_INTERNAL.size
 
-GAUGE_CODES = Layout("gauge_codes", counts=5, held=5, channel_valid=5)
+GAUGE_CODES = Layout("gauge_codes", counts=5, held=5, channel_valid=5, volts=5)
 """The A/D converter's codes per gauge channel: the last conversion [count], the last valid one
-(used by the calibration) [count], and 1.0 when the last conversion is valid."""
+(used by the calibration) [count], 1.0 when the last conversion is valid, and the bridge
+voltages sampled for the next conversion [V]."""
 GAUGE_CODES_COUNTS = GAUGE_CODES.offset("counts")
 GAUGE_CODES_HELD = GAUGE_CODES.offset("held")
 GAUGE_CODES_CHANNEL_VALID = GAUGE_CODES.offset("channel_valid")
+GAUGE_CODES_VOLTS = GAUGE_CODES.offset("volts")
 GAUGE_CODES_SIZE = GAUGE_CODES.size
 # --- Run log (mm_drake.run): the logged hardware vectors it splits into log keys.
 
@@ -326,3 +328,26 @@ counts since the last read [count], 1.0 when a glitch fell since the last read."
 UNIT_FAULTS_DROPPED = UNIT_FAULTS.offset("dropped")
 UNIT_FAULTS_GLITCH_COUNTS = UNIT_FAULTS.offset("glitch_counts")
 UNIT_FAULTS_GLITCHED = UNIT_FAULTS.offset("glitched")
+
+# --- Strain-gauge A/D (mm_drake.hardware.strain_gauge_adc): its constants in one array.
+
+GAUGE_CONSTANTS = Layout(
+    "gauge_constants",
+    noise_std=1,
+    full_scale=1,
+    lsb=1,
+    code_min=1,
+    code_max=1,
+    gauge=30,
+    calibration=25,
+)
+"""The converter's constants: the noise sigma [V], the full scale V_fs [V], q [V/code], the
+lowest and highest code, the gauge matrix G (5 x 6, row-major) [V per N or N*m] and the
+calibration C (5 x 5, row-major)."""
+GAUGE_CONSTANTS_NOISE_STD = GAUGE_CONSTANTS.offset("noise_std")
+GAUGE_CONSTANTS_FULL_SCALE = GAUGE_CONSTANTS.offset("full_scale")
+GAUGE_CONSTANTS_LSB = GAUGE_CONSTANTS.offset("lsb")
+GAUGE_CONSTANTS_CODE_MIN = GAUGE_CONSTANTS.offset("code_min")
+GAUGE_CONSTANTS_CODE_MAX = GAUGE_CONSTANTS.offset("code_max")
+GAUGE_CONSTANTS_GAUGE = GAUGE_CONSTANTS.offset("gauge")
+GAUGE_CONSTANTS_CALIBRATION = GAUGE_CONSTANTS.offset("calibration")

@@ -16,6 +16,15 @@ from mm_drake.layouts import (
     GAUGE_CODES_CHANNEL_VALID,
     GAUGE_CODES_COUNTS,
     GAUGE_CODES_HELD,
+    GAUGE_CODES_VOLTS,
+    GAUGE_CONSTANTS,
+    GAUGE_CONSTANTS_CALIBRATION,
+    GAUGE_CONSTANTS_CODE_MAX,
+    GAUGE_CONSTANTS_CODE_MIN,
+    GAUGE_CONSTANTS_FULL_SCALE,
+    GAUGE_CONSTANTS_GAUGE,
+    GAUGE_CONSTANTS_LSB,
+    GAUGE_CONSTANTS_NOISE_STD,
 )
 from mm_drake.params.base import validate
 from mm_drake.params.hardware import GAUGE_CHANNELS, GAUGE_FAULT_KINDS, StrainGaugeParams
@@ -98,32 +107,33 @@ def gauge_reading(
 
 @kernel
 def adc_convert(
-    volts: np.ndarray,
     noise: np.ndarray,
-    noise_std: float,
+    row: int,
     fault: np.ndarray,
     first: bool,
-    full_scale: float,
-    lsb: float,
-    code_min: float,
-    code_max: float,
-    calibration: np.ndarray,
+    constants: np.ndarray,
     codes: np.ndarray,
     reading: np.ndarray,
 ) -> None:
     """One conversion of the gauge channels and the controller's reading of it, in place.
 
-    Per channel: v = volts + sigma n (``noise`` the read's standard normals), replaced by
-    2 V_fs for a saturated fault and NaN for an open bridge (``fault`` per channel: FAULT_NONE,
-    FAULT_STUCK, FAULT_SATURATED or FAULT_NAN); code = clip(floor(v / q + 1/2), code_min,
-    code_max). A non-finite v keeps the previous code, and so does a stuck channel (except at
-    the ``first`` conversion, which has no previous code); either marks the channel invalid.
-    Then ``gauge_reading``.
+    Per channel: v = volts + sigma n (volts in ``codes`` (GAUGE_CODES), n the standard normals
+    ``noise[row]`` of the read), replaced by 2 V_fs for a saturated fault and NaN for an open
+    bridge (``fault`` per channel: FAULT_NONE, FAULT_STUCK, FAULT_SATURATED or FAULT_NAN);
+    code = clip(floor(v / q + 1/2), code_min, code_max) (sigma, V_fs, q and the code range
+    from ``constants``, GAUGE_CONSTANTS). A non-finite v keeps the previous code, and so does
+    a stuck channel (except at the ``first`` conversion, which has no previous code); either
+    marks the channel invalid. Then ``gauge_reading``.
     """
+    noise_std = constants[GAUGE_CONSTANTS_NOISE_STD]
+    full_scale = constants[GAUGE_CONSTANTS_FULL_SCALE]
+    lsb = constants[GAUGE_CONSTANTS_LSB]
+    code_min = constants[GAUGE_CONSTANTS_CODE_MIN]
+    code_max = constants[GAUGE_CONSTANTS_CODE_MAX]
     for i in range(GAUGE_CHANNELS):
-        v = volts[i]
+        v = codes[GAUGE_CODES_VOLTS + i]
         if noise_std > 0.0:
-            v = v + noise_std * noise[i]
+            v = v + noise_std * noise[row, i]
         if fault[i] == FAULT_SATURATED:
             v = 2.0 * full_scale
         elif fault[i] == FAULT_NAN:
@@ -133,7 +143,35 @@ def adc_convert(
         if finite and not (stuck and not first):
             codes[GAUGE_CODES_COUNTS + i] = min(max(np.floor(v / lsb + 0.5), code_min), code_max)
         codes[GAUGE_CODES_CHANNEL_VALID + i] = 1.0 if finite and not stuck else 0.0
-    gauge_reading(lsb, code_min, code_max, calibration, codes, reading)
+    gauge_reading(
+        lsb,
+        code_min,
+        code_max,
+        constants[GAUGE_CONSTANTS_CALIBRATION : GAUGE_CONSTANTS_CALIBRATION + GAUGE_CHANNELS**2],
+        codes,
+        reading,
+    )
+
+
+@kernel
+def adc_sample(
+    wrench: np.ndarray,
+    noise: np.ndarray,
+    row: int,
+    fault: np.ndarray,
+    first: bool,
+    constants: np.ndarray,
+    codes: np.ndarray,
+    reading: np.ndarray,
+) -> None:
+    """Every channel sampled and converted at once, in place: ``gauge_volts`` of ``wrench``
+    (G from ``constants``) into the volts of ``codes``, then ``adc_convert``."""
+    gauge_volts(
+        wrench,
+        constants[GAUGE_CONSTANTS_GAUGE : GAUGE_CONSTANTS_GAUGE + GAUGE_CHANNELS * WRENCH_SIZE],
+        codes[GAUGE_CODES_VOLTS : GAUGE_CODES_VOLTS + GAUGE_CHANNELS],
+    )
+    adc_convert(noise, row, fault, first, constants, codes, reading)
 
 
 class StrainGaugeADC(LeafSystem):
@@ -177,7 +215,8 @@ class StrainGaugeADC(LeafSystem):
     then held) or an injected fault sets channel_valid = 0; a stuck channel repeats its code.
     valid[j] = 0 when any channel with a non-zero calibration weight in row j is invalid, and
     f[j] then holds its last valid value. The law is the kernel ``adc_convert`` (faults enter
-    it as data); its controller part ``gauge_reading`` is what the compute partition counts.
+    it as data; ``adc_sample`` samples every channel and converts it, one call a read); its
+    controller part ``gauge_reading`` is what the compute partition counts.
 
     Input port:  wrench (6) [torque; force] on the tool in frame M, N*m and N.
     Output ports (sampled at T = sample_period, no direct feedthrough):
@@ -185,7 +224,8 @@ class StrainGaugeADC(LeafSystem):
       valid (5) per element of f;  channel_valid (5) per code;
       force_reading (10) the message [f; valid] (``mm_drake.layouts.FORCE_READING``), a state
       output port (counts, f, valid and channel_valid are slices of the state, for loggers).
-    Discrete state groups: samples (5) V, codes (``GAUGE_CODES``), force_reading.
+    Discrete state groups: codes (``GAUGE_CODES``: the codes and the sampled volts),
+      force_reading.
     """
 
     def __init__(self, params: StrainGaugeParams | None = None) -> None:
@@ -201,15 +241,22 @@ class StrainGaugeADC(LeafSystem):
         self.gauge = gauge_matrix(p)
         self.calibration = np.linalg.inv(self.gauge[:, SENSED_ROWS])
         self.scan_order = list(p.scan_order)
-        self._gauge_flat = self.gauge.ravel().copy()
-        self._calibration_flat = self.calibration.ravel().copy()
+        self._constants = GAUGE_CONSTANTS.pack(
+            noise_std=p.noise_std,
+            full_scale=p.full_scale,
+            lsb=self.lsb,
+            code_min=self.code_min,
+            code_max=self.code_max,
+            gauge=self.gauge,
+            calibration=self.calibration,
+        )
         self._noise_block: tuple[int | None, np.ndarray | None] = (None, None)
+        self._faults = p.faults
         # Kernel inputs rewritten before every use (no state).
         self._fault = np.zeros(n)
-        self._no_noise = np.zeros(n)
+        self._no_noise = np.zeros((1, n))
         self._volts = np.zeros(n)
         self._wrench = self.DeclareVectorInputPort("wrench", WRENCH_SIZE)
-        self._samples = self.DeclareDiscreteState(n)
         self._codes = self.DeclareDiscreteState(GAUGE_CODES.size)
         self._reading = self.DeclareDiscreteState(FORCE_READING.size)
         for name, group, layout, field in (
@@ -244,13 +291,18 @@ class StrainGaugeADC(LeafSystem):
 
     def noise(self, k: int) -> np.ndarray:
         """The 5 standard normals of read k (see NOISE_BLOCK)."""
+        normals, row = self._noise_row(k)
+        return normals[row]
+
+    def _noise_row(self, k: int) -> tuple[np.ndarray, int]:
+        """The block of standard normals holding read k's, and read k's row in it."""
         block, row = divmod(k, NOISE_BLOCK)
         cached_block, normals = self._noise_block
         if block != cached_block:
             rng = np.random.default_rng((self._params.noise_seed, block))
             normals = rng.standard_normal((NOISE_BLOCK, GAUGE_CHANNELS))
             self._noise_block = (block, normals)  # one assignment: a consistent pair
-        return normals[row]
+        return normals, row
 
     def _slice_of(self, group: int, rows: slice):
         def calc(context: Context, output: BasicVector) -> None:
@@ -260,46 +312,49 @@ class StrainGaugeADC(LeafSystem):
 
     def _make_sampler(self, channel: int):
         def sample(context: Context, state: DiscreteValues) -> None:
-            gauge_volts(self._wrench.Eval(context), self._gauge_flat, self._volts)
-            state.get_mutable_value(self._samples)[channel] = self._volts[channel]
+            gauge_volts(
+                self._wrench.Eval(context),
+                self._constants[GAUGE_CONSTANTS.slice("gauge")],
+                self._volts,
+            )
+            state.get_mutable_value(self._codes)[GAUGE_CODES_VOLTS + channel] = self._volts[channel]
 
         return sample
 
-    def _sample_all(self, context: Context, state: DiscreteValues) -> None:
-        gauge_volts(
-            self._wrench.Eval(context), self._gauge_flat, state.get_mutable_value(self._samples)
-        )
-
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
-        self._sample_all(context, state)
-        self._convert(context.get_time(), state, first=True)
+        self._convert(context, state, first=True, sample=True)
 
     def _read(self, context: Context, state: DiscreteValues) -> None:
-        self._convert(context.get_time(), state, first=False)
+        self._convert(context, state, first=False, sample=False)
 
     def _sample_and_read(self, context: Context, state: DiscreteValues) -> None:
-        self._sample_all(context, state)
-        self._convert(context.get_time(), state, first=False)
+        self._convert(context, state, first=False, sample=True)
 
-    def _convert(self, t: float, state: DiscreteValues, first: bool) -> None:
-        p = self._params
-        noise = self.noise(int(round(t / self.period))) if p.noise_std > 0.0 else self._no_noise
-        if p.faults:
+    def _convert(self, context: Context, state: DiscreteValues, first: bool, sample: bool) -> None:
+        """``adc_sample`` (every channel sampled now) or ``adc_convert`` (of the samples
+        taken) at the read at the context's time."""
+        t = context.get_time()
+        if self._params.noise_std > 0.0:
+            noise, row = self._noise_row(int(round(t / self.period)))
+        else:
+            noise, row = self._no_noise, 0
+        if self._faults:
             self._fault.fill(FAULT_NONE)
-            for fault in p.faults:
+            for fault in self._faults:
                 if fault.start <= t < fault.end:
                     self._fault[fault.channel] = FAULT_CODES[fault.kind]
-        adc_convert(
-            state.get_value(self._samples),
-            noise,
-            p.noise_std,
-            self._fault,
-            first,
-            p.full_scale,
-            self.lsb,
-            self.code_min,
-            self.code_max,
-            self._calibration_flat,
-            state.get_mutable_value(self._codes),
-            state.get_mutable_value(self._reading),
-        )
+        codes = state.get_mutable_value(self._codes)
+        reading = state.get_mutable_value(self._reading)
+        if sample:
+            adc_sample(
+                self._wrench.Eval(context),
+                noise,
+                row,
+                self._fault,
+                first,
+                self._constants,
+                codes,
+                reading,
+            )
+        else:
+            adc_convert(noise, row, self._fault, first, self._constants, codes, reading)
