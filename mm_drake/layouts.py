@@ -351,3 +351,18 @@ GAUGE_CONSTANTS_CODE_MIN = GAUGE_CONSTANTS.offset("code_min")
 GAUGE_CONSTANTS_CODE_MAX = GAUGE_CONSTANTS.offset("code_max")
 GAUGE_CONSTANTS_GAUGE = GAUGE_CONSTANTS.offset("gauge")
 GAUGE_CONSTANTS_CALIBRATION = GAUGE_CONSTANTS.offset("calibration")
+
+# --- D/A unit (mm_drake.hardware.dac_amplifier): its flags in one state vector, its constants
+# in one array.
+
+DAC_FLAGS = Layout("dac_flags", valid=9, saturated=9)
+"""The D/A channels' flags: 1.0 when tau follows the command, 1.0 when the code was clipped."""
+DAC_FLAGS_VALID = DAC_FLAGS.offset("valid")
+DAC_FLAGS_SATURATED = DAC_FLAGS.offset("saturated")
+
+DAC_CONSTANTS = Layout("dac_constants", lsb=9, code_min=1, code_max=1)
+"""The D/A's constants: joint-side torque per code g q per channel [N*m/code], the lowest and
+highest code."""
+DAC_CONSTANTS_LSB = DAC_CONSTANTS.offset("lsb")
+DAC_CONSTANTS_CODE_MIN = DAC_CONSTANTS.offset("code_min")
+DAC_CONSTANTS_CODE_MAX = DAC_CONSTANTS.offset("code_max")

@@ -6,9 +6,18 @@ import copy
 from collections.abc import Sequence
 
 import numpy as np
-from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
+from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from mm_drake.jit import kernel
+from mm_drake.layouts import (
+    DAC_CONSTANTS,
+    DAC_CONSTANTS_CODE_MAX,
+    DAC_CONSTANTS_CODE_MIN,
+    DAC_CONSTANTS_LSB,
+    DAC_FLAGS,
+    DAC_FLAGS_SATURATED,
+    DAC_FLAGS_VALID,
+)
 from mm_drake.params.base import validate
 from mm_drake.params.hardware import DAC_CHANNELS, DacParams, dac_gear_ratios
 from mm_drake.params.robot import MacroParams
@@ -42,6 +51,29 @@ def dac_write(
         valid[i] = 1.0 if ok else 0.0
 
 
+@kernel
+def dac_update(
+    command: np.ndarray,
+    stuck: np.ndarray,
+    constants: np.ndarray,
+    tau: np.ndarray,
+    flags: np.ndarray,
+) -> None:
+    """``dac_write`` with the ``constants`` (DAC_CONSTANTS) and the ``flags`` (DAC_FLAGS) each
+    in one array, in place."""
+    n = command.shape[0]
+    dac_write(
+        command,
+        stuck,
+        constants[DAC_CONSTANTS_LSB : DAC_CONSTANTS_LSB + n],
+        constants[DAC_CONSTANTS_CODE_MIN],
+        constants[DAC_CONSTANTS_CODE_MAX],
+        tau,
+        flags[DAC_FLAGS_VALID : DAC_FLAGS_VALID + n],
+        flags[DAC_FLAGS_SATURATED : DAC_FLAGS_SATURATED + n],
+    )
+
+
 class DacAmplifier(LeafSystem):
     """Nine 12-bit D/A channels driving current amplifiers and motors, held between writes.
 
@@ -64,8 +96,10 @@ class DacAmplifier(LeafSystem):
 
     Input port:  tau_command (9) joint-side torque command, N*m.
     Output ports (from discrete state, no direct feedthrough):
-      tau (9) N*m;  valid (9) 1 if tau follows the command;  saturated (9) 1 at a rail.
-    Discrete state groups: tau, valid, saturated (9 each); initially zero torque, valid.
+      tau (9) N*m (a state output port);  valid (9) 1 if tau follows the command;
+      saturated (9) 1 at a rail (slices of the flags).
+    Discrete state groups: tau (9), flags (``mm_drake.layouts.DAC_FLAGS``: valid, saturated);
+    initially zero torque, valid. One write is one call of the kernel ``dac_update``.
     """
 
     def __init__(
@@ -95,17 +129,30 @@ class DacAmplifier(LeafSystem):
         self._faults = p.faults
         self._stuck = np.zeros(DAC_CHANNELS)  # kernel input, rewritten before every use
         self._tau_command = self.DeclareVectorInputPort("tau_command", DAC_CHANNELS)
+        self._constants = DAC_CONSTANTS.pack(
+            lsb=self.lsb, code_min=self.code_min, code_max=self.code_max
+        )
         self._tau = self.DeclareDiscreteState(DAC_CHANNELS)
-        self._valid = self.DeclareDiscreteState(np.ones(DAC_CHANNELS))
-        self._saturated = self.DeclareDiscreteState(DAC_CHANNELS)
+        self._flags = self.DeclareDiscreteState(DAC_FLAGS.pack(valid=np.ones(DAC_CHANNELS)))
         self.DeclareStateOutputPort("tau", self._tau)
-        self.DeclareStateOutputPort("valid", self._valid)
-        self.DeclareStateOutputPort("saturated", self._saturated)
+        for name in ("valid", "saturated"):
+            self.DeclareVectorOutputPort(
+                name,
+                DAC_CHANNELS,
+                self._flag(DAC_FLAGS.slice(name)),
+                prerequisites_of_calc={self.discrete_state_ticket(self._flags)},
+            )
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
     def torque_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """(lowest, highest) joint-side torque each channel can output, N*m."""
         return self.lsb * self.code_min, self.lsb * self.code_max
+
+    def _flag(self, rows: slice):
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(context.get_discrete_state(self._flags).value()[rows])
+
+        return calc
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
         if self._faults:
@@ -114,13 +161,10 @@ class DacAmplifier(LeafSystem):
             for fault in self._faults:
                 if fault.start <= t < fault.end:
                     self._stuck[fault.channel] = 1.0
-        dac_write(
+        dac_update(
             self._tau_command.Eval(context),
             self._stuck,
-            self.lsb,
-            self.code_min,
-            self.code_max,
+            self._constants,
             state.get_mutable_value(self._tau),
-            state.get_mutable_value(self._valid),
-            state.get_mutable_value(self._saturated),
+            state.get_mutable_value(self._flags),
         )
