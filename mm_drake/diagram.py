@@ -207,7 +207,7 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
         ToolWrench(plant, micro.spindle, micro.tip_carriage, micro.housing, p_TipPad),
     )
     builder.Connect(plant.get_contact_results_output_port(), wrench.GetInputPort("contact_results"))
-    builder.Connect(robot.scene_graph.get_query_output_port(), wrench.GetInputPort("query_object"))
+    builder.Connect(plant.get_geometry_pose_output_port(), wrench.GetInputPort("geometry_pose"))
     tool_force = builder.AddNamedSystem("tool_force", ToolForce(micro.spindle, p_TipPad))
     builder.Connect(
         tool_force.GetOutputPort("applied_force"), plant.get_applied_spatial_force_input_port()

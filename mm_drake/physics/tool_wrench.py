@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import Value
-from pydrake.geometry import QueryObject
+from pydrake.geometry import FramePoseVector
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
@@ -76,9 +76,9 @@ class ToolWrench(LeafSystem):
 
     Input ports:
       contact_results (abstract ContactResults) from the plant;
-      query_object (abstract QueryObject) from the scene graph: the poses X_WT of the tip
-        carriage and X_WM of the micro housing (their geometry frames are the bodies' frames;
-        two poses, not the plant's list of every body's pose);
+      geometry_pose (abstract FramePoseVector) from the plant: the poses X_WT of the tip
+        carriage and X_WM of the micro housing, read by their bodies' geometry frames (two
+        poses, not a list of every body's pose);
       f_disturbance_W (3) the force pushed onto the pad centre, N.
     Output ports (evaluated on demand and cached on the inputs alone, the contact sums in a
     cache entry both share; the plant is discrete, so they change only at its steps; the
@@ -110,7 +110,9 @@ class ToolWrench(LeafSystem):
         self._contact_results = self.DeclareAbstractInputPort(
             "contact_results", Value(ContactResults())
         )
-        self._query_object = self.DeclareAbstractInputPort("query_object", Value(QueryObject()))
+        self._geometry_pose = self.DeclareAbstractInputPort(
+            "geometry_pose", Value(FramePoseVector())
+        )
         self._f_disturbance = self.DeclareVectorInputPort("f_disturbance_W", 3)
         # Functions of the inputs only (not of time): evaluated once per change of the plant's
         # outputs, however many samplers read them between two plant steps. The contact sums
@@ -124,7 +126,7 @@ class ToolWrench(LeafSystem):
         )
         inputs = {
             self._contact_sums.ticket(),
-            self.input_port_ticket(self._query_object.get_index()),
+            self.input_port_ticket(self._geometry_pose.get_index()),
             self.input_port_ticket(self._f_disturbance.get_index()),
         }
         self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench, prerequisites_of_calc=inputs)
@@ -152,11 +154,11 @@ class ToolWrench(LeafSystem):
         output.SetFromVector(self._contact_sums.Eval(context)[0:3])
 
     def _calc_wrench(self, context: Context, output: BasicVector) -> None:
-        query = self._query_object.Eval(context)
+        poses = self._geometry_pose.Eval(context)
         wrench_about_tip(
             self._contact_sums.Eval(context),
-            query.GetPoseInWorld(self._tip_frame).GetAsMatrix34(),
-            query.GetPoseInWorld(self._micro_frame).GetAsMatrix34(),
+            poses.value(self._tip_frame).GetAsMatrix34(),
+            poses.value(self._micro_frame).GetAsMatrix34(),
             self._p_TipPad,
             self._f_disturbance.Eval(context),
             output.get_mutable_value(),

@@ -25,7 +25,7 @@ def _setup(raise_plate_by=0.0):
     builder.Connect(
         robot.plant.get_contact_results_output_port(), dut.GetInputPort("contact_results")
     )
-    builder.Connect(robot.scene_graph.get_query_output_port(), dut.GetInputPort("query_object"))
+    builder.Connect(robot.plant.get_geometry_pose_output_port(), dut.GetInputPort("geometry_pose"))
     builder.ExportInput(dut.GetInputPort("f_disturbance_W"), "f_disturbance_W")
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -37,7 +37,7 @@ def test_ports():
     _, _, dut, _, _ = _setup()
     assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
         "contact_results",
-        "query_object",
+        "geometry_pose",
         "f_disturbance_W",
     ]
     assert dut.GetOutputPort("wrench").size() == 6
