@@ -30,9 +30,10 @@ Two layers, in the style of Drake's hardware station:
 * ``build_diagram(scenario)`` adds the station and the Figure 9 controllers to one builder: the
   trajectory planner, the impedance law's position and force groups, the macro state estimator,
   the macro trajectory generator, the macro inverse kinematics and the joint servos, plus
-  loggers. Their wiring is the task graph's (``mm_drake.compute.task_graph``): one port per
-  message, with the compute partition's latencies on the wires between units. Any of them can
-  be replaced by building the station and wiring your own (see tutorials/).
+  one logger (one Multiplexer of the logged ports). Their wiring is the task graph's
+  (``mm_drake.compute.task_graph``): one port per message, with the compute partition's
+  latencies on the wires between units. Any of them can be replaced by building the station
+  and wiring your own (see tutorials/).
 """
 
 from __future__ import annotations
@@ -104,7 +105,7 @@ MICRO_CONTROLLER_INPUTS = tuple(
 """Every input port name a micro controller may have (connected by name)."""
 
 LOG_PERIOD = 1.0e-3
-"""Sample period of the loggers, s (1 kHz: the force metrics resolve the contact transients)."""
+"""Sample period of the logger, s (1 kHz: the force metrics resolve the contact transients)."""
 
 
 def _selector(rows: np.ndarray, size: int) -> np.ndarray:
@@ -271,8 +272,13 @@ class MacroMicroDiagram:
     system that runs it (the station for the sensor reads, the ``tau_command`` Multiplexer for
     the D/A writes); ``impedance`` is the force group (or the micro controller that replaced
     it) and ``impedance_position`` the position group (None when the replacement has no
-    ``position_group`` input). ``holds`` are the partition's latency blocks on the wires;
-    ``meshcat`` is whatever was passed to ``build_diagram``."""
+    ``position_group`` input). ``logger`` samples, every LOG_PERIOD, one row laid out as
+    ``log_layout`` (one field per logged port: the station's state, contact_force_W,
+    force_reading and tau, the planner's targets, f_desired (as desired_force_W), phase and
+    o_d, the disturbance f_disturbance_W, the macro trajectory generator's macro_target,
+    xdd_ad and limit_active and the force group's fault as impedance_fault, those the
+    diagram has); ``log_arrays`` splits its log. ``holds`` are the partition's latency blocks
+    on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
 
     diagram: Diagram
     station: Station
@@ -283,7 +289,8 @@ class MacroMicroDiagram:
     macro_trajectory: LeafSystem
     macro_ik: MacroInverseKinematics
     servos: JointServos
-    loggers: dict[str, VectorLogSink]
+    logger: VectorLogSink
+    log_layout: Layout
     q0: np.ndarray
     partition: PartitionReport | None
     systems: dict[str, object]
@@ -295,6 +302,16 @@ class MacroMicroDiagram:
         every latency hold at its input's initial value (``compute.apply.initialize_holds``)."""
         self.station.initialize(root_context, self.q0)
         initialize_holds(self.diagram, self.holds, root_context)
+
+    def log_arrays(self, root_context) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """The logger's sample times (N,) and its fields by ``log_layout`` name, (N, size)
+        arrays (copies)."""
+        log = self.logger.FindLog(root_context)
+        rows = log.data().T
+        fields = {
+            name: rows[:, self.log_layout.slice(name)].copy() for name in self.log_layout.names
+        }
+        return log.sample_times().copy(), fields
 
 
 def partition_report(scenario: Scenario) -> PartitionReport:
@@ -318,7 +335,7 @@ def build_diagram(
     meshcat=None,
     exact_holds: bool = False,
 ) -> MacroMicroDiagram:
-    """The station and the Figure 9 controllers in one diagram, with loggers at LOG_PERIOD.
+    """The station and the Figure 9 controllers in one diagram, with a logger at LOG_PERIOD.
 
     Every message of the task graph (``mm_drake.compute.task_graph.MESSAGES``) is one wire
     from the sender's output port to the receiver's input port of the same name, through the
@@ -444,33 +461,31 @@ def build_diagram(
     )
     builder.Connect(pulse.get_output_port(), st.GetInputPort("f_disturbance_W"))
 
-    targets = planner.GetOutputPort("targets")
-    macro_target = macro_trajectory.GetOutputPort("macro_target")
     logged = {
         "state": st.GetOutputPort("state"),
         "contact_force_W": st.GetOutputPort("contact_force_W"),
-        "f_measured": st.GetOutputPort("f"),
+        "force_reading": st.GetOutputPort("force_reading"),
         "tau": st.GetOutputPort("tau"),
-        "X0_W": _field(builder, "log_x_eq_of_targets", targets, PLANNER_TARGETS, "x_eq"),
+        "targets": planner.GetOutputPort("targets"),
         "desired_force_W": planner.GetOutputPort("f_desired"),
         "phase": planner.GetOutputPort("phase"),
         "o_d": planner.GetOutputPort("o_d"),
         "f_disturbance_W": pulse.get_output_port(),
-        "x_ad": _field(builder, "log_x_ad_of_macro_target", macro_target, MACRO_TARGET, "x_ad"),
+        "macro_target": macro_trajectory.GetOutputPort("macro_target"),
     }
     if centring:
-        logged["xd_ad"] = _field(
-            builder, "log_xd_ad_of_macro_target", macro_target, MACRO_TARGET, "xd_ad"
-        )
         for name in ("xdd_ad", "limit_active"):
             logged[name] = macro_trajectory.GetOutputPort(name)
     if impedance.HasOutputPort("fault"):
         logged["impedance_fault"] = impedance.GetOutputPort("fault")
-    loggers = {}
-    for name, port in logged.items():
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), LOG_PERIOD))
-        builder.Connect(port, sink.get_input_port())
-        loggers[name] = sink
+    log_layout = Layout("log", **{name: port.size() for name, port in logged.items()})
+    rows = builder.AddNamedSystem(
+        "log_rows", Multiplexer([log_layout.field_size(name) for name in log_layout.names])
+    )
+    for index, port in enumerate(logged.values()):
+        builder.Connect(port, rows.get_input_port(index))
+    logger = builder.AddNamedSystem("log", VectorLogSink(log_layout.size, LOG_PERIOD))
+    builder.Connect(rows.get_output_port(), logger.get_input_port())
     diagram = builder.Build()
     diagram.set_name("macro_micro_robot")
     return MacroMicroDiagram(
@@ -483,7 +498,8 @@ def build_diagram(
         macro_trajectory=macro_trajectory,
         macro_ik=macro_ik,
         servos=servos,
-        loggers=loggers,
+        logger=logger,
+        log_layout=log_layout,
         q0=q0,
         partition=report,
         systems=systems,

@@ -52,7 +52,7 @@ from tqdm import tqdm
 
 from mm_drake import PACKAGE_DIR, __version__
 from mm_drake.diagram import MacroMicroDiagram, build_diagram
-from mm_drake.layouts import ACTUATION, GAUGE_READING
+from mm_drake.layouts import ACTUATION, FORCE_READING, GAUGE_READING, MACRO_TARGET, PLANNER_TARGETS
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
 from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
 
@@ -91,30 +91,30 @@ def simulate(scenario: Scenario, *, progress: bool = True, **build_options) -> t
 
 def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
     """The log arrays of a simulated diagram (see the module docstring)."""
-    logs = {name: sink.FindLog(context) for name, sink in robot.loggers.items()}
-    t = logs["state"].sample_times().copy()
-    data = {name: log.data().T.copy() for name, log in logs.items()}
+    t, data = robot.log_arrays(context)
     handles = robot.station.robot
     plant = handles.plant
     nq = plant.num_positions()
     positions = data["state"][:, :nq]
     truth = _truth(robot, positions)
     tau = data["tau"]
+    f_measured = data["force_reading"][:, FORCE_READING.slice("f")]
+    macro_target = data["macro_target"]
     return dict(
         t=t,
         contact_force_W=data["contact_force_W"],
         desired_force_W=data["desired_force_W"],
         p_WTool=truth["p_WTool"],
-        X0_W=data["X0_W"],
+        X0_W=data["targets"][:, PLANNER_TARGETS.slice("x_eq")],
         X_R_W=truth["X_R_W"],
         x_i=positions[:, handles.stage_q],
         x_a_W=truth["x_a_W"],
         link_length_error=truth["link_length_error"],
         theta=positions[:, handles.theta_q],
         q=positions[:, handles.macro_q],
-        f_measured=data["f_measured"],
+        f_measured=f_measured,
         f_measured_W=np.einsum(
-            "nij,nj->ni", truth["R_WM"], data["f_measured"][:, GAUGE_READING.slice("force")]
+            "nij,nj->ni", truth["R_WM"], f_measured[:, GAUGE_READING.slice("force")]
         ),
         tau_micro=tau[:, ACTUATION.slice("micro")],
         tau_macro=tau[:, ACTUATION.slice("macro")],
@@ -123,12 +123,13 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         o_d=data["o_d"],
         positions=positions,
         f_disturbance_W=data["f_disturbance_W"],
-        x_ad=data["x_ad"],
-        **{
-            name: data[name]
-            for name in ("xd_ad", "xdd_ad", "limit_active", "impedance_fault")
-            if name in data
-        },
+        x_ad=macro_target[:, MACRO_TARGET.slice("x_ad")],
+        **(
+            dict(xd_ad=macro_target[:, MACRO_TARGET.slice("xd_ad")], xdd_ad=data["xdd_ad"])
+            if "xdd_ad" in data
+            else {}
+        ),
+        **{name: data[name] for name in ("limit_active", "impedance_fault") if name in data},
     )
 
 

@@ -77,13 +77,13 @@ def _sources(diagram):
 
 
 def test_controllers_never_read_ground_truth_along_any_path(robot):
-    """From every input of every controller (every system but the station and the loggers),
+    """From every input of every controller (every system but the station and the logger),
     back through every system on the way (holds, gains, multiplexers, other controllers) to
     the station: only its hardware outputs are ever reached, never its truth ports."""
     station = robot.station.diagram
     wires = _sources(robot.diagram)
-    loggers = set(robot.loggers.values())
-    controllers = [s for s in robot.diagram.GetSystems() if s is not station and s not in loggers]
+    logging = {robot.logger, robot.diagram.GetSubsystemByName("log_rows")}
+    controllers = [s for s in robot.diagram.GetSystems() if s is not station and s not in logging]
     reached = set()
     for controller in controllers:
         stack, seen = [controller], {controller}

@@ -290,7 +290,8 @@ def _simulate(scenario, apply_partition: bool, criteria: StabilityCriteria):
             )
             break
     wall = time.perf_counter() - start
-    state = robot.loggers["state"].FindLog(context).data()
+    _, logged = robot.log_arrays(context)
+    state = logged["state"]
     if not np.all(np.isfinite(state)):
         return None, "non-finite plant state", wall
     return collect_log(robot, context), note, wall
