@@ -11,7 +11,7 @@
 #   `tau_command`, as the paper's compute units did;
 # * the **controllers** of Figure 9 (`build_diagram`): trajectory planner, impedance law,
 #   macro trajectory generator, macro inverse kinematics and joint servos, wired around the
-#   station, plus loggers.
+#   station, plus a logger.
 #
 # In this tutorial we first put the bare station in our own `DiagramBuilder` and drive it with
 # zero torque (the robot sags under gravity and we watch what the sensors report), then build
@@ -130,7 +130,7 @@ simulator.AdvanceTo(scenario.duration_s)
 # %% [markdown]
 # ## Reading the log
 #
-# `collect_log` turns the loggers into named arrays (one row per millisecond, SI units, world
+# `collect_log` turns the logger into named arrays (one row per millisecond, SI units, world
 # frame W unless the name says otherwise; the full list is in `mm_drake.run`'s docstring).
 # `X_R_W` is the true micro tip, `X0_W` the equilibrium point the planner commands, `x_i` the
 # micro's offset from its workspace centre in its own frame M, `f_measured` the strain-gauge
