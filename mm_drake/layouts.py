@@ -267,3 +267,27 @@ ACTUATION = Layout("actuation", macro=5, micro=3, spindle=1)
 joints 1-5, micro arms 1-3, spindle."""
 GAUGE_READING = Layout("gauge_reading", force=3, moment=2)
 """The strain-gauge readings ``f`` (5): f_x, f_y, f_z [N] and m_x, m_y [N*m], frame M."""
+# --- the impedance groups (mm_drake.systems.impedance_position, impedance_force): the constant
+# arguments of their kernels, packed once at construction.
+
+IMPEDANCE_CONFIG = Layout(
+    "impedance_config",
+    kind=1,
+    passes=1,
+    base_motion_terms=1,
+    alpha=1,
+    geometry=MICRO_GEOMETRY.size,
+    model=MICRO_MODEL.size,
+)
+"""The leading argument of ``impedance_law.position_group`` and ``force_group``: the kinematics
+kind (``mm_drake.kinematics.micro_kinds``) and the passes of the approximate kinematics (integers
+as floats), 1.0 to include the base-motion torque, the gain filter's alpha = 1 - exp(-h/T) [-],
+the MICRO_GEOMETRY vector and the MICRO_MODEL vector. The position group reads kind, passes,
+geometry and model only."""
+IMPEDANCE_CONFIG_KIND = IMPEDANCE_CONFIG.offset("kind")
+IMPEDANCE_CONFIG_PASSES = IMPEDANCE_CONFIG.offset("passes")
+IMPEDANCE_CONFIG_BASE_MOTION_TERMS = IMPEDANCE_CONFIG.offset("base_motion_terms")
+IMPEDANCE_CONFIG_ALPHA = IMPEDANCE_CONFIG.offset("alpha")
+IMPEDANCE_CONFIG_GEOMETRY = IMPEDANCE_CONFIG.offset("geometry")
+IMPEDANCE_CONFIG_MODEL = IMPEDANCE_CONFIG.offset("model")
+IMPEDANCE_CONFIG_SIZE = IMPEDANCE_CONFIG.size

@@ -49,6 +49,12 @@ from mm_drake.kinematics.micro_kinds import jacobian, tip_rates
 from mm_drake.layouts import (
     FORCE_READING_F,
     FORCE_READING_F_VALID,
+    IMPEDANCE_CONFIG_ALPHA,
+    IMPEDANCE_CONFIG_BASE_MOTION_TERMS,
+    IMPEDANCE_CONFIG_GEOMETRY,
+    IMPEDANCE_CONFIG_KIND,
+    IMPEDANCE_CONFIG_MODEL,
+    IMPEDANCE_CONFIG_PASSES,
     IMPEDANCE_FAULT_FORCE,
     IMPEDANCE_FAULT_GAINS,
     IMPEDANCE_FAULT_MODEL,
@@ -61,6 +67,8 @@ from mm_drake.layouts import (
     MACRO_STATE_X_A,
     MACRO_STATE_XD_A,
     MACRO_STATE_XDD_A,
+    MICRO_GEOMETRY_SIZE,
+    MICRO_MODEL_SIZE,
     MICRO_SENSORS_THETA,
     MICRO_SENSORS_THETA_DOT,
     PLANNER_TARGETS_MS,
@@ -101,11 +109,16 @@ def position_terms(model, theta, J, R, out) -> bool:
 
 
 @kernel
-def position_group(kind, geometry, passes, model, sensors, macro_state, out) -> bool:
+def position_group(config, sensors, macro_state, out) -> bool:
     """One update of the position group from the micro_sensors and macro_state vectors into the
-    POSITION_GROUP vector ``out`` (which holds the last update). A non-finite theta, an R_WM
-    that is not a rotation, an unsolvable or singular J leave ``out`` held with its fault entry
-    1.0 and return False."""
+    POSITION_GROUP vector ``out`` (which holds the last update), with the kinematics kind and
+    passes, the geometry and the model of the IMPEDANCE_CONFIG vector ``config``. A non-finite
+    theta, an R_WM that is not a rotation, an unsolvable or singular J leave ``out`` held with
+    its fault entry 1.0 and return False."""
+    kind = int(config[IMPEDANCE_CONFIG_KIND])
+    passes = int(config[IMPEDANCE_CONFIG_PASSES])
+    geometry = config[IMPEDANCE_CONFIG_GEOMETRY : IMPEDANCE_CONFIG_GEOMETRY + MICRO_GEOMETRY_SIZE]
+    model = config[IMPEDANCE_CONFIG_MODEL : IMPEDANCE_CONFIG_MODEL + MICRO_MODEL_SIZE]
     theta = sensors[MICRO_SENSORS_THETA : MICRO_SENSORS_THETA + 3]
     R = np.empty_like(macro_state[0:9])
     J = np.empty_like(R)
@@ -233,12 +246,7 @@ def impedance_law(
 
 @kernel
 def force_group(
-    kind,
-    geometry,
-    passes,
-    model,
-    base_motion_terms,
-    alpha,
+    config,
     targets,
     sensors,
     reading,
@@ -251,12 +259,19 @@ def force_group(
     gains_target,
     fault,
 ) -> bool:
-    """One update of the force group. Inputs: the PLANNER_TARGETS, MICRO_SENSORS,
-    FORCE_READING, MACRO_STATE and POSITION_GROUP vectors; ``alpha`` of the gain filter.
-    State, updated in place (each holds its last value on entry): tau (3, N*m), the estimates
-    x_i (3, m, M) and X_R (3, m, W), the filtered gains (9) and their target (9), fault (4,
-    IMPEDANCE_FAULT). Returns True when no fault but the gains fault is raised (else tau is the
-    safe torque and the estimates are held)."""
+    """One update of the force group. Constants: the IMPEDANCE_CONFIG vector ``config`` (the
+    kinematics, the base-motion switch, ``alpha`` of the gain filter, geometry and model).
+    Inputs: the PLANNER_TARGETS, MICRO_SENSORS, FORCE_READING, MACRO_STATE and POSITION_GROUP
+    vectors. State, updated in place (each holds its last value on entry): tau (3, N*m), the
+    estimates x_i (3, m, M) and X_R (3, m, W), the filtered gains (9) and their target (9),
+    fault (4, IMPEDANCE_FAULT). Returns True when no fault but the gains fault is raised (else
+    tau is the safe torque and the estimates are held)."""
+    kind = int(config[IMPEDANCE_CONFIG_KIND])
+    passes = int(config[IMPEDANCE_CONFIG_PASSES])
+    base_motion_terms = config[IMPEDANCE_CONFIG_BASE_MOTION_TERMS] != 0.0
+    alpha = float(config[IMPEDANCE_CONFIG_ALPHA])
+    geometry = config[IMPEDANCE_CONFIG_GEOMETRY : IMPEDANCE_CONFIG_GEOMETRY + MICRO_GEOMETRY_SIZE]
+    model = config[IMPEDANCE_CONFIG_MODEL : IMPEDANCE_CONFIG_MODEL + MICRO_MODEL_SIZE]
     for k in range(IMPEDANCE_FAULT_SIZE):
         fault[k] = 0.0
     if not requested_gains(targets, gains_target):

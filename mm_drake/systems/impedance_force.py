@@ -15,6 +15,8 @@ from mm_drake.dynamics.impedance_law import (
 from mm_drake.dynamics.micro_dynamics import STANDARD_GRAVITY_W
 from mm_drake.layouts import (
     FORCE_READING,
+    IMPEDANCE_CONFIG_ALPHA,
+    IMPEDANCE_CONFIG_BASE_MOTION_TERMS,
     IMPEDANCE_FAULT,
     MACRO_STATE,
     MICRO_SENSORS,
@@ -91,6 +93,10 @@ class ImpedanceForceGroup(LeafSystem):
         self._params = params
         self._base_motion_terms = base_motion_terms
         self._alpha = gain_alpha(params.force_period, params.gain_time_constant)
+        self._config = self._position.config.copy()
+        self._config[IMPEDANCE_CONFIG_BASE_MOTION_TERMS] = float(base_motion_terms)
+        self._config[IMPEDANCE_CONFIG_ALPHA] = self._alpha
+        self._config.flags.writeable = False
         nominal_gains = np.concatenate([params.mass, params.damping, params.stiffness])
 
         self._targets = self.DeclareVectorInputPort("targets", PLANNER_TARGETS.size)
@@ -101,20 +107,20 @@ class ImpedanceForceGroup(LeafSystem):
 
         initial_position = self._position.terms(np.zeros(6), MACRO_STATE.pack(R_WM=np.eye(3)))
         tau_static = initial_position[POSITION_GROUP.slice("tau_static")]
-        self._tau = self.DeclareDiscreteState(tau_static)
-        self._x_i = self.DeclareDiscreteState(3)
-        self._X_R = self.DeclareDiscreteState(3)
-        self._gains = self.DeclareDiscreteState(nominal_gains)
-        self._gains_target = self.DeclareDiscreteState(nominal_gains)
-        self._fault = self.DeclareDiscreteState(IMPEDANCE_FAULT.size)
-        for name, group in (
-            ("tau", self._tau),
-            ("x_i", self._x_i),
-            ("X_R", self._X_R),
-            ("gains", self._gains),
-            ("fault", self._fault),
-        ):
-            self.DeclareStateOutputPort(name, group)
+        groups = dict(
+            tau=self.DeclareDiscreteState(tau_static),
+            x_i=self.DeclareDiscreteState(3),
+            X_R=self.DeclareDiscreteState(3),
+            gains=self.DeclareDiscreteState(nominal_gains),
+            gains_target=self.DeclareDiscreteState(nominal_gains),
+            fault=self.DeclareDiscreteState(IMPEDANCE_FAULT.size),
+        )
+        for name in ("tau", "x_i", "X_R", "gains", "fault"):
+            self.DeclareStateOutputPort(name, groups[name])
+        # plain ints: DiscreteValues.get_mutable_value takes them faster than the index objects
+        self._tau, self._x_i, self._X_R, self._gains, self._gains_target, self._fault = (
+            int(index) for index in groups.values()
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=params.force_period, offset_sec=0.0, update=self._on_update
         )
@@ -156,15 +162,18 @@ class ImpedanceForceGroup(LeafSystem):
         arguments; not part of any diagram)."""
         return self._position
 
+    @property
+    def config(self) -> np.ndarray:
+        """The IMPEDANCE_CONFIG vector of the group's kernel (read-only)."""
+        return self._config
+
     def kernel_arguments(self) -> tuple:
-        """(kind, geometry, passes, model, base_motion_terms, alpha), the leading arguments of
-        ``force_group``."""
-        kind, geometry, passes, model = self._position.kernel_arguments()
-        return kind, geometry, passes, model, self._base_motion_terms, self._alpha
+        """(config,), the leading arguments of ``force_group``."""
+        return (self._config,)
 
     def _update(self, context: Context, discrete_state: DiscreteValues, position) -> None:
         force_group(
-            *self.kernel_arguments(),
+            self._config,
             self._targets.Eval(context),
             self._micro_sensors.Eval(context),
             self._force_reading.Eval(context),
@@ -184,7 +193,7 @@ class ImpedanceForceGroup(LeafSystem):
     def _on_initialization(self, context: Context, discrete_state: DiscreteValues) -> None:
         position = np.zeros(POSITION_GROUP.size)
         position_group(
-            *self._position.kernel_arguments(),
+            self._config,
             self._micro_sensors.Eval(context),
             self._macro_state.Eval(context),
             position,

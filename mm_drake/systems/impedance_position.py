@@ -10,7 +10,7 @@ from mm_drake.dynamics.micro_dynamics import STANDARD_GRAVITY_W, MicroDynamics
 from mm_drake.kinematics.micro_approx import APPROXIMATION_PASSES
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.kinematics.micro_kinds import kind_of
-from mm_drake.layouts import MACRO_STATE, MICRO_SENSORS, POSITION_GROUP
+from mm_drake.layouts import IMPEDANCE_CONFIG, MACRO_STATE, MICRO_SENSORS, POSITION_GROUP
 from mm_drake.params import ImpedanceParams, RobotParams, validate
 
 
@@ -52,13 +52,19 @@ class ImpedancePositionGroup(LeafSystem):
         validate(robot, prefix="robot.")
         self._params = params
         self._dynamics = MicroDynamics.from_params(robot, gravity_W=gravity_W)
-        self._geometry = MicroGeometry.from_params(robot.micro).vector
-        self._kind = kind_of(params.kinematics)
         self._passes = APPROXIMATION_PASSES
+        self._config = IMPEDANCE_CONFIG.pack(
+            kind=kind_of(params.kinematics),
+            passes=self._passes,
+            geometry=MicroGeometry.from_params(robot.micro).vector,
+            model=self._dynamics.vector,
+        )
+        self._config.flags.writeable = False
         self._micro_sensors = self.DeclareVectorInputPort("micro_sensors", MICRO_SENSORS.size)
         self._macro_state = self.DeclareVectorInputPort("macro_state", MACRO_STATE.size)
-        self._group = self.DeclareDiscreteState(self.terms(np.zeros(6), _MACRO_AT_REST))
-        self.DeclareStateOutputPort("position_group", self._group)
+        group = self.DeclareDiscreteState(self.terms(np.zeros(6), _MACRO_AT_REST))
+        self.DeclareStateOutputPort("position_group", group)
+        self._group = int(group)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=params.position_period, offset_sec=0.0, update=self._on_update
         )
@@ -84,9 +90,15 @@ class ImpedancePositionGroup(LeafSystem):
         """Passes of the approximate kinematics' link-angle recipe."""
         return self._passes
 
+    @property
+    def config(self) -> np.ndarray:
+        """The IMPEDANCE_CONFIG vector of the group's kernel (read-only; base_motion_terms and
+        alpha zero)."""
+        return self._config
+
     def kernel_arguments(self) -> tuple:
-        """(kind, geometry, passes, model), the leading arguments of ``position_group``."""
-        return self._kind, self._geometry, self._passes, self._dynamics.vector
+        """(config,), the leading arguments of ``position_group``."""
+        return (self._config,)
 
     def terms(
         self, micro_sensors: np.ndarray, macro_state: np.ndarray, held: np.ndarray | None = None
@@ -95,7 +107,7 @@ class ImpedancePositionGroup(LeafSystem):
         group of zeros, fault 1.0 if refused)."""
         out = np.zeros(POSITION_GROUP.size) if held is None else np.array(held, dtype=float)
         position_group(
-            *self.kernel_arguments(),
+            self._config,
             np.asarray(micro_sensors, dtype=float),
             np.asarray(macro_state, dtype=float),
             out,
@@ -104,10 +116,7 @@ class ImpedancePositionGroup(LeafSystem):
 
     def _on_update(self, context: Context, discrete_state: DiscreteValues) -> None:
         position_group(
-            self._kind,
-            self._geometry,
-            self._passes,
-            self._dynamics.vector,
+            self._config,
             self._micro_sensors.Eval(context),
             self._macro_state.Eval(context),
             discrete_state.get_mutable_value(self._group),
