@@ -262,16 +262,15 @@ def osqp_check_flops(n: int, m: int, nnz_p: int, nnz_a: int) -> OpCounts:
 
 
 def macro_trajectory_cost(generator) -> TaskCost:
-    """``MacroTrajectoryGenerator._update``: input checks (formula), the rotation check
-    ``rotation_check`` (instrumented kernel), X_R = x_a + R x_i, the QP
-    vectors ``qp_vectors`` and the warm start ``warm_start`` (instrumented), OSQP at its
-    iteration cap ``max_iterations`` (:func:`osqp_iteration_flops` each, plus
-    :func:`osqp_check_flops` every ``CHECK_TERMINATION`` iterations and at the last; adaptive
-    rho is off, so no refactorisation), the move projection ``_project`` and the state update
-    (instrumented)."""
-    from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
+    """``MacroTrajectoryGenerator._update``: the kernels ``prepare`` (input checks, the
+    rotation check, X_R = x_a + R x_i, the QP's vectors and the warm start) and ``apply_move``
+    (the move projection and the state update) instrumented, and OSQP at its iteration cap
+    ``max_iterations`` (:func:`osqp_iteration_flops` each, plus :func:`osqp_check_flops` every
+    ``CHECK_TERMINATION`` iterations and at the last; adaptive rho is off, so no
+    refactorisation)."""
     from mm_drake.jit import interpreted
-    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION
+    from mm_drake.layouts import MACRO_STATE, MACRO_TARGET, PLANNER_TARGETS
+    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION, apply_move, prepare
 
     n_axis = generator.horizon
     n, m = 3 * n_axis, 6 * n_axis
@@ -284,29 +283,45 @@ def macro_trajectory_cost(generator) -> TaskCost:
         n, m, nnz_p, nnz_a
     ).scaled(checks)
 
-    x_i, x_a = counted([1e-3, -2e-3, 5e-4]), counted([0.6, 0.0, 0.4])
-    rotation = counted([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    p0, v0 = counted([0.6, 0.0, 0.4]), counted([0.01, 0.0, 0.0])
-    xd_eq, xdd_eq = counted([0.05, 0.0, 0.0]), counted([0.1, 0.0, 0.0])
-
-    def vectors_and_move():
-        x_r = x_a + rotation @ x_i
-        q, _, _ = generator.qp_vectors(p0, v0, x_r, xd_eq, xdd_eq)
-        generator.warm_start(q, v0)
-        a0, v1, _ = generator._project(counted([0.1, -0.1, 0.05]), v0)
-        return p0 + generator.period * v0 + 0.5 * generator.period**2 * a0, v1
-
-    around, _ = count(vectors_and_move)
-    check, _ = count(
-        interpreted(rotation_check),
-        rotation.reshape(-1),
-        ROTATION_TOLERANCE,
-        np.empty(9, dtype=object),
+    target = counted(MACRO_TARGET.pack(x_ad=[0.6, 0.0, 0.4], xd_ad=[0.01, 0.0, 0.0]))
+    macro_state = counted(
+        MACRO_STATE.pack(
+            x_a=[0.6, 0.0, 0.4], R_WM=[[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+        )
     )
-    ops = around + check + solver + _validation(21)
+    targets = counted(PLANNER_TARGETS.pack(xd_eq=[0.05, 0.0, 0.0], xdd_eq=[0.1, 0.0, 0.0]))
+    constants = generator.constants()
+    prepared, ok = count(
+        interpreted(prepare),
+        constants,
+        generator._matrices,
+        target,
+        counted([1e-3, -2e-3, 5e-4]),
+        macro_state,
+        targets,
+        _objects(9),
+        _objects(3),
+        _objects(2 * n_axis),
+        _objects(n),
+        _objects(m),
+        _objects(m),
+        _objects(n),
+    )
+    solution = counted(np.tile([0.1, -0.1, 0.05], (n_axis, 1)).T.reshape(-1))
+    moved, _ = count(
+        interpreted(apply_move),
+        constants,
+        solution,
+        n_axis,
+        ok,
+        target,
+        _objects(3),
+        _objects(2),
+        _objects(1),
+    )
+    ops = prepared + moved + solver
     method = (
-        f"instrumented rotation_check/qp_vectors/warm_start/_project + OSQP formula x {iterations} "
-        "iterations "
+        f"instrumented prepare/apply_move + OSQP formula x {iterations} iterations "
         f"(the cap) and {checks} termination check(s), nnz(L) = {3 * nnz_l_axis}"
     )
     return TaskCost(ops, 0.0, method)

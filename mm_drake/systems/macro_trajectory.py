@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+from typing import NamedTuple
 
 import numpy as np
 import osqp
@@ -11,18 +12,32 @@ import scipy.sparse as sparse
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
+from mm_drake.jit import kernel
 from mm_drake.layouts import (
-    MACRO_STATE,
+    MACRO_STATE_R_WM,
     MACRO_STATE_SIZE,
+    MACRO_STATE_X_A,
     MACRO_TARGET,
-    PLANNER_TARGETS,
+    MACRO_TARGET_X_AD,
+    MACRO_TARGET_XD_AD,
     PLANNER_TARGETS_SIZE,
+    PLANNER_TARGETS_XD_EQ,
+    PLANNER_TARGETS_XDD_EQ,
 )
 from mm_drake.params.base import validate
 from mm_drake.params.macro_control import MacroTrajectoryParams
 
 ACTIVE_FRACTION = 1.0 - 1e-6  # a move within this fraction of a limit is put on the limit
 CHECK_TERMINATION = 25  # OSQP checks its residuals every 25 iterations (its default)
+
+
+class QpResult(NamedTuple):
+    """OSQP's answer: x (3N, axis-major) m/s^2 and the iterations it used."""
+
+    x: np.ndarray
+    iterations: int
+
+
 _ACCEPTED = (
     osqp.SolverStatus.OSQP_SOLVED,
     osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
@@ -68,6 +83,166 @@ def prediction_matrices(step: float, horizon: int) -> tuple[np.ndarray, np.ndarr
     return s_p, s_v
 
 
+MOVE_PERIOD, MOVE_A_MAX, MOVE_V_MAX, MOVE_WEIGHT_EFFORT, MOVE_HALF_H2, MOVE_MARGIN = range(6)
+MOVE_WEIGHTS = 6
+"""Offsets in the generator's constant vector (:meth:`MacroTrajectoryGenerator.constants`):
+h [s], a_max [m/s^2], v_max [m/s], w_e, h^2/2 [s^2], the active margin (1 - ACTIVE_FRACTION)
+a_max [m/s^2], then the per-step weights w_pp, w_vv, w_pv (N each) from MOVE_WEIGHTS."""
+
+
+@kernel
+def qp_vectors(constants, matrices, target, x_r, xd_eq, xdd_eq, work, q, lower, upper, start):
+    """The QP's linear cost q, bounds l, u and OSQP's starting x (all axis-major, 3N, 6N,
+    6N, 3N) for the desired state (p_0, v_0) in ``target`` (MACRO_TARGET), the tool position
+    X_R and the feed-forward Xd_0, Xdd_0 (3 each); the Hessian is fixed at set-up.
+
+    Per axis, with t_k = k h (k = 1..N), the free-response errors against the extrapolated
+    tool e_p,k = p_0 + t_k v_0 - T_k, e_v,k = v_0 - Td_k give
+      q = S_p^T (w_pp e_p + w_pv e_v) + S_v^T (w_vv e_v + w_pv e_p) - w_e Xdd_0,
+      l = (-a_max (N), -v_max - v_0 (N)),  u = (a_max (N), v_max - v_0 (N)),
+    and the start is the unconstrained optimum -P^-1 q made feasible step by step: a_k clipped
+    to [max(-a_max, (-v_max - v_k) / h), min(a_max, (v_max - v_k) / h)], v_k+1 = v_k + h a_k.
+
+    ``constants`` as MOVE_*; ``matrices`` (3, N, N): S_p, S_v (:func:`prediction_matrices`)
+    and -P^-1 of one axis; ``work`` (2N) scratch.
+    """
+    n = matrices.shape[1]
+    h = constants[MOVE_PERIOD]
+    a_max, v_max = constants[MOVE_A_MAX], constants[MOVE_V_MAX]
+    grad_p, grad_v = work[:n], work[n:]
+    for axis in range(3):
+        p0, v0 = target[MACRO_TARGET_X_AD + axis], target[MACRO_TARGET_XD_AD + axis]
+        for k in range(n):
+            t = h * (k + 1)
+            target_p = x_r[axis] + t * xd_eq[axis] + 0.5 * (t * t) * xdd_eq[axis]
+            target_v = xd_eq[axis] + t * xdd_eq[axis]
+            err_p = p0 + t * v0 - target_p
+            err_v = v0 - target_v
+            w_pv = constants[MOVE_WEIGHTS + 2 * n + k]
+            grad_p[k] = constants[MOVE_WEIGHTS + k] * err_p + w_pv * err_v
+            grad_v[k] = constants[MOVE_WEIGHTS + n + k] * err_v + w_pv * err_p
+        gradient = np.dot(matrices[0].T, grad_p) + np.dot(matrices[1].T, grad_v)
+        effort = constants[MOVE_WEIGHT_EFFORT] * xdd_eq[axis]
+        for k in range(n):
+            q[axis * n + k] = gradient[k] - effort
+            lower[2 * axis * n + k] = -a_max
+            upper[2 * axis * n + k] = a_max
+            lower[(2 * axis + 1) * n + k] = -v_max - v0
+            upper[(2 * axis + 1) * n + k] = v_max - v0
+        free = np.dot(matrices[2], q[axis * n : (axis + 1) * n])
+        v = v0
+        for k in range(n):
+            low = max(-a_max, (-v_max - v) / h)
+            high = min(a_max, (v_max - v) / h)
+            a = min(max(free[k], low), high)
+            v = v + h * a
+            start[axis * n + k] = a
+
+
+@kernel
+def prepare(
+    constants,
+    matrices,
+    target,
+    x_i,
+    macro_state,
+    targets,
+    rotation,
+    x_r,
+    work,
+    q,
+    lower,
+    upper,
+    start,
+):
+    """Checks the inputs and writes the QP's data (:func:`qp_vectors`); returns False (a fault,
+    nothing written) when an input is not finite or R_WM is not a proper rotation
+    (``rotation_check``, which writes the projected R into ``rotation``, 9).
+
+    x_i (3), macro_state (MACRO_STATE: x_a, R_WM read), targets (PLANNER_TARGETS: xd_eq, xdd_eq
+    read); X_R = x_a + R_WM x_i is written into ``x_r`` (3).
+    """
+    for k in range(3):
+        if not (
+            np.isfinite(x_i[k])
+            and np.isfinite(macro_state[MACRO_STATE_X_A + k])
+            and np.isfinite(targets[PLANNER_TARGETS_XD_EQ + k])
+            and np.isfinite(targets[PLANNER_TARGETS_XDD_EQ + k])
+        ):
+            return False
+    if not rotation_check(
+        macro_state[MACRO_STATE_R_WM : MACRO_STATE_R_WM + 9], ROTATION_TOLERANCE, rotation
+    ):
+        return False
+    turned = np.dot(rotation.reshape(3, 3), x_i)
+    for k in range(3):
+        x_r[k] = macro_state[MACRO_STATE_X_A + k] + turned[k]
+    qp_vectors(
+        constants,
+        matrices,
+        target,
+        x_r,
+        targets[PLANNER_TARGETS_XD_EQ : PLANNER_TARGETS_XD_EQ + 3],
+        targets[PLANNER_TARGETS_XDD_EQ : PLANNER_TARGETS_XDD_EQ + 3],
+        work,
+        q,
+        lower,
+        upper,
+        start,
+    )
+    return True
+
+
+@kernel
+def project_move(constants, a0, v0, v1, limits):
+    """Puts the first move a0 (3, in place) inside (and, within the active margin, onto) the
+    feasible interval max(-a_max, (-v_max - v_0)/h) <= a_0 <= min(a_max, (v_max - v_0)/h);
+    writes v_1 = v_0 + h a_0 (3, clipped to +-v_max, on it when the speed limit is met) and
+    ``limits`` (2): [acceleration limit active, velocity limit active]."""
+    h, a_max, v_max = constants[MOVE_PERIOD], constants[MOVE_A_MAX], constants[MOVE_V_MAX]
+    margin = constants[MOVE_MARGIN]
+    on_acceleration, on_velocity = False, False
+    for k in range(3):
+        v_low, v_high = (-v_max - v0[k]) / h, (v_max - v0[k]) / h
+        low, high = max(-a_max, v_low), min(a_max, v_high)
+        a = min(max(a0[k], low), high)
+        if a >= high - margin:
+            a = high
+        elif a <= low + margin:
+            a = low
+        on_speed = (a == high and high == v_high) or (a == low and low == v_low)
+        v = min(max(v0[k] + h * a, -v_max), v_max)
+        if on_speed:
+            v = v_max if v > 0.0 else (-v_max if v < 0.0 else 0.0)
+        a0[k] = a
+        v1[k] = v
+        on_acceleration = on_acceleration or abs(a) == a_max
+        on_velocity = on_velocity or on_speed
+    limits[0] = 1.0 if on_acceleration else 0.0
+    limits[1] = 1.0 if on_velocity else 0.0
+
+
+@kernel
+def apply_move(constants, solution, horizon, ok, target, xdd_ad, limits, fault):
+    """Applies the first move: a_0 = the QP's ``solution`` (axis-major, ``horizon`` steps per
+    axis) when ``ok``, else the brake -v_0 / h clipped to +-a_max; projected
+    (:func:`project_move`), then x_ad += h xd_ad + h^2/2 a_0, xd_ad = v_1 in ``target``
+    (MACRO_TARGET, in place), xdd_ad (3) = a_0, ``limits`` (2) and ``fault`` (1) written."""
+    h, a_max = constants[MOVE_PERIOD], constants[MOVE_A_MAX]
+    v0 = np.empty_like(xdd_ad)
+    for k in range(3):
+        v0[k] = target[MACRO_TARGET_XD_AD + k]
+        if ok:
+            xdd_ad[k] = solution[k * horizon]
+        else:
+            xdd_ad[k] = min(max(-v0[k] / h, -a_max), a_max)
+    project_move(constants, xdd_ad, v0, target[MACRO_TARGET_XD_AD : MACRO_TARGET_XD_AD + 3], limits)
+    for k in range(3):
+        p0 = target[MACRO_TARGET_X_AD + k]
+        target[MACRO_TARGET_X_AD + k] = p0 + h * v0[k] + constants[MOVE_HALF_H2] * xdd_ad[k]
+    fault[0] = 0.0 if ok else 1.0
+
+
 class MacroTrajectoryGenerator(LeafSystem):
     """Receding-horizon QP (OSQP) that drives the macro's desired tip x_ad to the tool so that
     the micro returns to its workspace centre (paper §3.0, Figure 9).
@@ -97,7 +272,7 @@ class MacroTrajectoryGenerator(LeafSystem):
     Warm start and iteration cap (a fixed real-time budget, as in early-terminated MPC: Wang &
     Boyd, "Fast model predictive control using online optimization", IEEE TCST 18(2), 2010):
     every solve starts from x = the unconstrained optimum -P^-1 q (P^-1 precomputed, N^2
-    multiplies per axis) made feasible step by step (:meth:`warm_start`) and y = 0. While no
+    multiplies per axis) made feasible step by step (:func:`qp_vectors`) and y = 0. While no
     limit is active that start is ADMM's fixed point, so OSQP returns the exact answer at its
     first termination check; when limits are active it runs at most ``params.max_iterations``
     iterations (adaptive rho off, so no refactorisation). The applied move is projected onto
@@ -115,7 +290,9 @@ class MacroTrajectoryGenerator(LeafSystem):
 
     The OSQP workspace is a solver cache, not state: every update sets all of its data (q, l,
     u and the starting x, y; rho is fixed), so an update depends only on its inputs and the
-    discrete state.
+    discrete state. One update is two kernels around the solver: :func:`prepare` (the input
+    checks, X_R and the QP's vectors with the start) and :func:`apply_move` (the projection
+    and the new desired state).
 
     Input ports:
       x_i (3) micro tip offset from its workspace centre in M, m;
@@ -189,7 +366,26 @@ class MacroTrajectoryGenerator(LeafSystem):
             + p.weight_effort * np.eye(n)
         )
         self._hessian = hessian
-        self._free_gain = -np.linalg.inv(hessian)
+        self._matrices = np.stack([s_p, s_v, -np.linalg.inv(hessian)])
+        self._constants = np.concatenate(
+            [
+                [
+                    h,
+                    self.a_max,
+                    self.v_max,
+                    p.weight_effort,
+                    0.5 * h**2,
+                    (1.0 - ACTIVE_FRACTION) * self.a_max,
+                ],
+                w_pp,
+                w_vv,
+                w_pv,
+            ]
+        )
+        self._q, self._start = np.empty(3 * n), np.empty(3 * n)
+        self._lower, self._upper = np.empty(6 * n), np.empty(6 * n)
+        self._y0 = np.zeros(6 * n)
+        self._work, self._rotation, self._x_r = np.empty(2 * n), np.empty(9), np.empty(3)
         constraint = np.vstack([np.eye(n), s_v])
         big_p = sparse.triu(sparse.kron(sparse.eye(3), sparse.csc_matrix(hessian)), format="csc")
         big_a = sparse.kron(sparse.eye(3), sparse.csc_matrix(constraint), format="csc")
@@ -209,73 +405,63 @@ class MacroTrajectoryGenerator(LeafSystem):
             check_termination=CHECK_TERMINATION,
             adaptive_rho=False,
         )
+        # The compiled workspace under the osqp.OSQP interface: its update_data_vec,
+        # warm_start and solve take the vectors as they are (the interface's own update and
+        # solve copy them and build a result object on every call).
+        self._workspace = self._solver._solver
+
+    def constants(self) -> np.ndarray:
+        """The constant vector of the kernels (offsets MOVE_*)."""
+        return self._constants
 
     def qp_vectors(
         self, p0: np.ndarray, v0: np.ndarray, x_r: np.ndarray, xd_eq: np.ndarray, xdd_eq: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The QP's linear cost q and bounds l, u (axis-major) for the given desired state
-        (p0, v0), tool position X_R and feed-forward; the Hessian is fixed at set-up."""
-        n, h = self.horizon, self.period
-        t = h * np.arange(1, n + 1)
-        q_parts, l_parts, u_parts = [], [], []
-        for axis in range(3):
-            # Free-response errors of position and velocity against the extrapolated tool.
-            target_p = x_r[axis] + t * xd_eq[axis] + 0.5 * t**2 * xdd_eq[axis]
-            target_v = xd_eq[axis] + t * xdd_eq[axis]
-            err_p = p0[axis] + t * v0[axis] - target_p
-            err_v = v0[axis] - target_v
-            grad_p = self._w_pp * err_p + self._w_pv * err_v
-            grad_v = self._w_vv * err_v + self._w_pv * err_p
-            q_parts.append(
-                self._s_p.T @ grad_p
-                + self._s_v.T @ grad_v
-                - self._params.weight_effort * xdd_eq[axis]
-            )
-            l_parts.append(
-                np.concatenate([np.full(n, -self.a_max), np.full(n, -self.v_max - v0[axis])])
-            )
-            u_parts.append(
-                np.concatenate([np.full(n, self.a_max), np.full(n, self.v_max - v0[axis])])
-            )
-        return np.concatenate(q_parts), np.concatenate(l_parts), np.concatenate(u_parts)
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`qp_vectors` for the desired state (p0, v0): q, l, u and the starting x."""
+        n = self.horizon
+        q, lower, upper, start = np.empty(3 * n), np.empty(6 * n), np.empty(6 * n), np.empty(3 * n)
+        qp_vectors(
+            self._constants,
+            self._matrices,
+            MACRO_TARGET.pack(x_ad=p0, xd_ad=v0),
+            np.asarray(x_r, dtype=float),
+            np.asarray(xd_eq, dtype=float),
+            np.asarray(xdd_eq, dtype=float),
+            np.empty(2 * n),
+            q,
+            lower,
+            upper,
+            start,
+        )
+        return q, lower, upper, start
 
-    def warm_start(self, q: np.ndarray, v0: np.ndarray) -> np.ndarray:
-        """The starting x (axis-major, like q): per axis the unconstrained optimum -P^-1 q,
-        made feasible step by step: a_k clipped to [max(-a_max, (-v_max - v_k) / h),
-        min(a_max, (v_max - v_k) / h)] with v_k+1 = v_k + h a_k from v_0."""
-        n, h = self.horizon, self.period
-        parts = []
-        for axis in range(3):
-            free = self._free_gain @ q[axis * n : (axis + 1) * n]
-            v = v0[axis]
-            start = []
-            for a in free:
-                low = max(-self.a_max, (-self.v_max - v) / h)
-                high = min(self.a_max, (self.v_max - v) / h)
-                a = min(max(a, low), high)
-                v = v + h * a
-                start.append(a)
-            parts.append(start)
-        return np.concatenate(parts)
-
-    def solve_qp(
-        self, p0: np.ndarray, v0: np.ndarray, x_r: np.ndarray, xd_eq: np.ndarray, xdd_eq: np.ndarray
-    ):
-        """Runs OSQP on the QP for these data from :meth:`warm_start`; returns its result
-        (``x`` axis-major, ``info.iter`` the iterations used).
+    def _run_osqp(self, q, lower, upper, start):
+        """Loads q, l, u and the start (x, y = 0) into the OSQP workspace and solves; returns
+        the workspace (``solution.x`` axis-major, ``info.iter`` the iterations used).
 
         Raises:
           RuntimeError: if OSQP reports neither a solution nor the iteration cap (the problem
             is always feasible, since a = 0 keeps |v| <= v_max, so this means a numerical
             failure).
         """
-        q, lower, upper = self.qp_vectors(p0, v0, x_r, xd_eq, xdd_eq)
-        self._solver.update(q=q, l=lower, u=upper)
-        self._solver.warm_start(x=self.warm_start(q, v0), y=np.zeros(6 * self.horizon))
-        result = self._solver.solve(raise_error=False)
-        if result.info.status_val not in _ACCEPTED:
-            raise RuntimeError(f"macro trajectory QP: OSQP status {result.info.status!r}")
-        return result
+        workspace = self._workspace
+        workspace.update_data_vec(q=q, l=lower, u=upper)
+        workspace.warm_start(start, self._y0)
+        workspace.solve()
+        if workspace.info.status_val not in _ACCEPTED:
+            raise RuntimeError(f"macro trajectory QP: OSQP status {workspace.info.status!r}")
+        return workspace
+
+    def solve_qp(
+        self, p0: np.ndarray, v0: np.ndarray, x_r: np.ndarray, xd_eq: np.ndarray, xdd_eq: np.ndarray
+    ) -> QpResult:
+        """Runs OSQP on the QP for these data from the start of :func:`qp_vectors`.
+
+        Raises:
+          RuntimeError: as :meth:`_run_osqp`.
+        """
+        workspace = self._run_osqp(*self.qp_vectors(p0, v0, x_r, xd_eq, xdd_eq))
+        return QpResult(x=np.array(workspace.solution.x), iterations=int(workspace.info.iter))
 
     def solve(
         self, p0: np.ndarray, v0: np.ndarray, x_r: np.ndarray, xd_eq: np.ndarray, xdd_eq: np.ndarray
@@ -283,47 +469,39 @@ class MacroTrajectoryGenerator(LeafSystem):
         """The accelerations of :meth:`solve_qp` as a (3, N) array (axis, step), m/s^2."""
         return self.solve_qp(p0, v0, x_r, xd_eq, xdd_eq).x.reshape(3, self.horizon)
 
-    def _project(
-        self, a0: np.ndarray, v0: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, list[float]]:
-        """Puts the first move inside (and, within ACTIVE_FRACTION, onto) the feasible interval
-        max(-a_max, (-v_max - v_0)/h) <= a_0 <= min(a_max, (v_max - v_0)/h); returns a_0, v_1
-        and the flags [acceleration limit active, velocity limit active]."""
-        h, margin = self.period, (1.0 - ACTIVE_FRACTION) * self.a_max
-        v_low, v_high = (-self.v_max - v0) / h, (self.v_max - v0) / h
-        low, high = np.maximum(-self.a_max, v_low), np.minimum(self.a_max, v_high)
-        a0 = np.clip(a0, low, high)
-        a0 = np.where(a0 >= high - margin, high, np.where(a0 <= low + margin, low, a0))
-        on_speed = ((a0 == high) & (high == v_high)) | ((a0 == low) & (low == v_low))
-        v1 = np.clip(v0 + h * a0, -self.v_max, self.v_max)
-        v1 = np.where(on_speed, np.sign(v1) * self.v_max, v1)
-        limits = [float(np.any(np.abs(a0) == self.a_max)), float(np.any(on_speed))]
+    def project(self, a0: np.ndarray, v0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`project_move`: the projected first move a_0, v_1 and the limit flags."""
+        a0 = np.array(a0, dtype=float)
+        v1, limits = np.empty(3), np.empty(2)
+        project_move(self._constants, a0, np.asarray(v0, dtype=float), v1, limits)
         return a0, v1, limits
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         target = discrete_state.get_mutable_value(self._target_state)
-        p0 = target[MACRO_TARGET.slice("x_ad")].copy()
-        v0 = target[MACRO_TARGET.slice("xd_ad")].copy()
-        x_i = self._x_i.Eval(context)
-        macro = self._macro_state.Eval(context)
-        targets = self._targets.Eval(context)
-        rotation = macro[MACRO_STATE.slice("R_WM")]
-        x_a = macro[MACRO_STATE.slice("x_a")]
-        xd_eq = targets[PLANNER_TARGETS.slice("xd_eq")]
-        xdd_eq = targets[PLANNER_TARGETS.slice("xdd_eq")]
-        values = np.concatenate([x_i, x_a, xd_eq, xdd_eq])
-        R_WM = np.empty(9)
-        fault = not np.all(np.isfinite(values)) or not rotation_check(
-            rotation, ROTATION_TOLERANCE, R_WM
+        q, lower, upper, start = self._q, self._lower, self._upper, self._start
+        ok = prepare(
+            self._constants,
+            self._matrices,
+            target,
+            self._x_i.Eval(context),
+            self._macro_state.Eval(context),
+            self._targets.Eval(context),
+            self._rotation,
+            self._x_r,
+            self._work,
+            q,
+            lower,
+            upper,
+            start,
         )
-        if fault:
-            a0 = np.clip(-v0 / self.period, -self.a_max, self.a_max)
-        else:
-            x_r = x_a + R_WM.reshape(3, 3) @ x_i
-            a0 = self.solve(p0, v0, x_r, xd_eq, xdd_eq)[:, 0]
-        a0, v1, limits = self._project(a0, v0)
-        target[MACRO_TARGET.slice("x_ad")] = p0 + self.period * v0 + 0.5 * self.period**2 * a0
-        target[MACRO_TARGET.slice("xd_ad")] = v1
-        discrete_state.get_mutable_value(self._xdd_ad_state)[:] = a0
-        discrete_state.get_mutable_value(self._limit_state)[:] = limits
-        discrete_state.get_mutable_value(self._fault_state)[0] = float(fault)
+        solution = self._run_osqp(q, lower, upper, start).solution.x if ok else start
+        apply_move(
+            self._constants,
+            solution,
+            self.horizon,
+            ok,
+            target,
+            discrete_state.get_mutable_value(self._xdd_ad_state),
+            discrete_state.get_mutable_value(self._limit_state),
+            discrete_state.get_mutable_value(self._fault_state),
+        )

@@ -385,9 +385,9 @@ def test_iteration_cap_costs_little_optimality(v_fraction, offset, xd_eq, xdd_eq
     v0 = v_fraction * PARAMS.velocity_limit
     data = (np.zeros(3), v0, 0.05 * offset, 0.4 * xd_eq, 3.0 * xdd_eq)
     result = dut.solve_qp(*data)
-    assert result.info.iter <= PARAMS.max_iterations
-    capped, _, _ = dut._project(result.x.reshape(3, -1)[:, 0], v0)
-    converged, _, _ = CONVERGED._project(CONVERGED.solve(*data)[:, 0], v0)
+    assert result.iterations <= PARAMS.max_iterations
+    capped, _, _ = dut.project(result.x.reshape(3, -1)[:, 0], v0)
+    converged, _, _ = CONVERGED.project(CONVERGED.solve(*data)[:, 0], v0)
     np.testing.assert_allclose(capped, converged, atol=0.02)
 
 
@@ -398,7 +398,7 @@ def test_without_active_limits_the_warm_start_is_the_answer():
     p0, v0 = np.zeros(3), np.array([0.01, 0.0, -0.02])
     x_r, xd0, xdd0 = np.array([1e-3, -2e-3, 5e-4]), np.array([0.05, 0.0, 0.0]), np.zeros(3)
     result = dut.solve_qp(p0, v0, x_r, xd0, xdd0)
-    assert result.info.iter == 25
+    assert result.iterations == 25
     for axis in range(3):
         expected, _ = _horizon_least_squares(p0[axis], v0[axis], x_r[axis], xd0[axis], 0.0)
         np.testing.assert_allclose(result.x.reshape(3, -1)[axis], expected, atol=1e-9)
