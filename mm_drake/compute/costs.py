@@ -201,13 +201,7 @@ def joint_servo_cost(servo) -> TaskCost:
         counted(JOINT_TARGET.pack(q_d=q_d, qd_d=np.full(5, 0.01))),
         counted(MACRO_SENSORS.pack(q=q, q_dot=np.full(5, 0.02))),
         Counted(servo.period),
-        servo.kp,
-        servo.kd,
-        servo.ki,
-        servo.tau_max,
-        servo.z_max,
-        servo.period,
-        servo.velocity_gain,
+        servo.constants,
         counted(memory),
         np.empty(5, dtype=object),
     )
@@ -372,32 +366,27 @@ def _ik_evaluations(ik_params, trajectory_period: float) -> tuple[int, int]:
 
 
 def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
-    """The closed-form update (``MacroKinematics.ik_closed_form`` and
-    ``joint_rates_closed_form``) instrumented at the pose FK(q): the eight branches, the
-    wrap/limit check and nearest-branch choice, the joint rates; plus o_d's normalisation
-    (norm: 3 mul, 2 add, 1 sqrt; 1 reciprocal and 3 mul) and the 9 finiteness compares
-    (formula). The work does not depend on the pose except at the singularities (cheaper)."""
+    """The closed-form update (``macro_ik.closed_form_update``) instrumented at the pose
+    FK(q): the finiteness checks, o_d's normalisation, the eight branches, the wrap/limit
+    check and nearest-branch choice, the joint rates. The work does not depend on the pose
+    except at the singularities (cheaper)."""
     from mm_drake.jit import interpreted
-    from mm_drake.kinematics.macro import (
-        closed_form_branches,
-        closed_form_rates,
-        nearest_branch,
-    )
+    from mm_drake.layouts import JOINT_TARGET, MACRO_TARGET
+    from mm_drake.systems.macro_ik import IK_WORK_SIZE, closed_form_update
 
     x_a, rotation = kinematics.fk(q)
-    geometry = kinematics.puma.vector()
-
-    def update():
-        target, axis, near = counted(x_a), counted(rotation[:, 2]), counted(q)
-        branches, q_d = np.empty(40, dtype=object), np.empty(5, dtype=object)
-        interpreted(closed_form_branches)(geometry, target, axis, near, branches)
-        interpreted(nearest_branch)(branches, near, kinematics.lower, kinematics.upper, q_d)
-        rates = np.empty(5, dtype=object)
-        interpreted(closed_form_rates)(geometry, q_d, counted([0.1, 0.0, 0.0]), rates)
-        return rates
-
-    ops, _ = count(update)
-    ops = ops + OpCounts(mul=6.0, add=2.0, sqrt=1.0, div=1.0) + _validation(9)
+    constants = np.concatenate(
+        [kinematics.puma.vector(), kinematics.lower, kinematics.upper, [1e-9]]
+    )
+    ops, _ = count(
+        interpreted(closed_form_update),
+        constants,
+        counted(MACRO_TARGET.pack(x_ad=x_a, xd_ad=[0.1, 0.0, 0.0])),
+        counted(rotation[:, 2]),
+        counted(JOINT_TARGET.pack(q_d=q)),
+        _objects(IK_WORK_SIZE),
+        _objects(1),
+    )
     return TaskCost(ops, 0.0, "instrumented closed-form IK (8 branches) and joint rates")
 
 

@@ -27,30 +27,23 @@ from mm_drake.params.macro_control import JointServoParams
 from mm_drake.params.robot import MacroParams
 
 NUM_JOINTS = 5
+SERVO_KP, SERVO_KD, SERVO_KI, SERVO_TAU_MAX, SERVO_Z_MAX = range(0, 25, NUM_JOINTS)
+SERVO_PERIOD, SERVO_VELOCITY_GAIN = 25, 26
+SERVO_CONSTANTS_SIZE = 27
+"""Offsets in the servos' constant vector (:attr:`JointServos.constants`): kp, kd, ki,
+tau_max, z_max (5 each), the period T, the velocity filter's gain a."""
 
 
 @kernel
-def servo_tick(
-    joint_target,
-    macro_sensors,
-    now,
-    kp,
-    kd,
-    ki,
-    tau_max,
-    z_max,
-    period,
-    velocity_gain,
-    memory,
-    tau,
-):
+def servo_tick(joint_target, macro_sensors, now, constants, memory, tau):
     """One tick of the five PID servos (the law of :class:`JointServos`).
 
     Args (flat float64 arrays and floats):
       joint_target: JOINT_TARGET (q_d [rad], qd_d [rad/s]);  macro_sensors: MACRO_SENSORS
         (q [rad], q_dot [rad/s]);  now: the tick's time t_k [s];
-      kp, kd, ki: joint-side gains (5 each) [N*m/rad, N*m*s/rad, N*m/(rad*s)];  tau_max (5)
-        [N*m];  z_max (5) the integral's bound [rad*s];  period T [s];  velocity_gain a [-];
+      constants (SERVO_CONSTANTS_SIZE): the joint-side gains kp, kd, ki (5 each) [N*m/rad,
+        N*m*s/rad, N*m/(rad*s)], tau_max (5) [N*m], z_max (5) the integral's bound [rad*s], the
+        period T [s] and the velocity filter's gain a [-] at the SERVO_* offsets;
       memory: SERVO_MEMORY, read and updated in place;  tau (5): written [N*m].
 
     Returns:
@@ -66,6 +59,7 @@ def servo_tick(
             for j in range(NUM_JOINTS):
                 tau[j] = 0.0
             return True
+    period, velocity_gain = constants[SERVO_PERIOD], constants[SERVO_VELOCITY_GAIN]
     ready = memory[SERVO_MEMORY_VELOCITY_READY] != 0.0
     changed = False
     for i in range(NUM_JOINTS):
@@ -87,13 +81,17 @@ def servo_tick(
         qd_d = joint_target[JOINT_TARGET_QD_D + i]
         e = joint_target[JOINT_TARGET_Q_D + i] + qd_d * since - macro_sensors[MACRO_SENSORS_Q + i]
         z = memory[SERVO_MEMORY_INTEGRAL + i]
-        u = kp[i] * e + kd[i] * (qd_d - v) + ki[i] * z
-        limit = tau_max[i]
+        u = (
+            constants[SERVO_KP + i] * e
+            + constants[SERVO_KD + i] * (qd_d - v)
+            + constants[SERVO_KI + i] * z
+        )
+        limit = constants[SERVO_TAU_MAX + i]
         tau[i] = -limit if u < -limit else (limit if u > limit else u)
         winding_up = abs(u) > limit and (u > 0.0) == (e > 0.0) and (u < 0.0) == (e < 0.0)
         if not winding_up:
             z = z + period * e
-        bound = z_max[i]
+        bound = constants[SERVO_Z_MAX + i]
         memory[SERVO_MEMORY_INTEGRAL + i] = -bound if z < -bound else (bound if z > bound else z)
     memory[SERVO_MEMORY_VELOCITY_READY] = 1.0
     return False
@@ -160,6 +158,9 @@ class JointServos(LeafSystem):
         self.velocity_gain = (
             float(1.0 - np.exp(-2.0 * np.pi * cutoff * self.period)) if cutoff else 1.0
         )
+        self.constants = np.concatenate(
+            [self.kp, self.kd, self.ki, self.tau_max, self.z_max, [self.period, self.velocity_gain]]
+        )
 
         self._joint_target = self.DeclareVectorInputPort("joint_target", JOINT_TARGET_SIZE)
         self._macro_sensors = self.DeclareVectorInputPort("macro_sensors", MACRO_SENSORS_SIZE)
@@ -189,26 +190,14 @@ class JointServos(LeafSystem):
     def tick(self, joint_target, macro_sensors, now: float, memory: np.ndarray, tau: np.ndarray):
         """:func:`servo_tick` with this system's gains (memory updated, tau written in place;
         returns the fault flag)."""
-        return servo_tick(
-            joint_target,
-            macro_sensors,
-            now,
-            self.kp,
-            self.kd,
-            self.ki,
-            self.tau_max,
-            self.z_max,
-            self.period,
-            self.velocity_gain,
-            memory,
-            tau,
-        )
+        return servo_tick(joint_target, macro_sensors, now, self.constants, memory, tau)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        fault = self.tick(
+        fault = servo_tick(
             self._joint_target.Eval(context),
             self._macro_sensors.Eval(context),
             context.get_time(),
+            self.constants,
             discrete_state.get_mutable_value(self._memory_state),
             discrete_state.get_mutable_value(self._tau_state),
         )

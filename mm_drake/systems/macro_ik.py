@@ -7,10 +7,91 @@ import copy
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mm_drake.kinematics.macro import MacroKinematics, skew
-from mm_drake.layouts import JOINT_TARGET, MACRO_TARGET, MACRO_TARGET_SIZE
+from mm_drake.jit import kernel
+from mm_drake.kinematics.macro import (
+    NUM_BRANCHES,
+    NUM_JOINTS,
+    MacroKinematics,
+    closed_form_branches,
+    closed_form_rates,
+    nearest_branch,
+    skew,
+)
+from mm_drake.layouts import (
+    JOINT_TARGET,
+    JOINT_TARGET_Q_D,
+    JOINT_TARGET_QD_D,
+    MACRO_TARGET,
+    MACRO_TARGET_SIZE,
+    MACRO_TARGET_X_AD,
+    MACRO_TARGET_XD_AD,
+)
 from mm_drake.params.base import validate
 from mm_drake.params.macro_control import MacroIkParams
+
+IK_GEOMETRY, IK_LOWER, IK_UPPER, IK_REACH_TOLERANCE = 0, 4, 4 + NUM_JOINTS, 4 + 2 * NUM_JOINTS
+IK_CONSTANTS_SIZE = IK_REACH_TOLERANCE + 1
+"""Offsets in the closed-form constant vector: the PUMA geometry (h, l_1, l_2, reach; m), the
+joint limits lower, upper (5 each; rad) and the reach tolerance (m)."""
+IK_WORK_SIZE = NUM_BRANCHES * NUM_JOINTS + NUM_JOINTS + 3
+MINIMUM_AXIS_NORM = 1e-9
+"""|o_d| below this is refused (no direction)."""
+
+
+@kernel
+def closed_form_update(constants, macro_target, o_d, joint_target, work, fault):
+    """One closed-form tick of :class:`MacroInverseKinematics`: q_d = IK(x_ad, o_d / |o_d|;
+    q_d) (:func:`~mm_drake.kinematics.macro.closed_form_branches`, then the branch inside the
+    limits nearest to the previous q_d, :func:`~mm_drake.kinematics.macro.nearest_branch`,
+    clipped into the limits) and qd_d = the joint rates of xd_ad with z_M held
+    (:func:`~mm_drake.kinematics.macro.closed_form_rates`), written into ``joint_target``
+    (JOINT_TARGET, in place; it holds the previous q_d on entry).
+
+    A non-finite input, |o_d| < MINIMUM_AXIS_NORM, no branch inside the limits or a wrist
+    centre more than the reach tolerance outside the reach sets fault[0] = 1, keeps q_d and
+    sets qd_d = 0; otherwise fault[0] = 0.
+
+    Args: ``constants`` (IK_CONSTANTS_SIZE, offsets IK_*); macro_target (MACRO_TARGET: x_ad
+    m, xd_ad m/s); o_d (3); ``work`` (IK_WORK_SIZE) scratch.
+    """
+    branches = work[: NUM_BRANCHES * NUM_JOINTS]
+    q = work[NUM_BRANCHES * NUM_JOINTS : NUM_BRANCHES * NUM_JOINTS + NUM_JOINTS]
+    axis = work[NUM_BRANCHES * NUM_JOINTS + NUM_JOINTS :]
+    geometry = constants[IK_GEOMETRY:IK_LOWER]
+    lower, upper = constants[IK_LOWER:IK_UPPER], constants[IK_UPPER:IK_REACH_TOLERANCE]
+    q_near = joint_target[JOINT_TARGET_Q_D : JOINT_TARGET_Q_D + NUM_JOINTS]
+    x_ad = macro_target[MACRO_TARGET_X_AD : MACRO_TARGET_X_AD + 3]
+    ok = True
+    for k in range(3):
+        if not (
+            np.isfinite(macro_target[MACRO_TARGET_X_AD + k])
+            and np.isfinite(macro_target[MACRO_TARGET_XD_AD + k])
+            and np.isfinite(o_d[k])
+        ):
+            ok = False
+    if ok:
+        norm = np.sqrt(np.dot(o_d, o_d))
+        ok = np.isfinite(norm) and norm >= MINIMUM_AXIS_NORM
+    if ok:
+        for k in range(3):
+            axis[k] = o_d[k] / norm
+        outside = closed_form_branches(geometry, x_ad, axis, q_near, branches)
+        row, _ = nearest_branch(branches, q_near, lower, upper, q)
+        ok = row >= 0 and not outside > constants[IK_REACH_TOLERANCE]
+    if not ok:
+        for k in range(NUM_JOINTS):
+            joint_target[JOINT_TARGET_QD_D + k] = 0.0
+        fault[0] = 1.0
+        return
+    for k in range(NUM_JOINTS):
+        joint_target[JOINT_TARGET_Q_D + k] = min(max(q[k], lower[k]), upper[k])
+    closed_form_rates(
+        geometry,
+        joint_target[JOINT_TARGET_Q_D : JOINT_TARGET_Q_D + NUM_JOINTS],
+        macro_target[MACRO_TARGET_XD_AD : MACRO_TARGET_XD_AD + 3],
+        joint_target[JOINT_TARGET_QD_D : JOINT_TARGET_QD_D + NUM_JOINTS],
+    )
+    fault[0] = 0.0
 
 
 class MacroInverseKinematics(LeafSystem):
@@ -21,9 +102,10 @@ class MacroInverseKinematics(LeafSystem):
       qd_d,k+1 = the joint rates that move the tip at xd_ad with the tool axis held, i.e. the
         solution of [J_v; -[z_M]x J_w] qd_d = [xd_ad; 0] (J = [J_v; J_w] the 6x5 Jacobian of M
         in W at q_d,k+1; the tool-axis rate is -[z_M]x omega).
-    With ``params.method = "closed_form"`` (default) both are the PUMA-like closed forms
-    (``MacroKinematics.ik_closed_form``: the branch inside the joint limits nearest to q_d,k;
-    ``joint_rates_closed_form``); with ``"numeric"`` the bounded least squares
+    With ``params.method = "closed_form"`` (default) both are the PUMA-like closed forms, in
+    one kernel per tick (:func:`closed_form_update`: the kernels of
+    ``MacroKinematics.ik_closed_form``, the branch inside the joint limits nearest to q_d,k,
+    and of ``joint_rates_closed_form``); with ``"numeric"`` the bounded least squares
     ``MacroKinematics.ik`` started at q_d,k and the pseudo-inverse of the Jacobian above (for a
     macro URDF without the PUMA-like layout).
 
@@ -64,6 +146,11 @@ class MacroInverseKinematics(LeafSystem):
                 "of mm_drake/models/macro.py; use method 'numeric'"
             )
         self.period = self._params.period
+        if kin.puma is not None:
+            self.constants = np.concatenate(
+                [kin.puma.vector(), kin.lower, kin.upper, [self._params.position_tolerance]]
+            )
+        self._work = np.empty(IK_WORK_SIZE)
         self._macro_target = self.DeclareVectorInputPort("macro_target", MACRO_TARGET_SIZE)
         self._o_d = self.DeclareVectorInputPort("o_d", 3)
         self._target_state = self.DeclareDiscreteState(BasicVector(JOINT_TARGET.pack(q_d=q0)))
@@ -105,6 +192,16 @@ class MacroInverseKinematics(LeafSystem):
         )
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
+        if self._params.method == "closed_form":
+            closed_form_update(
+                self.constants,
+                self._macro_target.Eval(context),
+                self._o_d.Eval(context),
+                discrete_state.get_mutable_value(self._target_state),
+                self._work,
+                discrete_state.get_mutable_value(self._fault_state),
+            )
+            return
         target = discrete_state.get_mutable_value(self._target_state)
         q_prev = target[JOINT_TARGET.slice("q_d")].copy()
         macro_target = self._macro_target.Eval(context)
