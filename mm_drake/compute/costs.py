@@ -440,32 +440,34 @@ def pinocchio_joint_jacobian_flops(joints: int) -> OpCounts:
 
 def macro_state_cost() -> TaskCost:
     """``MacroStateEstimator.estimate``: Pinocchio's position, velocity and acceleration passes
-    and the joint Jacobians from the same placements (formulas), then the base acceleration
-    ``macro_state_estimator.base_acceleration`` instrumented (the task matrix, the 5x5 normal
-    equations, their Cholesky solution, J q'' + J' q')."""
+    and the joint Jacobians from the same placements (formulas), then the kernel
+    ``macro_state_estimator.estimate_state`` instrumented (the input checks and the base
+    acceleration: the task matrix, the 5x5 normal equations, their Cholesky solution,
+    J q'' + J' q')."""
     from mm_drake.jit import interpreted
     from mm_drake.kinematics.macro import MacroKinematics
-    from mm_drake.layouts import MACRO_STATE_SIZE
+    from mm_drake.layouts import MACRO_SENSORS, MACRO_STATE_SIZE
     from mm_drake.models import home_configuration
     from mm_drake.params import RobotParams
-    from mm_drake.systems.macro_state_estimator import base_acceleration
+    from mm_drake.systems.macro_state_estimator import ESTIMATE_WORK_SIZE, estimate_state
 
     kinematics = MacroKinematics()
-    q = home_configuration(RobotParams())
-    placement, _, bias, jacobian = kinematics.velocity_terms(q, np.full(5, 0.1))
+    q, q_dot = home_configuration(RobotParams()), np.full(5, 0.1)
+    placement, velocity, bias, jacobian = kinematics.velocity_terms(q, q_dot)
     kernel_ops, _ = count(
-        interpreted(base_acceleration),
-        counted(np.ascontiguousarray(jacobian).reshape(-1)),
-        counted(bias.vector),
-        counted(placement.rotation[:, 2]),
+        interpreted(estimate_state),
+        counted(MACRO_SENSORS.pack(q=q, q_dot=q_dot)),
         counted([0.1, -0.1, 0.05]),
-        np.empty(30, dtype=object),
-        np.empty(25, dtype=object),
-        np.empty(5, dtype=object),
-        np.empty(MACRO_STATE_SIZE, dtype=object),
+        counted(placement.translation),
+        counted(placement.rotation),
+        counted(velocity.vector),
+        counted(bias.vector),
+        counted(jacobian),
+        _objects(ESTIMATE_WORK_SIZE),
+        _objects(MACRO_STATE_SIZE),
     )
     ops = pinocchio_motion_flops(5) + pinocchio_joint_jacobian_flops(5) + kernel_ops
-    return TaskCost(ops, 0.0, "formula (Pinocchio) + instrumented base_acceleration")
+    return TaskCost(ops, 0.0, "formula (Pinocchio) + instrumented estimate_state")
 
 
 def planner_cost(planner, period: float) -> TaskCost:

@@ -12,10 +12,15 @@ from mm_drake.jit import kernel
 from mm_drake.kinematics.macro import MacroKinematics
 from mm_drake.layouts import (
     MACRO_SENSORS,
+    MACRO_SENSORS_Q,
+    MACRO_SENSORS_Q_DOT,
     MACRO_SENSORS_SIZE,
-    MACRO_STATE,
+    MACRO_STATE_OMEGA_WM,
     MACRO_STATE_OMEGADOT_WM,
+    MACRO_STATE_R_WM,
     MACRO_STATE_SIZE,
+    MACRO_STATE_X_A,
+    MACRO_STATE_XD_A,
     MACRO_STATE_XDD_A,
 )
 
@@ -112,6 +117,44 @@ def base_acceleration(jacobian, bias, tool_axis, xdd_ad, task, normal, rhs, macr
         macro_state[MACRO_STATE_OMEGADOT_WM + r] = angular
 
 
+ESTIMATE_WORK_SIZE = 30 + 25 + 5 + 3 + 30
+"""Scratch of :func:`estimate_state`: base_acceleration's task, normal and rhs, z_M, J."""
+
+
+@kernel
+def estimate_state(
+    macro_sensors, xdd_ad, translation, rotation, velocity, bias, jacobian, work, macro_state
+):
+    """The MACRO_STATE vector from one Pinocchio pass at the measured (q, q')
+    (``MacroKinematics.velocity_terms``): x_a = ``translation`` (3), R_WM = ``rotation`` (3x3),
+    (xd_a, omega) = ``velocity`` (6), then xdd_a and omegadot from :func:`base_acceleration`
+    with ``bias`` (6) and ``jacobian`` (6x5); all written into ``macro_state`` (24).
+
+    Returns False, writing nothing, when ``macro_sensors`` (MACRO_SENSORS) or ``xdd_ad`` (3)
+    holds a non-finite value (the pass was then made on bad data and is not used).
+    """
+    for k in range(MACRO_SENSORS_SIZE):
+        if not np.isfinite(macro_sensors[k]):
+            return False
+    for k in range(3):
+        if not np.isfinite(xdd_ad[k]):
+            return False
+    task, normal, rhs = work[:30], work[30:55], work[55:60]
+    tool_axis, flat = work[60:63], work[63:]
+    for r in range(6):
+        for j in range(NUM_JOINTS):
+            flat[r * NUM_JOINTS + j] = jacobian[r, j]
+    for i in range(3):
+        macro_state[MACRO_STATE_X_A + i] = translation[i]
+        macro_state[MACRO_STATE_XD_A + i] = velocity[i]
+        macro_state[MACRO_STATE_OMEGA_WM + i] = velocity[3 + i]
+        tool_axis[i] = rotation[i, 2]
+        for j in range(3):
+            macro_state[MACRO_STATE_R_WM + 3 * i + j] = rotation[i, j]
+    base_acceleration(flat, bias, tool_axis, xdd_ad, task, normal, rhs, macro_state)
+    return True
+
+
 class MacroStateEstimator(LeafSystem):
     """x_a, R_WM and their rates from the measured macro joints, with Pinocchio's model.
 
@@ -144,7 +187,7 @@ class MacroStateEstimator(LeafSystem):
             raise ValueError(f"q0: expected 5 finite joint angles (rad), got {q0!r}")
         self._kinematics = kinematics
         self.period = period
-        self._task, self._normal, self._rhs = np.empty(30), np.empty(25), np.empty(5)
+        self._work = np.empty(ESTIMATE_WORK_SIZE)
         self._macro_sensors = self.DeclareVectorInputPort("macro_sensors", MACRO_SENSORS_SIZE)
         self._xdd_ad = self.DeclareVectorInputPort("xdd_ad", 3)
         initial = np.empty(MACRO_STATE_SIZE)
@@ -156,33 +199,29 @@ class MacroStateEstimator(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def estimate(self, macro_sensors: np.ndarray, xdd_ad: np.ndarray, macro_state: np.ndarray):
-        """Writes the MACRO_STATE vector for finite readings (MACRO_SENSORS) and xdd_ad (3)
-        into ``macro_state`` (24)."""
-        sensors = MACRO_SENSORS.unpack(macro_sensors)
+        """Writes the MACRO_STATE vector for the readings (MACRO_SENSORS) and xdd_ad (3) into
+        ``macro_state`` (24) by :func:`estimate_state`; returns False (nothing written) if an
+        input is not finite."""
         placement, velocity, bias, jacobian = self._kinematics.velocity_terms(
-            sensors["q"], sensors["q_dot"]
+            macro_sensors[MACRO_SENSORS_Q : MACRO_SENSORS_Q + NUM_JOINTS],
+            macro_sensors[MACRO_SENSORS_Q_DOT : MACRO_SENSORS_Q_DOT + NUM_JOINTS],
         )
-        rotation = placement.rotation
-        macro_state[MACRO_STATE.slice("x_a")] = placement.translation
-        macro_state[MACRO_STATE.slice("xd_a")] = velocity.linear
-        macro_state[MACRO_STATE.slice("R_WM")] = rotation.reshape(-1)
-        macro_state[MACRO_STATE.slice("omega_WM")] = velocity.angular
-        base_acceleration(
-            np.ascontiguousarray(jacobian).reshape(-1),
-            bias.vector,
-            np.ascontiguousarray(rotation[:, 2]),
+        return estimate_state(
+            macro_sensors,
             xdd_ad,
-            self._task,
-            self._normal,
-            self._rhs,
+            placement.translation,
+            placement.rotation,
+            velocity.vector,
+            bias.vector,
+            jacobian,
+            self._work,
             macro_state,
         )
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        macro_sensors = self._macro_sensors.Eval(context)
-        xdd_ad = self._xdd_ad.Eval(context)
-        if not (np.isfinite(macro_sensors).all() and np.isfinite(xdd_ad).all()):
-            discrete_state.get_mutable_value(self._valid)[0] = 0.0
-            return
-        self.estimate(macro_sensors, xdd_ad, discrete_state.get_mutable_value(self._state))
-        discrete_state.get_mutable_value(self._valid)[0] = 1.0
+        valid = self.estimate(
+            self._macro_sensors.Eval(context),
+            self._xdd_ad.Eval(context),
+            discrete_state.get_mutable_value(self._state),
+        )
+        discrete_state.get_mutable_value(self._valid)[0] = 1.0 if valid else 0.0
