@@ -40,12 +40,16 @@ class TrajectoryPlanner(LeafSystem):
         self._params = params or PlannerParams()
         validate(self._params, prefix="planner.")
         self.plan = EquilibriumPlan(scenario)
+        self._x_eq, self._xd_eq, self._xdd_eq, self._ms, self._cs, self._ks = (
+            PLANNER_TARGETS.slice(name) for name in ("x_eq", "xd_eq", "xdd_eq", "Ms", "Cs", "Ks")
+        )
         initial = self.sample(0.0)
         self._state_index = {}
         for name, _ in self._STATES:
             index = self.DeclareDiscreteState(BasicVector(initial[name]))
             self._state_index[name] = index
             self.DeclareStateOutputPort(name, index)
+        self._indices = tuple(self._state_index.values())
         targets = self._state_index["targets"]
         for field in PLANNER_TARGETS.names:
             self.DeclareVectorOutputPort(
@@ -65,25 +69,25 @@ class TrajectoryPlanner(LeafSystem):
     def sample(self, t: float) -> dict[str, np.ndarray]:
         """The state vectors at time t, by name (targets, o_d, f_desired, phase)."""
         plan = self.plan.evaluate(t)
-        mass, damping, stiffness = self.plan.impedance(t)
-        targets = np.empty(PLANNER_TARGETS.size, dtype=np.asarray(plan.x).dtype)
-        for field, value in (
-            ("x_eq", plan.x),
-            ("xd_eq", plan.xd),
-            ("xdd_eq", plan.xdd),
-            ("Ms", mass),
-            ("Cs", damping),
-            ("Ks", stiffness),
-        ):
-            targets[PLANNER_TARGETS.slice(field)] = value
-        return dict(
-            targets=targets,
-            o_d=plan.o_d,
-            f_desired=plan.f_desired,
-            phase=np.array([float(plan.phase)]),
-        )
+        dtype = np.asarray(plan.x).dtype
+        values = {name: np.empty(size, dtype=dtype) for name, size in self._STATES}
+        self._write(plan, self.plan.impedance(t), *values.values())
+        return values
+
+    def _write(self, plan, impedance, targets, o_d, f_desired, phase) -> None:
+        """Writes one plan sample and its impedance (M_s, C_s, K_s) into the state vectors."""
+        targets[self._x_eq] = plan.x
+        targets[self._xd_eq] = plan.xd
+        targets[self._xdd_eq] = plan.xdd
+        targets[self._ms], targets[self._cs], targets[self._ks] = impedance
+        o_d[:] = plan.o_d
+        f_desired[:] = plan.f_desired
+        phase[0] = float(plan.phase)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        values = self.sample(context.get_time())
-        for name, index in self._state_index.items():
-            discrete_state.get_mutable_value(index)[:] = values[name]
+        t = context.get_time()
+        self._write(
+            self.plan.evaluate(t),
+            self.plan.impedance(t),
+            *(discrete_state.get_mutable_value(index) for index in self._indices),
+        )
