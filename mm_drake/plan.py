@@ -101,6 +101,13 @@ class EquilibriumPlan:
     """X_0(t), its derivatives, the tool axis and the nominal force for a scenario's task."""
 
     def __init__(self, scenario: Scenario):
+        self._build(scenario)
+        self._constants = [
+            [self._segment_constants(segment, entry[3]) for entry in self._schedule]
+            for segment in self._segments
+        ]
+
+    def _build(self, scenario: Scenario) -> None:
         robot, task = scenario.robot, scenario.task
         self._surface = Surface(robot.workpiece)
         self._reach = robot.tool.tool_length + robot.tool.pad_radius
@@ -179,13 +186,18 @@ class EquilibriumPlan:
         if duration > 0.0:
             self._segments.append(_Segment(t, t + duration, phase, "hold", dict(at=at, n=n)))
 
+    def _entry(self, t: float) -> int:
+        """Index of the impedance schedule entry in force at time t."""
+        index = len(self._schedule) - 1
+        while index > 0 and self._schedule[index][0] > t:
+            index -= 1
+        return index
+
     def impedance(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The target impedance (M_s [kg], C_s [N*s/m], K_s [N/m], per world axis) in force at
         time t: ``scenario.impedance``, then each ``impedance_schedule`` entry from its
         ``start_s`` on (piecewise constant)."""
-        _, mass, damping, stiffness = next(
-            entry for entry in reversed(self._schedule) if entry[0] <= t
-        )
+        _, mass, damping, stiffness = self._schedule[self._entry(t)]
         return mass, damping, stiffness
 
     def _force(self, n: np.ndarray, edge: bool = True) -> np.ndarray:
@@ -208,16 +220,6 @@ class EquilibriumPlan:
             return at["x"]
         return at["c"] + self._offset(at["n"], stiffness, at["edge"])
 
-    def _nominal_force(
-        self, x: np.ndarray, n: np.ndarray, c: np.ndarray, stiffness: np.ndarray
-    ) -> np.ndarray:
-        """The force implied by X_0's depth below the touch point, F_des at full depth."""
-        touch = c + self._reach * n
-        full = float(n @ (touch - (c + self._offset(n, stiffness, edge=False))))
-        depth = float(n @ (touch - x))
-        fraction = min(max(depth / full, 0.0), 1.0) if full > 0.0 else 0.0
-        return fraction * self._force(n, edge=False)
-
     def phase_times(self, phase: int) -> tuple[float, float]:
         """First start and last end time of a phase (nan, nan if it does not occur)."""
         times = [(s.t0, s.t1) for s in self._segments if s.phase == phase]
@@ -225,42 +227,69 @@ class EquilibriumPlan:
             return float("nan"), float("nan")
         return times[0][0], times[-1][1]
 
-    def evaluate(self, t: float) -> PlanSample:
-        """The plan at time t (s)."""
-        segment = self._segments[-1]
-        for candidate in self._segments:
-            if t < candidate.t1:
-                segment = candidate
-                break
+    def _segment_constants(self, segment: _Segment, stiffness: np.ndarray) -> dict:
+        """What :meth:`evaluate` needs of ``segment`` that does not change with time, for the
+        target stiffness ``stiffness`` (computed once per segment and schedule entry)."""
         d = segment.data
-        zero = np.zeros(3)
-        stiffness = self.impedance(t)[2]
         if segment.kind == "hold":
             n = d["n"]
-            force = self._force(n) if segment.phase == PRESS else zero
-            x = np.array(self._point(d["at"], stiffness), copy=True)
-            return PlanSample(x, zero, zero, -n, force, segment.phase)
+            force = self._force(n) if segment.phase == PRESS else np.zeros(3)
+            return dict(x=np.array(self._point(d["at"], stiffness), copy=True), force=force)
+        if segment.kind == "blend":
+            n, c = d["n"], d["c"]
+            start = self._point(d["a"], stiffness)
+            touch = c + self._reach * n
+            return dict(
+                start=start,
+                delta=self._point(d["b"], stiffness) - start,
+                touch=touch,
+                full=float(n @ (touch - (c + self._offset(n, stiffness, edge=False)))),
+                press=self._force(n),
+                nominal=self._force(n, edge=False),
+            )
+        compliance = 1.0 / self._k_contact + 1.0 / stiffness
+        return dict(lever=self._reach - self._task.desired_force_N * compliance)
+
+    def evaluate(self, t: float) -> PlanSample:
+        """The plan at time t (s)."""
+        index = len(self._segments) - 1
+        for candidate, segment in enumerate(self._segments):
+            if t < segment.t1:
+                index = candidate
+                break
+        segment = self._segments[index]
+        entry = self._entry(t)
+        known = self._constants[index][entry]
+        d = segment.data
+        if segment.kind == "hold":
+            zero = np.zeros(3)
+            return PlanSample(
+                known["x"].copy(), zero, zero, -d["n"], known["force"].copy(), segment.phase
+            )
         if segment.kind == "blend":
             duration = segment.t1 - segment.t0
             s, ds, dds = min_jerk((t - segment.t0) / duration)
-            start = self._point(d["a"], stiffness)
-            delta = self._point(d["b"], stiffness) - start
-            x = start + s * delta
+            delta = known["delta"]
+            x = known["start"] + s * delta
             if segment.phase == PRESS:
-                force = self._force(d["n"])
+                force = known["press"].copy()
             else:
-                force = self._nominal_force(x, d["n"], d["c"], stiffness)
+                # The force implied by X_0's depth below the touch point, F_des at full depth.
+                full = known["full"]
+                depth = float(d["n"] @ (known["touch"] - x))
+                fraction = min(max(depth / full, 0.0), 1.0) if full > 0.0 else 0.0
+                force = fraction * known["nominal"]
             xd, xdd = ds / duration * delta, dds / duration**2 * delta
             return PlanSample(x, xd, xdd, -d["n"], force, segment.phase)
         s, v, a = cruise(t - segment.t0, d["length"], self._task.speed_m_s, self._task.ramp_s)
         sample = self._surface.sample(d["uv0"], d["direction"], s)
         if segment.phase == TRANSFER:
             lever = self._reach + self._task.start_height_m
-            x, force = sample.c + lever * sample.n, zero
+            x, force = sample.c + lever * sample.n, np.zeros(3)
         else:
-            compliance = 1.0 / self._k_contact + 1.0 / stiffness
+            stiffness = self._schedule[entry][3]
             x, force = sample.c + self._offset(sample.n, stiffness), self._force(sample.n)
-            lever = self._reach - self._task.desired_force_N * compliance
+            lever = known["lever"]
         dx_ds = sample.dc + lever * sample.dn
         ddx_ds = sample.ddc + lever * sample.ddn
         xd, xdd = dx_ds * v, ddx_ds * v**2 + dx_ds * a
