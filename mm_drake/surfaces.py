@@ -55,27 +55,26 @@ class Surface:
             self._R = _rot_y(math.radians(workpiece.incline_deg))
         else:
             self._R = np.eye(3)
+        self._normal = self._R[:, 2].copy()
 
     def sample(self, uv0: np.ndarray, direction: np.ndarray, s: float) -> SurfaceSample:
         """The surface along the leg (u, v) = uv0 + s * direction (direction a unit 2-vector)."""
-        uv0 = np.asarray(uv0, dtype=float)
-        d = np.asarray(direction, dtype=float)
-        u, v = uv0 + s * d
+        d0, d1 = float(direction[0]), float(direction[1])
+        u, v = uv0[0] + s * d0, uv0[1] + s * d1
         zero = np.zeros(3)
         if self.kind != "curved_surface":
             c = self._p0 + self._R @ np.array([u, v, 0.0])
-            dc = self._R @ np.array([d[0], d[1], 0.0])
-            n = self._R[:, 2].copy()
-            return SurfaceSample(c=c, dc=dc, ddc=zero, n=n, dn=zero, ddn=zero)
+            dc = self._R @ np.array([d0, d1, 0.0])
+            return SurfaceSample(c=c, dc=dc, ddc=zero, n=self._normal.copy(), dn=zero, ddn=zero)
         radius = self._radius
         phi = u / radius
-        dphi = d[0] / radius
+        dphi = d0 / radius
         centre = self._p0 - np.array([0.0, 0.0, radius])
         n = np.array([math.sin(phi), 0.0, math.cos(phi)])
         dn = dphi * np.array([math.cos(phi), 0.0, -math.sin(phi)])
         ddn = -(dphi**2) * n
         c = centre + radius * n + np.array([0.0, v, 0.0])
-        dc = radius * dn + np.array([0.0, d[1], 0.0])
+        dc = radius * dn + np.array([0.0, d1, 0.0])
         ddc = radius * ddn
         return SurfaceSample(c=c, dc=dc, ddc=ddc, n=n, dn=dn, ddn=ddn)
 
