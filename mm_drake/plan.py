@@ -248,7 +248,19 @@ class EquilibriumPlan:
                 nominal=self._force(n, edge=False),
             )
         compliance = 1.0 / self._k_contact + 1.0 / stiffness
-        return dict(lever=self._reach - self._task.desired_force_N * compliance)
+        lever = self._reach - self._task.desired_force_N * compliance
+        if segment.phase == TRANSFER or not self._surface.flat:
+            return dict(lever=lever)
+        # On a plate the normal and the derivatives along the leg do not change with s.
+        sample = self._surface.sample(d["uv0"], d["direction"], 0.0)
+        return dict(
+            lever=lever,
+            axis=-sample.n,
+            offset=self._offset(sample.n, stiffness),
+            force=self._force(sample.n),
+            dx_ds=sample.dc + lever * sample.dn,
+            ddx_ds=sample.ddc + lever * sample.ddn,
+        )
 
     def evaluate(self, t: float) -> PlanSample:
         """The plan at time t (s)."""
@@ -282,6 +294,13 @@ class EquilibriumPlan:
             xd, xdd = ds / duration * delta, dds / duration**2 * delta
             return PlanSample(x, xd, xdd, -d["n"], force, segment.phase)
         s, v, a = cruise(t - segment.t0, d["length"], self._task.speed_m_s, self._task.ramp_s)
+        if "offset" in known:
+            x = self._surface.plate_point(d["uv0"], d["direction"], s) + known["offset"]
+            dx_ds, ddx_ds = known["dx_ds"], known["ddx_ds"]
+            xd, xdd = dx_ds * v, ddx_ds * v**2 + dx_ds * a
+            return PlanSample(
+                x, xd, xdd, known["axis"].copy(), known["force"].copy(), segment.phase
+            )
         sample = self._surface.sample(d["uv0"], d["direction"], s)
         if segment.phase == TRANSFER:
             lever = self._reach + self._task.start_height_m

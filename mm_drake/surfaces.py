@@ -56,15 +56,24 @@ class Surface:
         else:
             self._R = np.eye(3)
         self._normal = self._R[:, 2].copy()
+        self.flat = self.kind != "curved_surface"
+        """True for the plates: along a leg only the point c moves (n, dc are constant)."""
+
+    def _plane_point(self, u: float, v: float) -> np.ndarray:
+        return self._p0 + self._R @ np.array([u, v, 0.0])
+
+    def plate_point(self, uv0: np.ndarray, direction: np.ndarray, s: float) -> np.ndarray:
+        """The point c of :meth:`sample` on a plate (``flat``), without its derivatives."""
+        return self._plane_point(uv0[0] + s * float(direction[0]), uv0[1] + s * float(direction[1]))
 
     def sample(self, uv0: np.ndarray, direction: np.ndarray, s: float) -> SurfaceSample:
         """The surface along the leg (u, v) = uv0 + s * direction (direction a unit 2-vector)."""
         d0, d1 = float(direction[0]), float(direction[1])
         u, v = uv0[0] + s * d0, uv0[1] + s * d1
         zero = np.zeros(3)
-        if self.kind != "curved_surface":
-            c = self._p0 + self._R @ np.array([u, v, 0.0])
+        if self.flat:
             dc = self._R @ np.array([d0, d1, 0.0])
+            c = self._plane_point(u, v)
             return SurfaceSample(c=c, dc=dc, ddc=zero, n=self._normal.copy(), dn=zero, ddn=zero)
         radius = self._radius
         phi = u / radius
