@@ -201,13 +201,7 @@ def joint_servo_cost(servo) -> TaskCost:
         counted(JOINT_TARGET.pack(q_d=q_d, qd_d=np.full(5, 0.01))),
         counted(MACRO_SENSORS.pack(q=q, q_dot=np.full(5, 0.02))),
         Counted(servo.period),
-        servo.kp,
-        servo.kd,
-        servo.ki,
-        servo.tau_max,
-        servo.z_max,
-        servo.period,
-        servo.velocity_gain,
+        servo.constants,
         counted(memory),
         np.empty(5, dtype=object),
     )
@@ -262,16 +256,15 @@ def osqp_check_flops(n: int, m: int, nnz_p: int, nnz_a: int) -> OpCounts:
 
 
 def macro_trajectory_cost(generator) -> TaskCost:
-    """``MacroTrajectoryGenerator._update``: input checks (formula), the rotation check
-    ``rotation_check`` (instrumented kernel), X_R = x_a + R x_i, the QP
-    vectors ``qp_vectors`` and the warm start ``warm_start`` (instrumented), OSQP at its
-    iteration cap ``max_iterations`` (:func:`osqp_iteration_flops` each, plus
-    :func:`osqp_check_flops` every ``CHECK_TERMINATION`` iterations and at the last; adaptive
-    rho is off, so no refactorisation), the move projection ``_project`` and the state update
-    (instrumented)."""
-    from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
+    """``MacroTrajectoryGenerator._update``: the kernels ``prepare`` (input checks, the
+    rotation check, X_R = x_a + R x_i, the QP's vectors and the warm start) and ``apply_move``
+    (the move projection and the state update) instrumented, and OSQP at its iteration cap
+    ``max_iterations`` (:func:`osqp_iteration_flops` each, plus :func:`osqp_check_flops` every
+    ``CHECK_TERMINATION`` iterations and at the last; adaptive rho is off, so no
+    refactorisation)."""
     from mm_drake.jit import interpreted
-    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION
+    from mm_drake.layouts import MACRO_STATE, MACRO_TARGET, PLANNER_TARGETS
+    from mm_drake.systems.macro_trajectory import CHECK_TERMINATION, apply_move, prepare
 
     n_axis = generator.horizon
     n, m = 3 * n_axis, 6 * n_axis
@@ -284,29 +277,45 @@ def macro_trajectory_cost(generator) -> TaskCost:
         n, m, nnz_p, nnz_a
     ).scaled(checks)
 
-    x_i, x_a = counted([1e-3, -2e-3, 5e-4]), counted([0.6, 0.0, 0.4])
-    rotation = counted([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-    p0, v0 = counted([0.6, 0.0, 0.4]), counted([0.01, 0.0, 0.0])
-    xd_eq, xdd_eq = counted([0.05, 0.0, 0.0]), counted([0.1, 0.0, 0.0])
-
-    def vectors_and_move():
-        x_r = x_a + rotation @ x_i
-        q, _, _ = generator.qp_vectors(p0, v0, x_r, xd_eq, xdd_eq)
-        generator.warm_start(q, v0)
-        a0, v1, _ = generator._project(counted([0.1, -0.1, 0.05]), v0)
-        return p0 + generator.period * v0 + 0.5 * generator.period**2 * a0, v1
-
-    around, _ = count(vectors_and_move)
-    check, _ = count(
-        interpreted(rotation_check),
-        rotation.reshape(-1),
-        ROTATION_TOLERANCE,
-        np.empty(9, dtype=object),
+    target = counted(MACRO_TARGET.pack(x_ad=[0.6, 0.0, 0.4], xd_ad=[0.01, 0.0, 0.0]))
+    macro_state = counted(
+        MACRO_STATE.pack(
+            x_a=[0.6, 0.0, 0.4], R_WM=[[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+        )
     )
-    ops = around + check + solver + _validation(21)
+    targets = counted(PLANNER_TARGETS.pack(xd_eq=[0.05, 0.0, 0.0], xdd_eq=[0.1, 0.0, 0.0]))
+    constants = generator.constants()
+    prepared, ok = count(
+        interpreted(prepare),
+        constants,
+        generator._matrices,
+        target,
+        counted([1e-3, -2e-3, 5e-4]),
+        macro_state,
+        targets,
+        _objects(9),
+        _objects(3),
+        _objects(2 * n_axis),
+        _objects(n),
+        _objects(m),
+        _objects(m),
+        _objects(n),
+    )
+    solution = counted(np.tile([0.1, -0.1, 0.05], (n_axis, 1)).T.reshape(-1))
+    moved, _ = count(
+        interpreted(apply_move),
+        constants,
+        solution,
+        n_axis,
+        ok,
+        target,
+        _objects(3),
+        _objects(2),
+        _objects(1),
+    )
+    ops = prepared + moved + solver
     method = (
-        f"instrumented rotation_check/qp_vectors/warm_start/_project + OSQP formula x {iterations} "
-        "iterations "
+        f"instrumented prepare/apply_move + OSQP formula x {iterations} iterations "
         f"(the cap) and {checks} termination check(s), nnz(L) = {3 * nnz_l_axis}"
     )
     return TaskCost(ops, 0.0, method)
@@ -357,32 +366,27 @@ def _ik_evaluations(ik_params, trajectory_period: float) -> tuple[int, int]:
 
 
 def macro_ik_closed_form_cost(kinematics, q: np.ndarray) -> TaskCost:
-    """The closed-form update (``MacroKinematics.ik_closed_form`` and
-    ``joint_rates_closed_form``) instrumented at the pose FK(q): the eight branches, the
-    wrap/limit check and nearest-branch choice, the joint rates; plus o_d's normalisation
-    (norm: 3 mul, 2 add, 1 sqrt; 1 reciprocal and 3 mul) and the 9 finiteness compares
-    (formula). The work does not depend on the pose except at the singularities (cheaper)."""
+    """The closed-form update (``macro_ik.closed_form_update``) instrumented at the pose
+    FK(q): the finiteness checks, o_d's normalisation, the eight branches, the wrap/limit
+    check and nearest-branch choice, the joint rates. The work does not depend on the pose
+    except at the singularities (cheaper)."""
     from mm_drake.jit import interpreted
-    from mm_drake.kinematics.macro import (
-        closed_form_branches,
-        closed_form_rates,
-        nearest_branch,
-    )
+    from mm_drake.layouts import JOINT_TARGET, MACRO_TARGET
+    from mm_drake.systems.macro_ik import IK_WORK_SIZE, closed_form_update
 
     x_a, rotation = kinematics.fk(q)
-    geometry = kinematics.puma.vector()
-
-    def update():
-        target, axis, near = counted(x_a), counted(rotation[:, 2]), counted(q)
-        branches, q_d = np.empty(40, dtype=object), np.empty(5, dtype=object)
-        interpreted(closed_form_branches)(geometry, target, axis, near, branches)
-        interpreted(nearest_branch)(branches, near, kinematics.lower, kinematics.upper, q_d)
-        rates = np.empty(5, dtype=object)
-        interpreted(closed_form_rates)(geometry, q_d, counted([0.1, 0.0, 0.0]), rates)
-        return rates
-
-    ops, _ = count(update)
-    ops = ops + OpCounts(mul=6.0, add=2.0, sqrt=1.0, div=1.0) + _validation(9)
+    constants = np.concatenate(
+        [kinematics.puma.vector(), kinematics.lower, kinematics.upper, [1e-9]]
+    )
+    ops, _ = count(
+        interpreted(closed_form_update),
+        constants,
+        counted(MACRO_TARGET.pack(x_ad=x_a, xd_ad=[0.1, 0.0, 0.0])),
+        counted(rotation[:, 2]),
+        counted(JOINT_TARGET.pack(q_d=q)),
+        _objects(IK_WORK_SIZE),
+        _objects(1),
+    )
     return TaskCost(ops, 0.0, "instrumented closed-form IK (8 branches) and joint rates")
 
 
@@ -436,32 +440,34 @@ def pinocchio_joint_jacobian_flops(joints: int) -> OpCounts:
 
 def macro_state_cost() -> TaskCost:
     """``MacroStateEstimator.estimate``: Pinocchio's position, velocity and acceleration passes
-    and the joint Jacobians from the same placements (formulas), then the base acceleration
-    ``macro_state_estimator.base_acceleration`` instrumented (the task matrix, the 5x5 normal
-    equations, their Cholesky solution, J q'' + J' q')."""
+    and the joint Jacobians from the same placements (formulas), then the kernel
+    ``macro_state_estimator.estimate_state`` instrumented (the input checks and the base
+    acceleration: the task matrix, the 5x5 normal equations, their Cholesky solution,
+    J q'' + J' q')."""
     from mm_drake.jit import interpreted
     from mm_drake.kinematics.macro import MacroKinematics
-    from mm_drake.layouts import MACRO_STATE_SIZE
+    from mm_drake.layouts import MACRO_SENSORS, MACRO_STATE_SIZE
     from mm_drake.models import home_configuration
     from mm_drake.params import RobotParams
-    from mm_drake.systems.macro_state_estimator import base_acceleration
+    from mm_drake.systems.macro_state_estimator import ESTIMATE_WORK_SIZE, estimate_state
 
     kinematics = MacroKinematics()
-    q = home_configuration(RobotParams())
-    placement, _, bias, jacobian = kinematics.velocity_terms(q, np.full(5, 0.1))
+    q, q_dot = home_configuration(RobotParams()), np.full(5, 0.1)
+    placement, velocity, bias, jacobian = kinematics.velocity_terms(q, q_dot)
     kernel_ops, _ = count(
-        interpreted(base_acceleration),
-        counted(np.ascontiguousarray(jacobian).reshape(-1)),
-        counted(bias.vector),
-        counted(placement.rotation[:, 2]),
+        interpreted(estimate_state),
+        counted(MACRO_SENSORS.pack(q=q, q_dot=q_dot)),
         counted([0.1, -0.1, 0.05]),
-        np.empty(30, dtype=object),
-        np.empty(25, dtype=object),
-        np.empty(5, dtype=object),
-        np.empty(MACRO_STATE_SIZE, dtype=object),
+        counted(placement.translation),
+        counted(placement.rotation),
+        counted(velocity.vector),
+        counted(bias.vector),
+        counted(jacobian),
+        _objects(ESTIMATE_WORK_SIZE),
+        _objects(MACRO_STATE_SIZE),
     )
     ops = pinocchio_motion_flops(5) + pinocchio_joint_jacobian_flops(5) + kernel_ops
-    return TaskCost(ops, 0.0, "formula (Pinocchio) + instrumented base_acceleration")
+    return TaskCost(ops, 0.0, "formula (Pinocchio) + instrumented estimate_state")
 
 
 def planner_cost(planner, period: float) -> TaskCost:
