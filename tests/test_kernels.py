@@ -10,12 +10,13 @@ from mm_drake import jit
 from mm_drake.compute.partition import default_tasks
 from mm_drake.dynamics import impedance_law
 from mm_drake.hardware import dac_amplifier, position_velocity_unit, strain_gauge_adc
-from mm_drake.kinematics import macro as macro_kinematics
 from mm_drake.systems import (
     impedance_force,
     impedance_position,
     joint_servo,
+    macro_ik,
     macro_state_estimator,
+    macro_trajectory,
 )
 
 
@@ -68,10 +69,12 @@ def test_the_partition_counts_the_kernels_the_systems_run(monkeypatch):
         impedance_force.force_group,
         impedance_position.position_group,
         joint_servo.servo_tick,
-        macro_state_estimator.base_acceleration,
+        macro_state_estimator.estimate_state,
         strain_gauge_adc.gauge_reading,
         dac_amplifier.dac_write,
-        macro_kinematics.closed_form_branches,
+        macro_ik.closed_form_update,
+        macro_trajectory.prepare,
+        macro_trajectory.apply_move,
     }
     assert impedance_force.force_group is impedance_law.force_group
     assert position_velocity_unit.sensor_messages in KERNELS.values()
