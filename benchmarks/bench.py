@@ -7,7 +7,11 @@ In one process, pinned to one CPU:
    seconds from the scenario's start: wall seconds per simulated second;
 2. the same MultibodyPlant alone (``mm_drake.plant.add_robot`` with the scenario's robot and time
    step), from the same initial state, with constant actuation holding the actuated joints
-   against gravity at that state (u = -B^T tau_g), no controllers and no hardware;
+   against gravity at that state (u = -B^T tau_g), no controllers and no hardware (the pad is
+   off the plate there: no contact);
+2b. the plant alone again from the state the full run ended in (sliding on the plate, pressed)
+   with the torques the D/A applied then held constant: the plant's cost in contact, which the
+   full run pays for most of its span (``ratio_to_plant_in_contact``);
 3. a second run of the full diagram for ``--profile-duration`` seconds with every Python
    system's callbacks wrapped by a timer (how: below), giving each system's share.
 
@@ -105,19 +109,29 @@ def time_full(scenario: Scenario, duration: float) -> tuple[float, np.ndarray, d
         "unrestricted_updates_per_sim_s": simulator.get_num_unrestricted_updates() / duration,
         "publishes_per_sim_s": simulator.get_num_publishes() / duration,
     }
-    return wall / duration, x0, counts
+    end_context = plant.GetMyContextFromRoot(simulator.get_context())
+    contact = {
+        "x": plant.GetPositionsAndVelocities(end_context).copy(),
+        "u": plant.get_actuation_input_port().Eval(end_context).copy(),
+    }
+    return wall / duration, x0, counts, contact
 
 
-def time_plant_alone(scenario: Scenario, x0: np.ndarray, duration: float) -> float:
-    """Wall s per simulated s of the plant alone with constant gravity-holding actuation."""
+def time_plant_alone(
+    scenario: Scenario, x0: np.ndarray, duration: float, actuation: np.ndarray | None = None
+) -> tuple[float, float]:
+    """Wall s per simulated s of the plant alone from x0, with constant ``actuation`` (default:
+    holding the actuated joints against gravity at x0), and the largest number of point
+    contacts seen at the progress instants."""
     builder = DiagramBuilder()
     robot = add_robot(builder, scenario.robot, time_step=scenario.time_step)
     plant = robot.plant
-    scratch = plant.CreateDefaultContext()
-    plant.SetPositionsAndVelocities(scratch, x0)
-    tau_g = plant.CalcGravityGeneralizedForces(scratch)
-    B = plant.MakeActuationMatrix()
-    source = builder.AddNamedSystem("holding_torque", ConstantVectorSource(-B.T @ tau_g))
+    if actuation is None:
+        scratch = plant.CreateDefaultContext()
+        plant.SetPositionsAndVelocities(scratch, x0)
+        tau_g = plant.CalcGravityGeneralizedForces(scratch)
+        actuation = -plant.MakeActuationMatrix().T @ tau_g
+    source = builder.AddNamedSystem("holding_torque", ConstantVectorSource(actuation))
     builder.Connect(source.get_output_port(), plant.get_actuation_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -126,7 +140,9 @@ def time_plant_alone(scenario: Scenario, x0: np.ndarray, duration: float) -> flo
     )
     simulator.Initialize()
     wall = advance_with_progress(simulator, duration, "plant alone ")
-    return wall / duration
+    context = plant.GetMyContextFromRoot(simulator.get_context())
+    contacts = plant.get_contact_results_output_port().Eval(context).num_point_pair_contacts()
+    return wall / duration, contacts
 
 
 # --- per-system exclusive time -------------------------------------------------------------------
@@ -323,8 +339,9 @@ def main(argv: list[str] | None = None) -> int:
         f"  start to 10 ms simulated: cold cache {starts['cold_start_s']:.1f} s, warm "
         f"{starts['warm_start_s']:.1f} s (kernel compile {starts['compile_s']:.1f} s)"
     )
-    full, x0, counts = time_full(scenario, duration)
-    plant_only = time_plant_alone(scenario, x0, duration)
+    full, x0, counts, contact = time_full(scenario, duration)
+    plant_only, _ = time_plant_alone(scenario, x0, duration)
+    plant_contact, contacts = time_plant_alone(scenario, contact["x"], duration, contact["u"])
     shares, profiled = profile_shares(scenario, min(args.profile_duration, duration))
     results = {
         "scenario": args.scenario,
@@ -333,6 +350,9 @@ def main(argv: list[str] | None = None) -> int:
         "full_wall_s_per_sim_s": full,
         "plant_wall_s_per_sim_s": plant_only,
         "ratio": full / plant_only,
+        "plant_in_contact_wall_s_per_sim_s": plant_contact,
+        "plant_in_contact_point_contacts_at_end": contacts,
+        "ratio_to_plant_in_contact": full / plant_contact,
         "realtime_factor": 1.0 / full,
         "simulator_counts": counts,
         "start": starts,
@@ -350,6 +370,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{'':50s} {'wall s/sim s':>12s}")
     print(f"{'full diagram':50s} {full:12.3f}   real-time factor {1.0 / full:.2f}")
     print(f"{'plant alone':50s} {plant_only:12.3f}   ratio full/plant {full / plant_only:.1f}")
+    print(
+        f"{'plant alone, in contact (the run end state and torques)':50s} {plant_contact:12.3f}"
+        f"   ratio {full / plant_contact:.1f} ({contacts} contact(s) at the end)"
+    )
     print(
         f"simulator steps per sim s {counts['steps_per_sim_s']:.0f}, discrete updates "
         f"{counts['discrete_updates_per_sim_s']:.0f}, unrestricted "
