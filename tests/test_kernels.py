@@ -23,6 +23,8 @@ from mm_drake.systems import (
 def _package_kernels() -> dict[str, object]:
     kernels = {}
     for module_info in pkgutil.walk_packages(mm_drake.__path__, "mm_drake."):
+        if module_info.name.endswith(".__main__"):
+            continue  # a script: importing it runs it
         module = importlib.import_module(module_info.name)
         for name, value in vars(module).items():
             if jit.is_kernel(value) and value.py_func.__module__ == module.__name__:
