@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import copy
-from typing import NamedTuple
+import dataclasses
 
 import numpy as np
 import osqp
@@ -31,7 +31,8 @@ ACTIVE_FRACTION = 1.0 - 1e-6  # a move within this fraction of a limit is put on
 CHECK_TERMINATION = 25  # OSQP checks its residuals every 25 iterations (its default)
 
 
-class QpResult(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class QpResult:
     """OSQP's answer: x (3N, axis-major) m/s^2 and the iterations it used."""
 
     x: np.ndarray
