@@ -526,28 +526,25 @@ def adc_read_cost(channels: int, io_word_time: float) -> TaskCost:
     continuously and asynchronously in the A/D unit, §2.0: the controller never waits for it;
     its scan ages are a latency of the reading, not CPU time), then ``gauge_reading``
     instrumented: the range check of every code and the calibration f = q C code."""
-    from mm_drake.hardware.strain_gauge_adc import SENSED_ROWS, gauge_matrix, gauge_reading
+    from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC, gauge_reading
     from mm_drake.jit import interpreted
     from mm_drake.layouts import FORCE_READING, GAUGE_CODES, GAUGE_CODES_COUNTS
-    from mm_drake.params.hardware import GAUGE_CHANNELS, StrainGaugeParams
+    from mm_drake.params.hardware import GAUGE_CHANNELS
 
     if channels != GAUGE_CHANNELS:
         raise ValueError(f"adc_read_cost: channels = {channels}: the gauges have {GAUGE_CHANNELS}")
-    params = StrainGaugeParams()
-    gauge = gauge_matrix(params)
-    calibration = np.linalg.inv(gauge[:, SENSED_ROWS]).ravel()
+    adc = StrainGaugeADC()
     codes = np.ones(GAUGE_CODES.size, dtype=object)
     codes[GAUGE_CODES_COUNTS : GAUGE_CODES_COUNTS + channels] = counted(
         [120.0, -340.0, 56.0, 800.0, -20.0]
     )
     reading = np.zeros(FORCE_READING.size, dtype=object)
-    lsb = params.full_scale / 2.0 ** (params.adc_bits - 1)
     ops, _ = count(
         interpreted(gauge_reading),
-        counted(lsb, known=True),
-        Counted(-2048.0, known=True),
-        Counted(2047.0, known=True),
-        counted(calibration, known=True),
+        counted(adc.lsb, known=True),
+        Counted(adc.code_min, known=True),
+        Counted(adc.code_max, known=True),
+        counted(adc.calibration.ravel(), known=True),
         codes,
         reading,
     )
@@ -560,17 +557,18 @@ def dac_write_cost(channels: int, io_word_time: float) -> TaskCost:
     """Per channel one I/O write, and ``dac_write`` instrumented: the finiteness check, torque
     to code (a divide by the LSB and a rounding), the clip to the rails and the code's
     torque."""
-    from mm_drake.hardware.dac_amplifier import dac_write
+    from mm_drake.hardware.dac_amplifier import DacAmplifier, dac_write
     from mm_drake.jit import interpreted
 
+    dac = DacAmplifier()
     tau = np.zeros(channels, dtype=object)
     ops, _ = count(
         interpreted(dac_write),
         counted(np.linspace(-1.0, 1.0, channels)),
         np.zeros(channels),
-        counted(np.full(channels, 1.0e-3), known=True),
-        Counted(-2048.0, known=True),
-        Counted(2047.0, known=True),
+        counted(dac.lsb[:channels], known=True),
+        Counted(dac.code_min, known=True),
+        Counted(dac.code_max, known=True),
         tau,
         np.zeros(channels),
         np.zeros(channels),

@@ -27,6 +27,7 @@ code runs on the counting scalars.
 
 import contextlib
 import dataclasses
+import functools
 import math
 from collections.abc import Callable, Iterator
 
@@ -364,6 +365,14 @@ _ORIGINAL_ISFINITE = np.isfinite
 _ORIGINAL_ZEROS = np.zeros
 
 
+@functools.cache
+def _load_numba_target() -> None:
+    """Loads numba's CPU target once: numba registers numpy's ufuncs when it first loads (at
+    the first compile or cache load of a kernel), which must happen before :func:`counting`
+    replaces ``np.isfinite``."""
+    cpu_target.target_context.refresh()
+
+
 @contextlib.contextmanager
 def counting() -> Iterator[OpCounts]:
     """Counts the operations done on :class:`Counted` values inside the block.
@@ -371,9 +380,7 @@ def counting() -> Iterator[OpCounts]:
     Yields the :class:`OpCounts` being filled. Not thread-safe (it patches numpy functions for
     the duration of the block).
     """
-    # numba registers numpy's ufuncs when its CPU target first loads (at the first compile or
-    # cache load of a kernel): load it before np.isfinite is replaced below
-    cpu_target.target_context.refresh()
+    _load_numba_target()
     patches = [
         (np.linalg, "inv", _object_aware(np.linalg.inv, _counted_inv)),
         (np.linalg, "solve", _object_aware(np.linalg.solve, _counted_solve)),

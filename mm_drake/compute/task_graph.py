@@ -127,13 +127,9 @@ MESSAGES: tuple[Message, ...] = (
 )
 """Every message between two tasks (one port each)."""
 
-TAU_COMMAND_SIZES = (
-    layouts.MACRO_TORQUE.size,
-    layouts.MICRO_TORQUE.size,
-    1,
-)
-"""The ``tau_command`` Multiplexer's inputs u0 (macro D/A channels), u1 (micro), u2 (the
-spindle drive's channel, from the station)."""
+TAU_COMMAND_SIZES = tuple(layouts.ACTUATION.field_size(name) for name in layouts.ACTUATION.names)
+"""The ``tau_command`` Multiplexer's inputs (``layouts.ACTUATION``): u0 the macro D/A channels,
+u1 the micro's, u2 the spindle drive's channel (from the station)."""
 
 
 def task(name: str) -> TaskNode:

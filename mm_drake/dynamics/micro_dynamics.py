@@ -54,6 +54,7 @@ import functools
 import numpy as np
 
 from mm_drake.dynamics.linalg3 import cross3, mat_t_vec3, mat_vec3
+from mm_drake.dynamics.rotation import rotation_check
 from mm_drake.jit import kernel
 from mm_drake.kinematics.micro_exact import MicroKinematicState
 from mm_drake.kinematics.micro_geometry import MicroGeometry
@@ -77,6 +78,9 @@ STAGE_SELECTIONS = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0], 
 """Rows S_i: the axes of M along which stage i (x stage, y stage, tip carriage, spindle) moves
 with the tip."""
 _BASE_VECTORS = ("w_WM_W", "alpha_WM_W", "a_WMo_W")
+BASE_ROTATION_TOLERANCE = 1e-9
+"""max |R^T R - I| accepted for a BaseMotion's R_WM (a caller's exact rotation; the controllers'
+run-time check, ``rotation.ROTATION_TOLERANCE``, lets a drifted estimate through)."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -234,7 +238,7 @@ class BaseMotion:
 
     Raises:
       ValueError: naming the field, for a non-finite value, a wrong shape or an R_WM that is
-        not a rotation (max |R^T R - I| > 1e-9 or det < 0).
+        not a rotation (``rotation_check`` with max |R^T R - I| <= BASE_ROTATION_TOLERANCE).
     """
 
     R_WM: np.ndarray = dataclasses.field(default_factory=lambda: np.eye(3))
@@ -247,7 +251,7 @@ class BaseMotion:
         if R.shape != (3, 3) or not np.isfinite(R).all():
             raise ValueError(f"R_WM: expected a finite (3, 3) rotation, got {R!r}")
         vectors = [_vector3(getattr(self, name), name) for name in _BASE_VECTORS]
-        if np.abs(R.T @ R - np.eye(3)).max() > 1e-9 or np.linalg.det(R) < 0.0:
+        if not rotation_check(R.ravel(), BASE_ROTATION_TOLERANCE, np.empty(9)):
             raise ValueError(f"R_WM = {R.tolist()}: must be a rotation matrix")
         object.__setattr__(self, "R_WM", R)
         for name, value in zip(_BASE_VECTORS, vectors, strict=True):

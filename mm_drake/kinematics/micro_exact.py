@@ -43,7 +43,7 @@ import dataclasses
 
 import numpy as np
 
-from mm_drake.dynamics.linalg3 import inverse3
+from mm_drake.dynamics.linalg3 import inverse3, mat_vec3
 from mm_drake.jit import kernel
 from mm_drake.kinematics.micro_geometry import (
     MicroGeometry,
@@ -59,13 +59,6 @@ from mm_drake.layouts import MICRO_GEOMETRY_L
 def _row_dot(a, k, b, m):
     """Row k of the 3x3 row-major a dotted with row m of b."""
     return a[3 * k] * b[3 * m] + a[3 * k + 1] * b[3 * m + 1] + a[3 * k + 2] * b[3 * m + 2]
-
-
-@kernel
-def _times_vector(M, x, out):
-    """out = M x for a 3x3 row-major M."""
-    for k in range(3):
-        out[k] = M[3 * k] * x[0] + M[3 * k + 1] * x[1] + M[3 * k + 2] * x[2]
 
 
 @kernel
@@ -150,7 +143,7 @@ def exact_tip_rates(geometry, theta, theta_dot, tip, tip_dot, jdot_theta_dot):
     rhs = np.empty(3, theta.dtype)
     for k in range(3):
         rhs[k] = b[k] * theta_dot[k]
-    _times_vector(D_inverse, rhs, tip_dot)
+    mat_vec3(D_inverse, rhs, tip_dot)
     D_dot = D  # d_k_dot = X_dot - P'_k theta_dot_k, written over d_k once d_k . P''_k is used
     for k in range(3):
         d_ddP = _row_dot(D, k, ddP, k)
@@ -162,7 +155,7 @@ def exact_tip_rates(geometry, theta, theta_dot, tip, tip_dot, jdot_theta_dot):
             + D_dot[3 * k + 1] * tip_dot[1]
             + D_dot[3 * k + 2] * tip_dot[2]
         )
-    _times_vector(D_inverse, rhs, jdot_theta_dot)
+    mat_vec3(D_inverse, rhs, jdot_theta_dot)
     return True
 
 
@@ -178,7 +171,7 @@ def exact_evaluate(geometry, theta, theta_dot, tip, tip_dot, J, J_dot):
     for k in range(3):
         for m in range(3):
             J[3 * k + m] = D_inverse[3 * k + m] * b[m]
-    _times_vector(J, theta_dot, tip_dot)
+    mat_vec3(J, theta_dot, tip_dot)
     rhs = np.empty(9, theta.dtype)
     D_dot = D  # d_k_dot = X_dot - P'_k theta_dot_k, written over d_k once d_k . P''_k is used
     for k in range(3):
