@@ -84,6 +84,7 @@ from mm_drake.systems.macro_ik import MacroInverseKinematics
 from mm_drake.systems.macro_state_estimator import MacroStateEstimator
 from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
 from mm_drake.systems.planner import TrajectoryPlanner
+from mm_drake.systems.safety_monitor import SafetyMonitor
 
 MICRO_CONTROLLER_SIGNALS: dict[str, tuple[str, str, Layout | None]] = {
     **{name: ("planner", "targets", PLANNER_TARGETS) for name in PLANNER_TARGETS.names},
@@ -103,6 +104,11 @@ MICRO_CONTROLLER_INPUTS = tuple(
     )
 )
 """Every input port name a micro controller may have (connected by name)."""
+
+GATED_COMMANDS = {"u1": "micro_tau", "u0": "macro_tau"}
+"""The ``tau_command`` Multiplexer's inputs that pass through the safety monitor's gate: the
+D/A-write message to input ``u1`` (``u0``) goes to the monitor's input ``micro_tau``
+(``macro_tau``), and the monitor's output of that name goes to the Multiplexer."""
 
 LOG_PERIOD = 1.0e-3
 """Sample period of the logger, s (1 kHz: the force metrics resolve the contact transients)."""
@@ -271,20 +277,20 @@ class MacroMicroDiagram:
     ``systems`` maps every task of the task graph (``mm_drake.compute.task_graph``) to the
     system that runs it (the station for the sensor reads, the ``tau_command`` Multiplexer for
     the D/A writes); ``impedance`` is the force group (or the micro controller that replaced
-    it) and ``impedance_position`` the position group (None when the replacement has no
-    ``position_group`` input). ``logger`` samples, every LOG_PERIOD, one row laid out as
-    ``log_layout`` (one field per logged port: the station's state, contact_force_W,
-    force_reading and tau, the planner's targets, f_desired (as desired_force_W), phase and
-    o_d, the disturbance f_disturbance_W, the macro trajectory generator's macro_target,
-    xdd_ad and limit_active and the force group's fault as impedance_fault, those the
-    diagram has); ``log_arrays`` splits its log. ``holds`` are the partition's latency blocks
-    on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
+    it), ``impedance_position`` the position group and ``safety`` the safety monitor.
+    ``logger`` samples, every LOG_PERIOD, one row laid out as ``log_layout`` (one field per
+    logged port: the station's state, contact_force_W, force_reading and tau, the planner's
+    targets, f_desired (as desired_force_W), phase and o_d, the disturbance f_disturbance_W,
+    the macro trajectory generator's macro_target, xdd_ad and limit_active, the force group's
+    fault as impedance_fault, those the diagram has, and the safety monitor's mode, reason and
+    source as safety_mode, safety_reason, safety_source); ``log_arrays`` splits its log.
+    ``holds`` are the partition's latency blocks on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
 
     diagram: Diagram
     station: Station
     planner: TrajectoryPlanner
     impedance: LeafSystem
-    impedance_position: ImpedancePositionGroup | None
+    impedance_position: ImpedancePositionGroup
     estimator: MacroStateEstimator
     macro_trajectory: LeafSystem
     macro_ik: MacroInverseKinematics
@@ -296,6 +302,7 @@ class MacroMicroDiagram:
     systems: dict[str, object]
     holds: list
     meshcat: object = None
+    safety: SafetyMonitor | None = None
 
     def initialize(self, root_context) -> None:
         """Puts the plant at the start pose (macro at q0, micro centred, spindle at speed) and
@@ -341,7 +348,10 @@ def build_diagram(
     from the sender's output port to the receiver's input port of the same name, through the
     partition's latency when the two tasks are on different units
     (``mm_drake.compute.apply.connect_with_latency``); the D/A-write tasks are the
-    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive).
+    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive), the
+    macro and micro ones through the safety monitor's gate (GATED_COMMANDS): the commands
+    arrive at the monitor's inputs with the latencies of the D/A-write messages and its gated
+    outputs feed the Multiplexer directly. The planner reads the monitor's mode (its retreat).
 
     Args:
       scenario: the validated scenario.
@@ -386,12 +396,15 @@ def build_diagram(
     else:
         _check_micro_controller(micro_controller)
     impedance = builder.AddNamedSystem(task("impedance_force").system, micro_controller)
-    position = None
-    if impedance.HasInputPort("position_group"):
-        position = builder.AddNamedSystem(
-            task("impedance_position").system,
-            ImpedancePositionGroup(scenario.robot, scenario.impedance),
-        )
+    # The position group is built for the safety monitor even when a micro controller
+    # without a position_group input replaces the force group.
+    position = builder.AddNamedSystem(
+        task("impedance_position").system,
+        ImpedancePositionGroup(scenario.robot, scenario.impedance),
+    )
+    safety = builder.AddNamedSystem(
+        task("safety_monitor").system, SafetyMonitor.from_scenario(scenario)
+    )
     estimator = builder.AddNamedSystem(
         task("macro_state").system,
         MacroStateEstimator(kinematics, q0, scenario.impedance.position_period),
@@ -417,6 +430,7 @@ def build_diagram(
         "macro_state": estimator,
         "impedance_force": impedance,
         "impedance_position": position,
+        "safety_monitor": safety,
         "macro_trajectory": macro_trajectory,
         "macro_ik": macro_ik,
         "joint_servos": servos,
@@ -437,14 +451,19 @@ def build_diagram(
 
     for message in MESSAGES:
         receiver = systems[message.receiver]
-        if receiver is None or not receiver.HasInputPort(message.input_port):
+        input_port = message.input_port
+        if receiver is commands and input_port in GATED_COMMANDS:
+            receiver, input_port = safety, GATED_COMMANDS[input_port]
+        if not receiver.HasInputPort(input_port):
             continue
         wire(
             message.sender,
             message.receiver,
             systems[message.sender].GetOutputPort(message.port),
-            receiver.GetInputPort(message.input_port),
+            receiver.GetInputPort(input_port),
         )
+    for index, name in GATED_COMMANDS.items():
+        builder.Connect(safety.GetOutputPort(name), commands.GetInputPort(index))
     for name, (sender, port, layout) in MICRO_CONTROLLER_SIGNALS.items():
         if impedance.HasInputPort(name):
             source = systems[sender].GetOutputPort(port)
@@ -478,6 +497,8 @@ def build_diagram(
             logged[name] = macro_trajectory.GetOutputPort(name)
     if impedance.HasOutputPort("fault"):
         logged["impedance_fault"] = impedance.GetOutputPort("fault")
+    for name in ("mode", "reason", "source"):
+        logged[f"safety_{name}"] = safety.GetOutputPort(name)
     log_layout = Layout("log", **{name: port.size() for name, port in logged.items()})
     rows = builder.AddNamedSystem(
         "log_rows", Multiplexer([log_layout.field_size(name) for name in log_layout.names])
@@ -505,6 +526,7 @@ def build_diagram(
         systems=systems,
         holds=holds,
         meshcat=meshcat,
+        safety=safety,
     )
 
 

@@ -208,10 +208,11 @@ MICRO_MODEL_SIZE = MICRO_MODEL.size
 
 IMPEDANCE_FAULT = Layout("impedance_fault", gains=1, force=1, sensor=1, model=1)
 """The impedance force group's fault flags (1.0 = active): gains (invalid M_s, C_s or K_s on
-the input; the last valid gains held), force (f_x, f_y, f_z not finite or flagged invalid),
-sensor (theta, theta_dot, macro_state or X_0, X_0', X_0'' not finite, or R_WM not a rotation),
-model (the Jacobian singular, the kinematics unsolvable, the position group refused, or the law
-not finite). Under any but the gains fault the torque is the safe torque."""
+the input; the last valid gains held), force (one of f_x, f_y, f_z not finite or flagged
+invalid: that axis degraded, its force taken as zero), sensor (theta, theta_dot, macro_state or
+X_0, X_0', X_0'' not finite, or R_WM not a rotation), model (the Jacobian singular, the
+kinematics unsolvable, the position group refused, or the law not finite). Under the sensor or
+model fault the torque is the safe torque."""
 IMPEDANCE_FAULT_GAINS = IMPEDANCE_FAULT.offset("gains")
 IMPEDANCE_FAULT_FORCE = IMPEDANCE_FAULT.offset("force")
 IMPEDANCE_FAULT_SENSOR = IMPEDANCE_FAULT.offset("sensor")
@@ -390,3 +391,78 @@ IMPEDANCE_CONFIG_ALPHA = IMPEDANCE_CONFIG.offset("alpha")
 IMPEDANCE_CONFIG_GEOMETRY = IMPEDANCE_CONFIG.offset("geometry")
 IMPEDANCE_CONFIG_MODEL = IMPEDANCE_CONFIG.offset("model")
 IMPEDANCE_CONFIG_SIZE = IMPEDANCE_CONFIG.size
+# --- safety (mm_drake.systems.safety_monitor, mm_drake.dynamics.safety_law): the monitor's
+# messages, its constants and its memory.
+
+VALID_FLAGS = Layout("valid_flags", valid=8)
+"""The position/velocity unit's flags of its 8 channels (``encoder_valid``, ``velocity_valid``:
+macro joints 1-5, micro arms 1-3; 1.0 = valid), read by the safety monitor."""
+FORCE_DESIRED = Layout("f_desired", f_desired=3)
+"""The planner's nominal force of the surface on the tool, in W [N], to the safety monitor."""
+SAFETY_MODE = Layout("safety_mode", mode=1)
+"""The safety monitor's mode (``mm_drake.dynamics.safety_law`` MODE_*) to the planner."""
+SAFETY_CONFIG = Layout(
+    "safety_config",
+    period=1,
+    force_limit=1,
+    force_relative=1,
+    force_nominal=1,
+    clear_time=1,
+    contact_lost_fraction=1,
+    contact_lost_time=1,
+    needed=3,
+    stuck_torque=1,
+    stuck_speed=1,
+    stuck_time=1,
+)
+"""The constants of ``safety_law.safety_update``: the monitor's period [s], the payload limit
+[N], the relative limit force_ratio |F_des| (inf when the task asks for no force) [N], |F_des|
+the task's nominal force [N], the clear time [s], the contact-lost fraction [-] and time [s],
+1.0 for each force channel the task's normal force needs, the stuck torque [N*m], speed
+[rad/s] and time [s]."""
+SAFETY_CONFIG_PERIOD = SAFETY_CONFIG.offset("period")
+SAFETY_CONFIG_FORCE_LIMIT = SAFETY_CONFIG.offset("force_limit")
+SAFETY_CONFIG_FORCE_RELATIVE = SAFETY_CONFIG.offset("force_relative")
+SAFETY_CONFIG_FORCE_NOMINAL = SAFETY_CONFIG.offset("force_nominal")
+SAFETY_CONFIG_CLEAR_TIME = SAFETY_CONFIG.offset("clear_time")
+SAFETY_CONFIG_LOST_FRACTION = SAFETY_CONFIG.offset("contact_lost_fraction")
+SAFETY_CONFIG_LOST_TIME = SAFETY_CONFIG.offset("contact_lost_time")
+SAFETY_CONFIG_NEEDED = SAFETY_CONFIG.offset("needed")
+SAFETY_CONFIG_STUCK_TORQUE = SAFETY_CONFIG.offset("stuck_torque")
+SAFETY_CONFIG_STUCK_SPEED = SAFETY_CONFIG.offset("stuck_speed")
+SAFETY_CONFIG_STUCK_TIME = SAFETY_CONFIG.offset("stuck_time")
+SAFETY_CONFIG_SIZE = SAFETY_CONFIG.size
+SAFETY_MEMORY = Layout(
+    "safety_memory",
+    mode=1,
+    reason=1,
+    source=1,
+    limp=1,
+    clear_timer=1,
+    contact_made=1,
+    lost_timer=1,
+    stuck_timer=3,
+    macro_tau=5,
+    micro_safe_tau=3,
+)
+"""The safety monitor's state: the mode and reason codes (``safety_law`` MODE_*, REASON_*),
+the channel the reason concerns (-1: none), 1.0 while this tick's force is above the limit
+(the micro's command is then its safe torque), the time every fault has been absent [s], 1.0
+once the task's force was reached in run mode, the time the force has been lost [s], the time
+each micro arm's torque has been unanswered [s], the macro command held on hold and stop
+[N*m] and the micro's safe torque K_F theta - J^T M_T R^T g [N*m]."""
+SAFETY_MEMORY_MODE = SAFETY_MEMORY.offset("mode")
+SAFETY_MEMORY_REASON = SAFETY_MEMORY.offset("reason")
+SAFETY_MEMORY_SOURCE = SAFETY_MEMORY.offset("source")
+SAFETY_MEMORY_LIMP = SAFETY_MEMORY.offset("limp")
+SAFETY_MEMORY_CLEAR_TIMER = SAFETY_MEMORY.offset("clear_timer")
+SAFETY_MEMORY_CONTACT_MADE = SAFETY_MEMORY.offset("contact_made")
+SAFETY_MEMORY_LOST_TIMER = SAFETY_MEMORY.offset("lost_timer")
+SAFETY_MEMORY_STUCK_TIMER = SAFETY_MEMORY.offset("stuck_timer")
+SAFETY_MEMORY_MACRO_TAU = SAFETY_MEMORY.offset("macro_tau")
+SAFETY_MEMORY_MICRO_SAFE_TAU = SAFETY_MEMORY.offset("micro_safe_tau")
+SAFETY_MEMORY_SIZE = SAFETY_MEMORY.size
+RETREAT_STATE = Layout("retreat_state", offset=1, rate=1)
+"""The planner's retreat of X_0 along the surface normal: the distance [m] and its rate [m/s]."""
+RETREAT_STATE_OFFSET = RETREAT_STATE.offset("offset")
+RETREAT_STATE_RATE = RETREAT_STATE.offset("rate")

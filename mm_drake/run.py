@@ -25,6 +25,9 @@ The log (``log.npz``, SI units, W frame unless the name says otherwise, one row 
     x_ad, xd_ad, xdd_ad (N,3)  the macro trajectory generator's desired macro tip, m, m/s, m/s^2
     limit_active (N,2)     its [acceleration, velocity] limit flags
     impedance_fault (N,4)  the impedance law's fault flags
+    safety_mode (N,)       the safety monitor's mode code (dynamics.safety_law.MODE_NAMES)
+    safety_reason (N,)     its reason code (dynamics.safety_law.REASON_NAMES)
+    safety_source (N,)     the channel the reason concerns (-1: none)
 
 A run folder holds scenario.yaml (the resolved scenario, after ``--set``), log.npz (compressed,
 with its metadata under ``_meta``), summary.json (the figures, the units of the log keys, the
@@ -56,6 +59,8 @@ from mm_drake.layouts import ACTUATION, FORCE_READING, GAUGE_READING, MACRO_TARG
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
 from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
 
+SAFETY_LOG_KEYS = ("safety_mode", "safety_reason", "safety_source")
+"""The safety monitor's log keys (one code per sample)."""
 SETTLE_S = 0.2
 """Time after the slide starts before the force-tracking figures are taken, s."""
 PROGRESS_STEP_S = 0.05
@@ -130,6 +135,7 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
             else {}
         ),
         **{name: data[name] for name in ("limit_active", "impedance_fault") if name in data},
+        **{name: data[name][:, 0] for name in SAFETY_LOG_KEYS if name in data},
     )
 
 
@@ -249,6 +255,9 @@ LOG_UNITS = {
     "xdd_ad": "m/s^2",
     "limit_active": "1 (flag)",
     "impedance_fault": "1 (flag)",
+    "safety_mode": "code (run 0, hold 1, retreat 2, stop 3)",
+    "safety_reason": "code (see docs/safety.md)",
+    "safety_source": "channel index (-1: none)",
 }
 """The unit of every log key (written into summary.json and log.npz)."""
 SCHEMA_VERSION = 2

@@ -28,6 +28,7 @@ from mm_drake.params import (
 from mm_drake.params.base import FINITE, NONNEGATIVE, POSITIVE, param
 from mm_drake.params.compute import ComputeConfig
 from mm_drake.params.planner import PlannerParams
+from mm_drake.params.safety import SafetyParams
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -134,7 +135,8 @@ class DisturbanceConfig:
 class Scenario:
     """One run of the robot: the mechanism and work piece, the plant step, the hardware, the
     impedance law (``impedance.mass``/``damping``/``stiffness`` per world axis and its rates),
-    its schedule, the task, a disturbance, the macro's controllers and the planner."""
+    its schedule, the task, a disturbance, the macro's controllers, the planner, the compute
+    partition and the safety monitor's thresholds."""
 
     name: str = "unnamed"
     description: str = ""
@@ -155,6 +157,7 @@ class Scenario:
     macro_control: MacroControlParams = dataclasses.field(default_factory=MacroControlParams)
     planner: PlannerParams = dataclasses.field(default_factory=PlannerParams)
     compute: ComputeConfig = dataclasses.field(default_factory=ComputeConfig)
+    safety: SafetyParams = dataclasses.field(default_factory=SafetyParams)
 
     def _validate_extra(self, prefix: str) -> None:
         for i, phase in enumerate(self.impedance_schedule):

@@ -176,6 +176,36 @@ def impedance_force_cost(force) -> TaskCost:
     return TaskCost(ops, 0.0, "instrumented kernel force_group")
 
 
+def safety_monitor_cost(monitor) -> TaskCost:
+    """One tick of the safety monitor (``SafetyMonitor``): its kernel
+    ``safety_law.safety_update`` interpreted on counting inputs (the flags of the 8 encoder and
+    velocity channels and the 5 gauges, |f|, the contact-loss test, the stuck test of the three
+    micro arms with J^T F_tip), on a tick in run with every check evaluated. Its memory
+    (timers, held commands) is plain floats: their few updates are not counted."""
+    from mm_drake.dynamics.safety_law import safety_update
+    from mm_drake.jit import interpreted
+    from mm_drake.layouts import POSITION_GROUP, SAFETY_MEMORY
+
+    inputs = _representative_impedance_inputs()
+    position = POSITION_GROUP.pack(
+        J=np.eye(3).ravel() * 0.1, J_inv=np.eye(3).ravel() * 10.0, tau_static=[0.1, 0.2, 0.3]
+    )
+    ops, _ = count(
+        interpreted(safety_update),
+        monitor.config,
+        counted(np.ones(8)),
+        counted(np.ones(8)),
+        counted(inputs["force_reading"]),
+        counted(inputs["micro_sensors"]),
+        counted(np.array([0.0, 0.0, 10.0])),
+        counted(position),
+        counted(np.array([0.5, -0.4, 0.3])),
+        counted(np.zeros(5)),
+        SAFETY_MEMORY.pack(source=-1.0, contact_made=1.0),
+    )
+    return TaskCost(ops, 0.0, "instrumented kernel safety_update")
+
+
 # --- the macro side ---------------------------------------------------------------------------
 
 

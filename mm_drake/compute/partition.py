@@ -74,6 +74,7 @@ def tasks_from_scenario(scenario) -> list[Task]:
     from mm_drake.systems.joint_servo import JointServos
     from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
     from mm_drake.systems.planner import TrajectoryPlanner
+    from mm_drake.systems.safety_monitor import SafetyMonitor
 
     validate(scenario)
     period = periods(scenario)
@@ -106,6 +107,10 @@ def tasks_from_scenario(scenario) -> list[Task]:
             0.0,
         ),
         "joint_servos": (costs.joint_servo_cost(JointServos(control.servo, robot.macro)), 0.0),
+        "safety_monitor": (
+            costs.safety_monitor_cost(SafetyMonitor.from_scenario(scenario)),
+            0.0,
+        ),
         "micro_dac_write": (costs.dac_write_cost(3, io_word), 0.0),
         "macro_dac_write": (costs.dac_write_cost(6, io_word), 0.0),
     }

@@ -24,8 +24,10 @@ tau_base of §1.2; F_tip = f[0:3] of the strain gauges, the force ON the tip in 
   written as a POSITION_GROUP vector.
 * ``force_group`` (the fastest rate): the gain filter, the validity checks, x_i and J' theta'
   from the kinematics, the law above with the held position group, tau and the estimates; under
-  a fault tau is the safe torque K_F theta - J^T M_T R^T g of the held position group
-  (gravity and flex-spring compensation only).
+  a sensor or model fault tau is the safe torque K_F theta - J^T M_T R^T g of the held position
+  group (gravity and flex-spring compensation only). An invalid force channel degrades its
+  axis only: F_tip takes zero there (that axis follows the target impedance without force
+  feedback) and the force fault is raised.
 
 Gains: g <- g + alpha (g_in - g), alpha = 1 - exp(-h / T), so a gain step changes tau
 gradually; gains that are not all finite and > 0 are ignored (the filter heads for the last
@@ -264,8 +266,9 @@ def force_group(
     Inputs: the PLANNER_TARGETS, MICRO_SENSORS, FORCE_READING, MACRO_STATE and POSITION_GROUP
     vectors. State, updated in place (each holds its last value on entry): tau (3, N*m), the
     estimates x_i (3, m, M) and X_R (3, m, W), the filtered gains (9) and their target (9),
-    fault (4, IMPEDANCE_FAULT). Returns True when no fault but the gains fault is raised (else
-    tau is the safe torque and the estimates are held)."""
+    fault (4, IMPEDANCE_FAULT). Returns True when no fault but the gains or force fault is
+    raised (else tau is the safe torque and the estimates are held); under the force fault the
+    invalid force channels are taken as zero."""
     kind = int(config[IMPEDANCE_CONFIG_KIND])
     passes = int(config[IMPEDANCE_CONFIG_PASSES])
     base_motion_terms = config[IMPEDANCE_CONFIG_BASE_MOTION_TERMS] != 0.0
@@ -291,15 +294,21 @@ def force_group(
         finite = finite and np.isfinite(sensors[MICRO_SENSORS_THETA + k])
     if not finite:
         fault[IMPEDANCE_FAULT_SENSOR] = 1.0
+    # A force channel that is invalid (or not finite) degrades its axis only: its force is
+    # taken as zero, so that axis of the tip follows the target impedance without force
+    # feedback, and the force fault is raised; the other axes keep their readings.
+    f_tip = np.empty_like(tau)
     for k in range(3):
         force = reading[FORCE_READING_F + k]
-        if not (np.isfinite(force) and reading[FORCE_READING_F_VALID + k] > 0.5):
+        if np.isfinite(force) and reading[FORCE_READING_F_VALID + k] > 0.5:
+            f_tip[k] = force
+        else:
+            f_tip[k] = 0.0
             fault[IMPEDANCE_FAULT_FORCE] = 1.0
     if position[POSITION_GROUP_FAULT] > 0.0:
         fault[IMPEDANCE_FAULT_MODEL] = 1.0
 
-    ok = fault[IMPEDANCE_FAULT_FORCE] == 0.0 and fault[IMPEDANCE_FAULT_SENSOR] == 0.0
-    ok = ok and fault[IMPEDANCE_FAULT_MODEL] == 0.0
+    ok = fault[IMPEDANCE_FAULT_SENSOR] == 0.0 and fault[IMPEDANCE_FAULT_MODEL] == 0.0
     if ok:
         theta = sensors[MICRO_SENSORS_THETA : MICRO_SENSORS_THETA + 3]
         theta_dot = sensors[MICRO_SENSORS_THETA_DOT : MICRO_SENSORS_THETA_DOT + 3]
@@ -317,7 +326,7 @@ def force_group(
                 gains,
                 macro_state,
                 R,
-                reading[FORCE_READING_F : FORCE_READING_F + 3],
+                f_tip,
                 tip,
                 jdot_theta_dot,
                 theta_dot,

@@ -92,6 +92,8 @@ _PAPER_ASSIGNMENT = (
     ("adc_read", "unit2"),
     ("micro_sensor_read", "unit2"),
     ("micro_dac_write", "unit2"),
+    # The safety monitor beside the force loop it guards (beyond the paper).
+    ("safety_monitor", "unit2"),
     # Everything at the position rates (Figure 11's slower level): the micro's position-only
     # terms, the macro's state from its encoders, its closed-form IK and joint servos.
     ("impedance_position", "unit3"),

@@ -50,10 +50,13 @@ class ImpedanceForceGroup(LeafSystem):
 
     Gains pass a first-order filter g <- g + (1 - exp(-h/T)) (g_in - g) (T =
     ``gain_time_constant``, h = ``force_period``); invalid input gains (not all finite and > 0)
-    are ignored and raise the gains fault. Faults (``fault`` output, FAULT_NAMES): invalid force
-    readings, non-finite sensor/motion/target inputs, an R_WM that is not a rotation, a refused
-    position group or a singular Jacobian never become a torque: tau is then the safe torque
-    K_F theta - J^T M_T R^T g of the held position group, and the estimates are held.
+    are ignored and raise the gains fault. Faults (``fault`` output, FAULT_NAMES): non-finite
+    sensor/motion/target inputs, an R_WM that is not a rotation, a refused position group or a
+    singular Jacobian never become a torque: tau is then the safe torque
+    K_F theta - J^T M_T R^T g of the held position group, and the estimates are held. An
+    invalid force channel (f_x, f_y or f_z flagged invalid or not finite) degrades its axis
+    only: its force is taken as zero and the force fault raised; the safety monitor decides
+    whether the task may go on (``mm_drake.systems.safety_monitor``).
 
     The initialization event computes the position group from this system's own inputs (the
     position_group input still shows the state before initialization) and starts the gain

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mm_drake.layouts import PLANNER_TARGETS
+from mm_drake.dynamics.safety_law import MODE_RUN, retreat_distance, retreat_update
+from mm_drake.layouts import PLANNER_TARGETS, RETREAT_STATE, RETREAT_STATE_OFFSET, SAFETY_MODE
 from mm_drake.params import validate
 from mm_drake.params.planner import PlannerParams
 from mm_drake.plan import EquilibriumPlan
@@ -30,6 +31,14 @@ class TrajectoryPlanner(LeafSystem):
       the tool [N]; phase (1) the plan's phase index (``mm_drake.plan.PHASE_NAMES``).
     Computed output ports, the fields of targets for loggers and users: x_eq, xd_eq, xdd_eq,
       Ms, Cs, Ks (3 each).
+
+    Input port safety_mode (1, optional: unconnected means run): the safety monitor's mode
+    (``mm_drake.dynamics.safety_law``). Outside run, X_0 steps out along the surface normal
+    -o_d by d = |F_des| / k_n + ``safety.retreat_clearance`` (k_n the target stiffness along
+    the normal: the impedance spring slack, the pad above the surface); back in run, d returns
+    to zero at ``safety.reapproach_speed`` (X_0' carries the ramp's rate), so the force comes
+    back as a ramp from zero and the pad re-touches at that speed (``retreat_update``; the
+    retreat state, RETREAT_STATE, is a discrete state group).
     """
 
     _STATES = (("targets", PLANNER_TARGETS.size), ("o_d", 3), ("f_desired", 3), ("phase", 1))
@@ -40,6 +49,9 @@ class TrajectoryPlanner(LeafSystem):
         self._params = params or PlannerParams()
         validate(self._params, prefix="planner.")
         self.plan = EquilibriumPlan(scenario)
+        self._clearance = scenario.safety.retreat_clearance
+        self._reapproach_speed = scenario.safety.reapproach_speed
+        self._safety_mode = self.DeclareVectorInputPort("safety_mode", SAFETY_MODE.size)
         self._x_eq, self._xd_eq, self._xdd_eq, self._ms, self._cs, self._ks = (
             PLANNER_TARGETS.slice(name) for name in ("x_eq", "xd_eq", "xdd_eq", "Ms", "Cs", "Ks")
         )
@@ -50,6 +62,7 @@ class TrajectoryPlanner(LeafSystem):
             self._state_index[name] = index
             self.DeclareStateOutputPort(name, index)
         self._indices = tuple(self._state_index.values())
+        self._retreat = int(self.DeclareDiscreteState(RETREAT_STATE.size))
         targets = self._state_index["targets"]
         for field in PLANNER_TARGETS.names:
             self.DeclareVectorOutputPort(
@@ -86,8 +99,19 @@ class TrajectoryPlanner(LeafSystem):
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         t = context.get_time()
-        self._write(
-            self.plan.evaluate(t),
-            self.plan.impedance(t),
-            *(discrete_state.get_mutable_value(index) for index in self._indices),
+        plan, impedance = self.plan.evaluate(t), self.plan.impedance(t)
+        targets, o_d, f_desired, phase = (
+            discrete_state.get_mutable_value(index) for index in self._indices
         )
+        self._write(plan, impedance, targets, o_d, f_desired, phase)
+        mode = MODE_RUN
+        if self._safety_mode.HasValue(context):
+            mode = int(self._safety_mode.Eval(context)[0])
+        retreat = discrete_state.get_mutable_value(self._retreat)
+        if mode == MODE_RUN and retreat[RETREAT_STATE_OFFSET] == 0.0:
+            return
+        distance = retreat_distance(f_desired, o_d, impedance[2], self._clearance)
+        retreat_update(mode, self._params.period, distance, self._reapproach_speed, retreat)
+        offset, rate = retreat
+        targets[self._x_eq] -= offset * o_d
+        targets[self._xd_eq] -= rate * o_d

@@ -530,8 +530,6 @@ def test_gain_step_gives_bounded_per_step_torque_change():
 @pytest.mark.parametrize(
     "overrides, fault",
     [
-        (dict(f=[np.nan, 0.0, 0.0, 0.0, 0.0]), "force"),
-        (dict(f_valid=[1.0, 0.0, 1.0, 1.0, 1.0]), "force"),
         (dict(theta_dot=[0.0, np.inf, 0.0]), "sensor"),
         (dict(theta=[np.nan, 0.0, 0.0]), "sensor"),
         (dict(x_eq=[np.nan, 0.0, 0.0]), "sensor"),
@@ -556,6 +554,28 @@ def test_bad_readings_give_the_safe_torque(overrides, fault):
         refused = position_terms(bad, held=held)
         assert refused[L.slice("fault")][0] == 1.0
         np.testing.assert_array_equal(refused[:-1], held[:-1])
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [dict(f=[1.0, np.nan, 3.0, 0.1, 0.2]), dict(f_valid=[1.0, 0.0, 1.0, 1.0, 1.0])],
+)
+def test_a_bad_force_channel_degrades_its_axis_only(overrides):
+    """An invalid or non-finite f_y is a force fault that degrades the y axis alone: the law
+    runs as if f_y were zero (no force feedback there) and keeps f_x, f_z, instead of
+    dropping to the safe torque."""
+    good = make_inputs(theta=[0.02, 0.01, -0.02])
+    held = position_terms(good)
+    dut = ImpedanceForceGroup(ROBOT)
+    bad = dict(good, **{k: np.asarray(v, dtype=float) for k, v in overrides.items()})
+    update = force_update(dut, force_context(dut, bad, held))
+    zero_y = dict(good, f=np.array([1.0, 0.0, 3.0, 0.1, 0.2]))
+    expected = force_update(dut, force_context(dut, zero_y, held))
+    assert update["fault"][FAULT_NAMES.index("force")] == 1.0
+    np.testing.assert_array_equal(update["tau"], expected["tau"])
+    assert np.abs(update["tau"] - held[L.slice("tau_static")]).max() > 1e-3
+    with_y = force_update(dut, force_context(dut, good, held))
+    assert np.abs(with_y["tau"] - expected["tau"]).max() > 1e-6
 
 
 def test_a_refused_position_group_gives_the_safe_torque():

@@ -1,0 +1,323 @@
+"""The safety monitor's law (``mm_drake.systems.safety_monitor``), its D/A gate and the planner's
+retreat, as kernels. See docs/safety.md for the reactions and their reasons.
+
+Modes (the monitor's ``mode`` output), each with what the diagram does:
+
+    MODE_RUN      0  the task runs
+    MODE_HOLD     1  the macro's D/A channels hold the last command of run (its sensors cannot be
+                     trusted); the micro retreats (X_0 out along the surface normal)
+    MODE_RETREAT  2  the micro retreats; the macro runs
+    MODE_STOP     3  the micro's D/A channels are zero (amplifiers off: the flex bearings hold
+                     the arms), the macro's hold the last command of run; latched to the end
+
+Severity (for combining faults): run < retreat < hold < stop. A mode other than stop returns
+to run once every fault has been absent ``clear_time``; the planner then brings X_0 back into
+the surface at ``reapproach_speed`` (``retreat_update``), so force control resumes through a
+ramp from zero force.
+
+Reasons (the ``reason`` output; ``source`` is the channel it concerns, -1 for none: the
+position/velocity or D/A channel 0-7 for encoders, velocity and micro arms, the gauge channel
+0-4 for gauges):
+
+    REASON_NONE            0  no fault
+    REASON_FORCE_LIMIT     1  |f| above ``force_limit`` (the payload)          -> retreat
+    REASON_FORCE_RELATIVE  2  |f| above force_ratio |F_des|                    -> retreat
+    REASON_CONTACT_LOST    3  |f| below contact_lost_fraction |F_des| for contact_lost_time
+                              after the contact was made, while the plan asks for force -> retreat
+    REASON_GAUGE_NEEDED    4  a gauge channel the normal force needs is invalid -> retreat
+    REASON_GAUGE_DEGRADED  5  another gauge channel is invalid: its axis is degraded (the force
+                              group takes its force as zero), the task runs    -> run
+    REASON_MACRO_ENCODER   6  a macro encoder channel is invalid               -> hold
+    REASON_MACRO_VELOCITY  7  a macro velocity channel is invalid              -> hold
+    REASON_MICRO_ENCODER   8  a micro encoder channel is invalid               -> stop
+    REASON_MICRO_VELOCITY  9  a micro velocity channel is invalid              -> stop
+    REASON_MICRO_STUCK    10  a micro arm does not follow a sustained torque (its D/A stuck or
+                              its amplifier dead)                              -> stop
+
+While the measured force is above its limit the micro's command is its safe torque
+K_F theta - J^T M_T R^T g (gravity and flex-spring compensation only: the tip pushes on
+nothing) from the D/A write after the reading on, until the retreated X_0 takes the force away.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mm_drake.jit import kernel
+from mm_drake.layouts import (
+    FORCE_READING_F,
+    FORCE_READING_F_VALID,
+    MICRO_SENSORS_THETA_DOT,
+    POSITION_GROUP_J,
+    POSITION_GROUP_TAU_STATIC,
+    RETREAT_STATE_OFFSET,
+    RETREAT_STATE_RATE,
+    SAFETY_CONFIG_CLEAR_TIME,
+    SAFETY_CONFIG_FORCE_LIMIT,
+    SAFETY_CONFIG_FORCE_NOMINAL,
+    SAFETY_CONFIG_FORCE_RELATIVE,
+    SAFETY_CONFIG_LOST_FRACTION,
+    SAFETY_CONFIG_LOST_TIME,
+    SAFETY_CONFIG_NEEDED,
+    SAFETY_CONFIG_PERIOD,
+    SAFETY_CONFIG_STUCK_SPEED,
+    SAFETY_CONFIG_STUCK_TIME,
+    SAFETY_CONFIG_STUCK_TORQUE,
+    SAFETY_MEMORY_CLEAR_TIMER,
+    SAFETY_MEMORY_CONTACT_MADE,
+    SAFETY_MEMORY_LIMP,
+    SAFETY_MEMORY_LOST_TIMER,
+    SAFETY_MEMORY_MACRO_TAU,
+    SAFETY_MEMORY_MICRO_SAFE_TAU,
+    SAFETY_MEMORY_MODE,
+    SAFETY_MEMORY_REASON,
+    SAFETY_MEMORY_SOURCE,
+    SAFETY_MEMORY_STUCK_TIMER,
+)
+
+MODE_RUN, MODE_HOLD, MODE_RETREAT, MODE_STOP = 0, 1, 2, 3
+MODE_NAMES = ("run", "hold", "retreat", "stop")
+"""The modes by code (summary.json ``safety.final_mode`` and event reactions use these names)."""
+(
+    REASON_NONE,
+    REASON_FORCE_LIMIT,
+    REASON_FORCE_RELATIVE,
+    REASON_CONTACT_LOST,
+    REASON_GAUGE_NEEDED,
+    REASON_GAUGE_DEGRADED,
+    REASON_MACRO_ENCODER,
+    REASON_MACRO_VELOCITY,
+    REASON_MICRO_ENCODER,
+    REASON_MICRO_VELOCITY,
+    REASON_MICRO_STUCK,
+) = range(11)
+REASON_NAMES = (
+    "none",
+    "force_limit",
+    "force_relative",
+    "contact_lost",
+    "gauge_needed",
+    "gauge_degraded",
+    "macro_encoder",
+    "macro_velocity",
+    "micro_encoder",
+    "micro_velocity",
+    "micro_stuck",
+)
+"""The reasons by code (summary.json event kinds)."""
+MACRO_CHANNELS = 5
+"""Channels 0-4 of the position/velocity unit and the D/A are the macro's, 5-7 the micro's."""
+
+
+@kernel
+def severity(mode) -> int:
+    """Rank of a mode for combining faults: run 0, retreat 1, hold 2, stop 3."""
+    if mode == MODE_RETREAT:
+        return 1
+    if mode == MODE_HOLD:
+        return 2
+    if mode == MODE_STOP:
+        return 3
+    return 0
+
+
+@kernel
+def safety_update(
+    config,
+    encoder_valid,
+    velocity_valid,
+    reading,
+    micro_sensors,
+    f_desired,
+    position,
+    micro_command,
+    macro_command,
+    memory,
+) -> int:
+    """One tick of the monitor; returns the new mode.
+
+    Args (flat float64 arrays):
+      config: SAFETY_CONFIG;  encoder_valid, velocity_valid: VALID_FLAGS (8 each);
+      reading: FORCE_READING (f in M [N, N*m], f_valid);  micro_sensors: MICRO_SENSORS;
+      f_desired (3): the plan's force [N];  position: POSITION_GROUP (J, the static torque);
+      micro_command (3), macro_command (5): the commands arriving at the D/A gate [N*m];
+      memory: SAFETY_MEMORY, read and updated in place.
+    """
+    h = config[SAFETY_CONFIG_PERIOD]
+    mode = int(memory[SAFETY_MEMORY_MODE])
+    for k in range(3):
+        memory[SAFETY_MEMORY_MICRO_SAFE_TAU + k] = position[POSITION_GROUP_TAU_STATIC + k]
+    if mode == MODE_STOP:
+        memory[SAFETY_MEMORY_LIMP] = 0.0
+        return mode
+
+    new_mode = MODE_RUN
+    reason = REASON_NONE
+    source = -1
+    # Conditions in increasing severity; a later one of the same or higher rank wins.
+    all_valid = True
+    f_squared = 0.0
+    f_tip = np.empty_like(f_desired)
+    for k in range(3):
+        f_tip[k] = 0.0
+        value = reading[FORCE_READING_F + k]
+        valid = reading[FORCE_READING_F_VALID + k] > 0.5 and np.isfinite(value)
+        if valid:
+            f_tip[k] = value
+            f_squared += value * value
+        else:
+            all_valid = False
+            if config[SAFETY_CONFIG_NEEDED + k] > 0.5:
+                if severity(new_mode) <= severity(MODE_RETREAT):
+                    new_mode, reason, source = MODE_RETREAT, REASON_GAUGE_NEEDED, k
+            elif new_mode == MODE_RUN and reason == REASON_NONE:
+                reason, source = REASON_GAUGE_DEGRADED, k
+    for k in range(3, 5):
+        value = reading[FORCE_READING_F + k]
+        if not (reading[FORCE_READING_F_VALID + k] > 0.5 and np.isfinite(value)):
+            if new_mode == MODE_RUN and reason == REASON_NONE:
+                reason, source = REASON_GAUGE_DEGRADED, k
+    force = np.sqrt(f_squared)
+    nominal = config[SAFETY_CONFIG_FORCE_NOMINAL]
+    limp = 0.0
+    if force > config[SAFETY_CONFIG_FORCE_RELATIVE]:
+        limp = 1.0
+        if severity(new_mode) <= severity(MODE_RETREAT):
+            new_mode, reason, source = MODE_RETREAT, REASON_FORCE_RELATIVE, -1
+    if force > config[SAFETY_CONFIG_FORCE_LIMIT]:
+        limp = 1.0
+        if severity(new_mode) <= severity(MODE_RETREAT):
+            new_mode, reason, source = MODE_RETREAT, REASON_FORCE_LIMIT, -1
+    # Contact lost: only in run, once the task's force was reached.
+    wanted = np.sqrt(f_desired[0] ** 2 + f_desired[1] ** 2 + f_desired[2] ** 2)
+    asks = nominal > 0.0 and wanted >= 0.5 * nominal
+    if mode == MODE_RUN and asks and all_valid:
+        if force >= 0.5 * nominal:
+            memory[SAFETY_MEMORY_CONTACT_MADE] = 1.0
+        if memory[SAFETY_MEMORY_CONTACT_MADE] > 0.5 and (
+            force < config[SAFETY_CONFIG_LOST_FRACTION] * nominal
+        ):
+            memory[SAFETY_MEMORY_LOST_TIMER] += h
+        else:
+            memory[SAFETY_MEMORY_LOST_TIMER] = 0.0
+        if memory[SAFETY_MEMORY_LOST_TIMER] >= config[SAFETY_CONFIG_LOST_TIME] * (1.0 - 1e-9):
+            if severity(new_mode) <= severity(MODE_RETREAT):
+                new_mode, reason, source = MODE_RETREAT, REASON_CONTACT_LOST, -1
+    else:
+        memory[SAFETY_MEMORY_LOST_TIMER] = 0.0
+        if mode != MODE_RUN:
+            memory[SAFETY_MEMORY_CONTACT_MADE] = 0.0
+    # The macro's sensors.
+    for k in range(MACRO_CHANNELS):
+        if velocity_valid[k] < 0.5 and severity(new_mode) <= severity(MODE_HOLD):
+            new_mode, reason, source = MODE_HOLD, REASON_MACRO_VELOCITY, k
+    for k in range(MACRO_CHANNELS):
+        if encoder_valid[k] < 0.5 and severity(new_mode) <= severity(MODE_HOLD):
+            new_mode, reason, source = MODE_HOLD, REASON_MACRO_ENCODER, k
+    # A micro arm that does not follow its command: the accelerating torque
+    # tau - tau_static + J^T F_tip [N*m] (what the command adds to the arm's static balance)
+    # stays large while the arm does not move. Judged only with every force channel valid.
+    limp_before = memory[SAFETY_MEMORY_LIMP] > 0.5
+    for i in range(3):
+        sent = memory[SAFETY_MEMORY_MICRO_SAFE_TAU + i] if limp_before else micro_command[i]
+        drive = sent - position[POSITION_GROUP_TAU_STATIC + i]
+        for k in range(3):
+            drive += position[POSITION_GROUP_J + 3 * k + i] * f_tip[k]
+        speed = abs(micro_sensors[MICRO_SENSORS_THETA_DOT + i])
+        timer = SAFETY_MEMORY_STUCK_TIMER + i
+        if (
+            all_valid
+            and abs(drive) > config[SAFETY_CONFIG_STUCK_TORQUE]
+            and (speed < config[SAFETY_CONFIG_STUCK_SPEED])
+        ):
+            memory[timer] += h
+        else:
+            memory[timer] = 0.0
+        if memory[timer] >= config[SAFETY_CONFIG_STUCK_TIME] * (1.0 - 1e-9):
+            new_mode, reason, source = MODE_STOP, REASON_MICRO_STUCK, MACRO_CHANNELS + i
+    for k in range(MACRO_CHANNELS, MACRO_CHANNELS + 3):
+        if velocity_valid[k] < 0.5:
+            new_mode, reason, source = MODE_STOP, REASON_MICRO_VELOCITY, k
+    for k in range(MACRO_CHANNELS, MACRO_CHANNELS + 3):
+        if encoder_valid[k] < 0.5:
+            new_mode, reason, source = MODE_STOP, REASON_MICRO_ENCODER, k
+
+    if new_mode != MODE_RUN:
+        memory[SAFETY_MEMORY_CLEAR_TIMER] = 0.0
+        if severity(new_mode) >= severity(mode):
+            mode = new_mode
+            memory[SAFETY_MEMORY_REASON] = reason
+            memory[SAFETY_MEMORY_SOURCE] = source
+    elif mode != MODE_RUN:
+        memory[SAFETY_MEMORY_CLEAR_TIMER] += h
+        if memory[SAFETY_MEMORY_CLEAR_TIMER] >= config[SAFETY_CONFIG_CLEAR_TIME] * (1.0 - 1e-9):
+            mode = MODE_RUN
+            memory[SAFETY_MEMORY_CLEAR_TIMER] = 0.0
+    if mode == MODE_RUN:
+        memory[SAFETY_MEMORY_REASON] = reason
+        memory[SAFETY_MEMORY_SOURCE] = source
+    if mode == MODE_RUN or mode == MODE_RETREAT:
+        for k in range(MACRO_CHANNELS):
+            memory[SAFETY_MEMORY_MACRO_TAU + k] = macro_command[k]
+    memory[SAFETY_MEMORY_MODE] = mode
+    memory[SAFETY_MEMORY_LIMP] = limp if mode != MODE_STOP else 0.0
+    return mode
+
+
+@kernel
+def micro_gate(memory, command, out) -> None:
+    """The micro's D/A command (3) [N*m] through the gate: zero in stop, the safe torque while
+    the force is above its limit, else ``command``."""
+    mode = int(memory[SAFETY_MEMORY_MODE])
+    for k in range(3):
+        if mode == MODE_STOP:
+            out[k] = 0.0
+        elif memory[SAFETY_MEMORY_LIMP] > 0.5:
+            out[k] = memory[SAFETY_MEMORY_MICRO_SAFE_TAU + k]
+        else:
+            out[k] = command[k]
+
+
+@kernel
+def macro_gate(memory, command, out) -> None:
+    """The macro's D/A command (5) [N*m] through the gate: the last command of run or retreat
+    in hold and stop, else ``command``."""
+    mode = int(memory[SAFETY_MEMORY_MODE])
+    hold = mode == MODE_HOLD or mode == MODE_STOP
+    for k in range(MACRO_CHANNELS):
+        out[k] = memory[SAFETY_MEMORY_MACRO_TAU + k] if hold else command[k]
+
+
+@kernel
+def retreat_update(mode, period, retreat_distance, speed, state) -> None:
+    """One planner tick of the retreat of X_0 along the surface normal (RETREAT_STATE ``state``,
+    updated in place): outside run the offset steps to ``retreat_distance`` [m]; in run it
+    returns to zero at ``speed`` [m/s] (the rate entry is its derivative, m/s)."""
+    if mode != MODE_RUN:
+        state[RETREAT_STATE_OFFSET] = retreat_distance
+        state[RETREAT_STATE_RATE] = 0.0
+        return
+    offset = state[RETREAT_STATE_OFFSET]
+    if offset > 0.0:
+        offset = offset - speed * period
+        if offset > 0.0:
+            state[RETREAT_STATE_OFFSET] = offset
+            state[RETREAT_STATE_RATE] = -speed
+            return
+    state[RETREAT_STATE_OFFSET] = 0.0
+    state[RETREAT_STATE_RATE] = 0.0
+
+
+@kernel
+def retreat_distance(f_desired, o_d, stiffness, clearance) -> float:
+    """How far X_0 retreats along the surface normal -o_d [m]: |F_des| / k_n + clearance, with
+    k_n = sum K_s,i o_d,i^2 the target stiffness along the normal, so the impedance spring is
+    slack with the pad ``clearance`` above the surface."""
+    k_n = 0.0
+    force = 0.0
+    for k in range(3):
+        k_n += stiffness[k] * o_d[k] * o_d[k]
+        force += f_desired[k] * f_desired[k]
+    if k_n > 0.0:
+        return np.sqrt(force) / k_n + clearance
+    return clearance
