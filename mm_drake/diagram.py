@@ -105,10 +105,15 @@ MICRO_CONTROLLER_INPUTS = tuple(
 )
 """Every input port name a micro controller may have (connected by name)."""
 
-GATED_COMMANDS = {"u1": "micro_tau", "u0": "macro_tau"}
-"""The ``tau_command`` Multiplexer's inputs that pass through the safety monitor's gate: the
-D/A-write message to input ``u1`` (``u0``) goes to the monitor's input ``micro_tau``
-(``macro_tau``), and the monitor's output of that name goes to the Multiplexer."""
+GATED_COMMANDS = {
+    ("micro_dac_write", "u1"): "micro_tau",
+    ("macro_dac_write", "u0"): "macro_tau",
+    ("joint_servos", "joint_target"): "joint_target",
+}
+"""The messages that pass through the safety monitor's gate, (receiver task, input port) ->
+the monitor's port: the message goes to the monitor's input of that name (with the message's
+latency) and the monitor's output of that name to the receiver's port: the D/A commands
+(``tau_command``'s u1 micro, u0 macro) and the macro joint servos' target."""
 
 LOG_PERIOD = 1.0e-3
 """Sample period of the logger, s (1 kHz: the force metrics resolve the contact transients)."""
@@ -284,7 +289,8 @@ class MacroMicroDiagram:
     the macro trajectory generator's macro_target, xdd_ad and limit_active, the force group's
     fault as impedance_fault, those the diagram has, and the safety monitor's mode, reason and
     source as safety_mode, safety_reason, safety_source); ``log_arrays`` splits its log.
-    ``holds`` are the partition's latency blocks on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
+    ``holds`` are the partition's latency blocks on the wires; ``meshcat`` is whatever was
+    passed to ``build_diagram``."""
 
     diagram: Diagram
     station: Station
@@ -349,9 +355,10 @@ def build_diagram(
     partition's latency when the two tasks are on different units
     (``mm_drake.compute.apply.connect_with_latency``); the D/A-write tasks are the
     ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive), the
-    macro and micro ones through the safety monitor's gate (GATED_COMMANDS): the commands
-    arrive at the monitor's inputs with the latencies of the D/A-write messages and its gated
-    outputs feed the Multiplexer directly. The planner reads the monitor's mode (its retreat).
+    macro and micro ones through the safety monitor's gate, as the joint servos' target
+    (GATED_COMMANDS): they arrive at the monitor's inputs with the latencies of their messages
+    and its gated outputs feed the receivers directly. The planner reads the monitor's mode
+    (its retreat).
 
     Args:
       scenario: the validated scenario.
@@ -452,8 +459,9 @@ def build_diagram(
     for message in MESSAGES:
         receiver = systems[message.receiver]
         input_port = message.input_port
-        if receiver is commands and input_port in GATED_COMMANDS:
-            receiver, input_port = safety, GATED_COMMANDS[input_port]
+        gated = GATED_COMMANDS.get((message.receiver, input_port))
+        if gated is not None:
+            receiver, input_port = safety, gated
         if not receiver.HasInputPort(input_port):
             continue
         wire(
@@ -462,8 +470,8 @@ def build_diagram(
             systems[message.sender].GetOutputPort(message.port),
             receiver.GetInputPort(input_port),
         )
-    for index, name in GATED_COMMANDS.items():
-        builder.Connect(safety.GetOutputPort(name), commands.GetInputPort(index))
+    for (receiver, port), name in GATED_COMMANDS.items():
+        builder.Connect(safety.GetOutputPort(name), systems[receiver].GetInputPort(port))
     for name, (sender, port, layout) in MICRO_CONTROLLER_SIGNALS.items():
         if impedance.HasInputPort(name):
             source = systems[sender].GetOutputPort(port)

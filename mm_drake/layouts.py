@@ -443,14 +443,18 @@ SAFETY_MEMORY = Layout(
     lost_timer=1,
     stuck_timer=3,
     macro_tau=5,
+    macro_blind=5,
+    q_d=5,
     micro_safe_tau=3,
 )
 """The safety monitor's state: the mode and reason codes (``safety_law`` MODE_*, REASON_*),
 the channel the reason concerns (-1: none), 1.0 while this tick's force is above the limit
 (the micro's command is then its safe torque), the time every fault has been absent [s], 1.0
 once the task's force was reached in run mode, the time the force has been lost [s], the time
-each micro arm's torque has been unanswered [s], the macro command held on hold and stop
-[N*m] and the micro's safe torque K_F theta - J^T M_T R^T g [N*m]."""
+each micro arm's torque has been unanswered [s], the last macro D/A command of run or retreat
+[N*m], 1.0 for each macro channel whose encoder or velocity was invalid in this hold or stop,
+the last macro joint target q_d of run or retreat [rad] and the micro's safe torque
+K_F theta - J^T M_T R^T g [N*m]."""
 SAFETY_MEMORY_MODE = SAFETY_MEMORY.offset("mode")
 SAFETY_MEMORY_REASON = SAFETY_MEMORY.offset("reason")
 SAFETY_MEMORY_SOURCE = SAFETY_MEMORY.offset("source")
@@ -460,6 +464,8 @@ SAFETY_MEMORY_CONTACT_MADE = SAFETY_MEMORY.offset("contact_made")
 SAFETY_MEMORY_LOST_TIMER = SAFETY_MEMORY.offset("lost_timer")
 SAFETY_MEMORY_STUCK_TIMER = SAFETY_MEMORY.offset("stuck_timer")
 SAFETY_MEMORY_MACRO_TAU = SAFETY_MEMORY.offset("macro_tau")
+SAFETY_MEMORY_MACRO_BLIND = SAFETY_MEMORY.offset("macro_blind")
+SAFETY_MEMORY_Q_D = SAFETY_MEMORY.offset("q_d")
 SAFETY_MEMORY_MICRO_SAFE_TAU = SAFETY_MEMORY.offset("micro_safe_tau")
 SAFETY_MEMORY_SIZE = SAFETY_MEMORY.size
 RETREAT_STATE = Layout("retreat_state", offset=1, rate=1)

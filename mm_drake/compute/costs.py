@@ -201,6 +201,7 @@ def safety_monitor_cost(monitor) -> TaskCost:
         counted(position),
         counted(np.array([0.5, -0.4, 0.3])),
         counted(np.zeros(5)),
+        counted(np.zeros(10)),
         SAFETY_MEMORY.pack(source=-1.0, contact_made=1.0),
     )
     return TaskCost(ops, 0.0, "instrumented kernel safety_update")

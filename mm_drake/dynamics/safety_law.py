@@ -4,11 +4,13 @@ retreat, as kernels. See docs/safety.md for the reactions and their reasons.
 Modes (the monitor's ``mode`` output), each with what the diagram does:
 
     MODE_RUN      0  the task runs
-    MODE_HOLD     1  the macro's D/A channels hold the last command of run (its sensors cannot be
-                     trusted); the micro retreats (X_0 out along the surface normal)
+    MODE_HOLD     1  the macro holds: its servos hold the last joint target of run (q_d, with
+                     q_d' = 0) on the channels they can see, and each macro D/A channel whose
+                     encoder or velocity is invalid holds its last command of run; the micro
+                     retreats (X_0 out along the surface normal)
     MODE_RETREAT  2  the micro retreats; the macro runs
     MODE_STOP     3  the micro's D/A channels are zero (amplifiers off: the flex bearings hold
-                     the arms), the macro's hold the last command of run; latched to the end
+                     the arms), the macro holds as in hold; latched to the end
 
 Severity (for combining faults): run < retreat < hold < stop. A mode other than stop returns
 to run once every fault has been absent ``clear_time``; the planner then brings X_0 back into
@@ -47,7 +49,12 @@ from mm_drake.jit import kernel
 from mm_drake.layouts import (
     FORCE_READING_F,
     FORCE_READING_F_VALID,
+    JOINT_TARGET_Q_D,
+    JOINT_TARGET_QD_D,
     MICRO_SENSORS_THETA_DOT,
+    PLANNER_TARGETS_CS,
+    PLANNER_TARGETS_KS,
+    PLANNER_TARGETS_MS,
     POSITION_GROUP_J,
     POSITION_GROUP_TAU_STATIC,
     RETREAT_STATE_OFFSET,
@@ -67,9 +74,11 @@ from mm_drake.layouts import (
     SAFETY_MEMORY_CONTACT_MADE,
     SAFETY_MEMORY_LIMP,
     SAFETY_MEMORY_LOST_TIMER,
+    SAFETY_MEMORY_MACRO_BLIND,
     SAFETY_MEMORY_MACRO_TAU,
     SAFETY_MEMORY_MICRO_SAFE_TAU,
     SAFETY_MEMORY_MODE,
+    SAFETY_MEMORY_Q_D,
     SAFETY_MEMORY_REASON,
     SAFETY_MEMORY_SOURCE,
     SAFETY_MEMORY_STUCK_TIMER,
@@ -132,6 +141,7 @@ def safety_update(
     position,
     micro_command,
     macro_command,
+    joint_target,
     memory,
 ) -> int:
     """One tick of the monitor; returns the new mode.
@@ -141,6 +151,7 @@ def safety_update(
       reading: FORCE_READING (f in M [N, N*m], f_valid);  micro_sensors: MICRO_SENSORS;
       f_desired (3): the plan's force [N];  position: POSITION_GROUP (J, the static torque);
       micro_command (3), macro_command (5): the commands arriving at the D/A gate [N*m];
+      joint_target: JOINT_TARGET, the macro IK's target arriving at the servos' gate;
       memory: SAFETY_MEMORY, read and updated in place.
     """
     h = config[SAFETY_CONFIG_PERIOD]
@@ -259,6 +270,12 @@ def safety_update(
     if mode == MODE_RUN or mode == MODE_RETREAT:
         for k in range(MACRO_CHANNELS):
             memory[SAFETY_MEMORY_MACRO_TAU + k] = macro_command[k]
+            memory[SAFETY_MEMORY_Q_D + k] = joint_target[JOINT_TARGET_Q_D + k]
+            memory[SAFETY_MEMORY_MACRO_BLIND + k] = 0.0
+    else:
+        for k in range(MACRO_CHANNELS):
+            if encoder_valid[k] < 0.5 or velocity_valid[k] < 0.5:
+                memory[SAFETY_MEMORY_MACRO_BLIND + k] = 1.0
     memory[SAFETY_MEMORY_MODE] = mode
     memory[SAFETY_MEMORY_LIMP] = limp if mode != MODE_STOP else 0.0
     return mode
@@ -280,12 +297,32 @@ def micro_gate(memory, command, out) -> None:
 
 @kernel
 def macro_gate(memory, command, out) -> None:
-    """The macro's D/A command (5) [N*m] through the gate: the last command of run or retreat
-    in hold and stop, else ``command``."""
+    """The macro's D/A command (5) [N*m] through the gate: in hold and stop a channel whose
+    encoder or velocity went invalid sends its last command of run or retreat (its servo is
+    blind), else ``command``."""
     mode = int(memory[SAFETY_MEMORY_MODE])
     hold = mode == MODE_HOLD or mode == MODE_STOP
     for k in range(MACRO_CHANNELS):
-        out[k] = memory[SAFETY_MEMORY_MACRO_TAU + k] if hold else command[k]
+        if hold and memory[SAFETY_MEMORY_MACRO_BLIND + k] > 0.5:
+            out[k] = memory[SAFETY_MEMORY_MACRO_TAU + k]
+        else:
+            out[k] = command[k]
+
+
+@kernel
+def servo_gate(memory, joint_target, out) -> None:
+    """The joint servos' target (JOINT_TARGET) through the gate: in hold and stop the last q_d
+    of run or retreat with q_d' = 0 (the servos hold the macro where it was), else
+    ``joint_target``."""
+    mode = int(memory[SAFETY_MEMORY_MODE])
+    hold = mode == MODE_HOLD or mode == MODE_STOP
+    for k in range(MACRO_CHANNELS):
+        if hold:
+            out[JOINT_TARGET_Q_D + k] = memory[SAFETY_MEMORY_Q_D + k]
+            out[JOINT_TARGET_QD_D + k] = 0.0
+        else:
+            out[JOINT_TARGET_Q_D + k] = joint_target[JOINT_TARGET_Q_D + k]
+            out[JOINT_TARGET_QD_D + k] = joint_target[JOINT_TARGET_QD_D + k]
 
 
 @kernel
@@ -321,3 +358,14 @@ def retreat_distance(f_desired, o_d, stiffness, clearance) -> float:
     if k_n > 0.0:
         return np.sqrt(force) / k_n + clearance
     return clearance
+
+
+@kernel
+def retreat_damping(targets) -> None:
+    """Raises C_s of a PLANNER_TARGETS vector (in place) to at least the critical damping
+    2 sqrt(K_s M_s) per axis [N*s/m]: outside run the tip returns to the retreated X_0 without
+    overshoot (at the default 0.2 kg, 12 N*s/m, 1000 N/m, zeta = 0.42 would overshoot 23 %)."""
+    for k in range(3):
+        critical = 2.0 * np.sqrt(targets[PLANNER_TARGETS_KS + k] * targets[PLANNER_TARGETS_MS + k])
+        if targets[PLANNER_TARGETS_CS + k] < critical:
+            targets[PLANNER_TARGETS_CS + k] = critical

@@ -6,7 +6,12 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mm_drake.dynamics.safety_law import MODE_RUN, retreat_distance, retreat_update
+from mm_drake.dynamics.safety_law import (
+    MODE_RUN,
+    retreat_damping,
+    retreat_distance,
+    retreat_update,
+)
 from mm_drake.layouts import PLANNER_TARGETS, RETREAT_STATE, RETREAT_STATE_OFFSET, SAFETY_MODE
 from mm_drake.params import validate
 from mm_drake.params.planner import PlannerParams
@@ -37,8 +42,10 @@ class TrajectoryPlanner(LeafSystem):
     -o_d by d = |F_des| / k_n + ``safety.retreat_clearance`` (k_n the target stiffness along
     the normal: the impedance spring slack, the pad above the surface); back in run, d returns
     to zero at ``safety.reapproach_speed`` (X_0' carries the ramp's rate), so the force comes
-    back as a ramp from zero and the pad re-touches at that speed (``retreat_update``; the
-    retreat state, RETREAT_STATE, is a discrete state group).
+    back as a ramp from zero and the pad re-touches at that speed. Outside run C_s is also
+    raised to at least critical damping 2 sqrt(K_s M_s) (``retreat_damping``), so a tool
+    released after a pull-off returns to X_0 without overshooting into the surface
+    (``retreat_update``; the retreat state, RETREAT_STATE, is a discrete state group).
     """
 
     _STATES = (("targets", PLANNER_TARGETS.size), ("o_d", 3), ("f_desired", 3), ("phase", 1))
@@ -115,3 +122,5 @@ class TrajectoryPlanner(LeafSystem):
         offset, rate = retreat
         targets[self._x_eq] -= offset * o_d
         targets[self._xd_eq] -= rate * o_d
+        if mode != MODE_RUN:
+            retreat_damping(targets)

@@ -16,9 +16,11 @@ from mm_drake.dynamics.safety_law import (
     macro_gate,
     micro_gate,
     safety_update,
+    servo_gate,
 )
 from mm_drake.layouts import (
     FORCE_READING,
+    JOINT_TARGET,
     MACRO_TORQUE,
     MICRO_SENSORS,
     MICRO_TORQUE,
@@ -58,15 +60,19 @@ class SafetyMonitor(LeafSystem):
     never leaves run sends the D/A exactly what it would without the monitor):
       micro_tau = 0 in stop, the safe torque K_F theta - J^T M_T R^T g while the force is above
         its limit, else the micro_tau input;
-      macro_tau = the last macro_tau input of run or retreat in hold and stop, else the input.
+      macro_tau = in hold and stop, on a channel whose encoder or velocity went invalid (its
+        servo is blind), the last macro_tau input of run or retreat; else the input;
+      joint_target = in hold and stop the last q_d input of run or retreat with q_d' = 0 (the
+        servos hold the macro where it was), else the joint_target input.
 
     Input ports: encoder_valid, velocity_valid (8 each, VALID_FLAGS); force_reading (10,
     FORCE_READING); micro_sensors (6, MICRO_SENSORS); f_desired (3, the plan's force, N);
     position_group (34, POSITION_GROUP: J and the static torque); micro_tau (3, the force
-    group's command, N*m); macro_tau (5, the joint servos' command, N*m).
+    group's command, N*m); macro_tau (5, the joint servos' command, N*m); joint_target (10,
+    JOINT_TARGET, the macro IK's target).
     Output ports: mode, reason, source (1 each, state: the mode and reason codes of
     ``safety_law`` and the channel, -1 for none); micro_tau (3), macro_tau (5) the gated
-    commands, N*m.
+    commands, N*m; joint_target (10) the gated joint target.
     """
 
     def __init__(
@@ -116,6 +122,7 @@ class SafetyMonitor(LeafSystem):
         self._position_group = self.DeclareVectorInputPort("position_group", POSITION_GROUP.size)
         self._micro_tau = self.DeclareVectorInputPort("micro_tau", MICRO_TORQUE.size)
         self._macro_tau = self.DeclareVectorInputPort("macro_tau", MACRO_TORQUE.size)
+        self._joint_target = self.DeclareVectorInputPort("joint_target", JOINT_TARGET.size)
 
         memory = SAFETY_MEMORY.pack(source=-1.0)
         self._memory = self.DeclareDiscreteState(BasicVector(memory))
@@ -137,6 +144,12 @@ class SafetyMonitor(LeafSystem):
             MACRO_TORQUE.size,
             self._calc_macro,
             memory_ticket | {self.input_port_ticket(self._macro_tau.get_index())},
+        )
+        self.DeclareVectorOutputPort(
+            "joint_target",
+            JOINT_TARGET.size,
+            self._calc_joint_target,
+            memory_ticket | {self.input_port_ticket(self._joint_target.get_index())},
         )
         self._memory_index, self._mode_index, self._reason_index, self._source_index = (
             int(index) for index in (self._memory, self._mode, self._reason, self._source)
@@ -176,6 +189,7 @@ class SafetyMonitor(LeafSystem):
             self._position_group.Eval(context),
             self._micro_tau.Eval(context),
             self._macro_tau.Eval(context),
+            self._joint_target.Eval(context),
             memory,
         )
         discrete_state.get_mutable_value(self._mode_index)[0] = memory[SAFETY_MEMORY_MODE]
@@ -193,5 +207,12 @@ class SafetyMonitor(LeafSystem):
         macro_gate(
             context.get_discrete_state(self._memory_index).get_value(),
             self._macro_tau.Eval(context),
+            output.get_mutable_value(),
+        )
+
+    def _calc_joint_target(self, context: Context, output: BasicVector) -> None:
+        servo_gate(
+            context.get_discrete_state(self._memory_index).get_value(),
+            self._joint_target.Eval(context),
             output.get_mutable_value(),
         )
