@@ -55,12 +55,31 @@ from tqdm import tqdm
 
 from mm_drake import PACKAGE_DIR, __version__
 from mm_drake.diagram import MacroMicroDiagram, build_diagram
+from mm_drake.dynamics.safety_law import (
+    MACRO_CHANNELS,
+    MODE_NAMES,
+    MODE_RUN,
+    REASON_CONTACT_LOST,
+    REASON_FORCE_LIMIT,
+    REASON_FORCE_RELATIVE,
+    REASON_GAUGE_DEGRADED,
+    REASON_GAUGE_NEEDED,
+    REASON_MACRO_ENCODER,
+    REASON_MACRO_VELOCITY,
+    REASON_MICRO_ENCODER,
+    REASON_MICRO_STUCK,
+    REASON_MICRO_VELOCITY,
+    REASON_NAMES,
+    REASON_NONE,
+)
 from mm_drake.layouts import ACTUATION, FORCE_READING, GAUGE_READING, MACRO_TARGET, PLANNER_TARGETS
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
 from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
 
 SAFETY_LOG_KEYS = ("safety_mode", "safety_reason", "safety_source")
 """The safety monitor's log keys (one code per sample)."""
+GAUGE_CHANNEL_NAMES = ("f_x", "f_y", "f_z", "m_x", "m_y")
+"""The strain-gauge channels by index."""
 SETTLE_S = 0.2
 """Time after the slide starts before the force-tracking figures are taken, s."""
 PROGRESS_STEP_S = 0.05
@@ -227,6 +246,55 @@ def task_figures(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
         if after.any():
             figures["return_error_m"] = float(np.abs(error[after]).max())
     return figures
+
+
+def _source_name(reason: int, source: int) -> str:
+    """What a reason's channel is: "gauge f_z", "encoder 1 (macro joint 2)", "micro arm 1"."""
+    if source < 0:
+        return (
+            "force"
+            if reason in (REASON_FORCE_LIMIT, REASON_FORCE_RELATIVE, REASON_CONTACT_LOST)
+            else "none"
+        )
+    if reason in (REASON_GAUGE_NEEDED, REASON_GAUGE_DEGRADED):
+        return f"gauge {GAUGE_CHANNEL_NAMES[source]}"
+    kind = {
+        REASON_MACRO_ENCODER: "encoder",
+        REASON_MICRO_ENCODER: "encoder",
+        REASON_MACRO_VELOCITY: "velocity",
+        REASON_MICRO_VELOCITY: "velocity",
+        REASON_MICRO_STUCK: "dac",
+    }.get(reason, "channel")
+    joint = (
+        f"macro joint {source + 1}"
+        if source < MACRO_CHANNELS
+        else f"micro arm {source - MACRO_CHANNELS + 1}"
+    )
+    return f"{kind} {source} ({joint})"
+
+
+def safety_summary(log: dict[str, np.ndarray]) -> dict:
+    """The summary's ``safety`` block from the log's safety keys: every change of the monitor's
+    (mode, reason, source) as an event {"t": s, "kind": the reason's name ("cleared" when the
+    fault is gone), "source": the channel, "reaction": the new mode's name, or
+    "degraded_axis" for a gauge channel the task does without}, and the mode at the end."""
+    if "safety_mode" not in log or not len(log["t"]):
+        return dict(events=[], final_mode=MODE_NAMES[MODE_RUN])
+    t = log["t"]
+    codes = np.stack(
+        [log["safety_mode"], log["safety_reason"], log["safety_source"]], axis=1
+    ).astype(int)
+    previous = np.array([MODE_RUN, REASON_NONE, -1])
+    events = []
+    for row in np.flatnonzero(np.any(np.diff(codes, axis=0, prepend=[previous]) != 0, axis=1)):
+        mode, reason, source = (int(x) for x in codes[row])
+        if reason == REASON_NONE:
+            kind, origin = "cleared", "none"
+        else:
+            kind, origin = REASON_NAMES[reason], _source_name(reason, source)
+        reaction = "degraded_axis" if reason == REASON_GAUGE_DEGRADED else MODE_NAMES[mode]
+        events.append(dict(t=float(t[row]), kind=kind, source=origin, reaction=reaction))
+    return dict(events=events, final_mode=MODE_NAMES[int(codes[-1, 0])])
 
 
 LOG_UNITS = {
@@ -430,6 +498,7 @@ def run_scenario(
         phases=list(PHASE_NAMES),
         log_units=units,
         figures=task_figures(scenario, log),
+        safety=safety_summary(log),
     )
     meta = dict(schema_version=SCHEMA_VERSION, provenance=origin, units=units)
 
