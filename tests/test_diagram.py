@@ -12,7 +12,12 @@ from mm_drake.compute.apply import common_period, wire_delays
 from mm_drake.compute.partition import default_tasks, evaluate
 from mm_drake.compute.report import summary
 from mm_drake.compute.task_graph import MESSAGES
-from mm_drake.diagram import MICRO_CONTROLLER_INPUTS, MakeMacroMicroStation, build_diagram
+from mm_drake.diagram import (
+    GATED_COMMANDS,
+    MICRO_CONTROLLER_INPUTS,
+    MakeMacroMicroStation,
+    build_diagram,
+)
 from mm_drake.layouts import PLANNER_TARGETS
 from mm_drake.run import collect_log
 from mm_drake.scenario import load_scenario
@@ -101,12 +106,21 @@ def test_controllers_never_read_ground_truth_along_any_path(robot):
     assert {"micro_sensors", "force_reading", "macro_sensors"} <= reached
 
 
+def _receiving_port(robot, message):
+    """The system and input port a message arrives at: the receiver's, or the safety
+    monitor's for the commands through its gate (GATED_COMMANDS)."""
+    gated = GATED_COMMANDS.get((message.receiver, message.input_port))
+    if gated is not None:
+        return robot.safety, gated
+    return robot.systems[message.receiver], message.input_port
+
+
 def test_every_message_is_one_wire_between_its_tasks_systems(robot):
     for message in MESSAGES:
-        receiver = robot.systems[message.receiver]
+        receiver, input_port = _receiving_port(robot, message)
         sender = robot.systems[message.sender]
         source, port = _sources(robot.diagram)[
-            (receiver, int(receiver.GetInputPort(message.input_port).get_index()))
+            (receiver, int(receiver.GetInputPort(input_port).get_index()))
         ]
         if source is not sender:  # a hold on the wire
             assert source in robot.holds, message
@@ -130,12 +144,15 @@ def _probe(robot, connections):
     simulator.AdvanceTo(START)
     ports = {}
     for c in connections:
-        (message,) = [m for m in MESSAGES if (m.sender, m.receiver) == (c.sender, c.receiver)]
-        sender, receiver = robot.systems[c.sender], robot.systems[c.receiver]
+        (message,) = [
+            m for m in MESSAGES if (m.sender, m.receiver, m.port) == (c.sender, c.receiver, c.port)
+        ]
+        sender = robot.systems[c.sender]
+        receiver, input_port = _receiving_port(robot, message)
         ports[(c.sender, c.receiver)] = (
             sender.GetOutputPort(message.port),
             sender.GetMyContextFromRoot(context),
-            receiver.GetInputPort(message.input_port),
+            receiver.GetInputPort(input_port),
             receiver.GetMyContextFromRoot(context),
         )
     instants = START + GRID * np.arange(1, round(WINDOW / GRID) + 1)
@@ -201,7 +218,9 @@ def test_every_cross_unit_message_is_seen_exactly_its_latency_late(extra_latency
             )
             > 1
         )
-    assert moving >= len(crossing) - 1  # o_d (planner -> macro_ik) is constant on the plate
+    # Constant on the plate: o_d (planner -> macro_ik), f_desired (planner -> safety_monitor)
+    # and the safety mode (safety_monitor -> planner, run throughout).
+    assert moving >= len(crossing) - 3
 
 
 def test_holds_the_receivers_cannot_see_change_nothing_in_the_log():
@@ -259,7 +278,10 @@ class _UserController(LeafSystem):
 
 def test_a_micro_controller_takes_single_signals_by_name():
     robot = build_diagram(_scenario(), micro_controller=_UserController(), apply_partition=False)
-    assert robot.impedance_position is None
+    # The position group is built for the safety monitor (J, the safe torque) all the same.
+    assert not robot.impedance.HasInputPort("position_group")
+    index = int(robot.safety.GetInputPort("position_group").get_index())
+    assert _sources(robot.diagram)[(robot.safety, index)][0] is robot.impedance_position
     context = robot.diagram.CreateDefaultContext()
     robot.initialize(context)
     user = robot.impedance

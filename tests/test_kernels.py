@@ -17,6 +17,7 @@ from mm_drake.systems import (
     macro_ik,
     macro_state_estimator,
     macro_trajectory,
+    safety_monitor,
 )
 
 
@@ -77,6 +78,7 @@ def test_the_partition_counts_the_kernels_the_systems_run(monkeypatch):
         macro_ik.closed_form_update,
         macro_trajectory.prepare,
         macro_trajectory.apply_move,
+        safety_monitor.safety_update,
     }
     assert impedance_force.force_group is impedance_law.force_group
     assert position_velocity_unit.sensor_messages in KERNELS.values()

@@ -16,7 +16,7 @@ Tasks (in data-flow order, which breaks rate-monotonic priority ties):
     planner              planner          targets, o_d
     macro_state          macro_state_estimator     macro_state
     impedance_force      micro_controller          tau, x_i
-    safety_monitor       safety_monitor   mode (to the planner and both D/A writes)
+    safety_monitor       safety_monitor   mode (to the planner)
     impedance_position   impedance_position_group  position_group
     macro_trajectory     macro_trajectory_generator  macro_target, xdd_ad
     macro_ik             macro_ik         joint_target
@@ -24,10 +24,11 @@ Tasks (in data-flow order, which breaks rate-monotonic priority ties):
     micro_dac_write      tau_command      the D/A's micro channels (Multiplexer input u1)
     macro_dac_write      tau_command      the D/A's macro channels (Multiplexer input u0)
 
-The safety monitor (beyond the paper) runs at the force group's rate on its unit; its gate is
-part of the two D/A writes: each reads the mode (``mode`` messages) and sends the command it
-received (``tau``), the safe or zero micro torque, or the macro command it last sent
-(``mm_drake.systems.safety_monitor``, whose system carries the gate as computed outputs).
+The safety monitor (beyond the paper) runs at the force group's rate on its unit. Its gate on
+the D/A commands and the servos' target (``mm_drake.diagram.GATED_COMMANDS``) is modelled as
+computed outputs of its system, on the messages' own wires: the mode reaches the gate with no
+mailbox delay, which on the macro's unit is shorter than one D/A period and so unobservable
+there (``mm_drake.compute.apply``: L < gcd of the periods); it is not a message of its own.
 
 ``macro_state`` (the macro's forward kinematics and the motion of the micro frame from the
 measured joints, which the impedance law and the macro trajectory generator both need) is not
@@ -132,8 +133,7 @@ MESSAGES: tuple[Message, ...] = (
     Message("macro_ik", "joint_servos", "joint_target", layouts.JOINT_TARGET),
     Message("joint_servos", "macro_dac_write", "tau", layouts.MACRO_TORQUE, "u0"),
     # The safety monitor: every validity flag, the force, the micro's motion, the plan's force
-    # and the position group's J and static torque in; its mode to the planner (the retreat)
-    # and to both D/A writes (the gate).
+    # and the position group's J and static torque in; its mode to the planner (the retreat).
     Message("micro_sensor_read", "safety_monitor", "encoder_valid", layouts.VALID_FLAGS),
     Message("micro_sensor_read", "safety_monitor", "velocity_valid", layouts.VALID_FLAGS),
     Message("micro_sensor_read", "safety_monitor", "micro_sensors", layouts.MICRO_SENSORS),
@@ -141,8 +141,6 @@ MESSAGES: tuple[Message, ...] = (
     Message("planner", "safety_monitor", "f_desired", layouts.FORCE_DESIRED),
     Message("impedance_position", "safety_monitor", "position_group", layouts.POSITION_GROUP),
     Message("safety_monitor", "planner", "mode", layouts.SAFETY_MODE, "safety_mode"),
-    Message("safety_monitor", "micro_dac_write", "mode", layouts.SAFETY_MODE),
-    Message("safety_monitor", "macro_dac_write", "mode", layouts.SAFETY_MODE),
 )
 """Every message between two tasks (one port each)."""
 

@@ -2,8 +2,6 @@
 it changes the robot's mode and how the diagram recovers. The paper gives the payload only
 (§1); every other value is an assumption with its physical reason. See docs/safety.md."""
 
-from __future__ import annotations
-
 import dataclasses
 
 from mm_drake.params.base import param

@@ -28,10 +28,16 @@ def test_every_message_is_one_port_with_the_words_of_its_layout():
         "x_i": 3,
         "xdd_ad": 3,
         "o_d": 3,
+        "encoder_valid": 8,
+        "velocity_valid": 8,
+        "f_desired": 3,
+        "mode": 1,
     }
     for message in task_graph.MESSAGES:
         if message.port == "tau":
             assert message.words == {"micro_dac_write": 3, "macro_dac_write": 5}[message.receiver]
+        elif message.port == "mode":
+            assert message.words == 1
         else:
             assert message.words == sizes[message.port], message
     report = evaluate(default_tasks(), load_scenario("approach_slide_leave").compute)
@@ -78,7 +84,9 @@ def test_the_ad_conversion_is_the_force_readings_age_not_cpu_time():
     assert a0.sample_age == pytest.approx(GAUGE_CHANNELS * 3e-6)
     assert a1.sample_age == pytest.approx(GAUGE_CHANNELS * 6e-6)
     report = evaluate(default_tasks(slow), slow.compute)
-    (force,) = [c for c in report.connections if c.sender == "adc_read"]
+    (force,) = [
+        c for c in report.connections if (c.sender, c.receiver) == ("adc_read", "impedance_force")
+    ]
     assert force.age == pytest.approx(force.latency + GAUGE_CHANNELS * 6e-6)
     with pytest.raises(ValueError, match="adc_channel_time"):
         load_scenario("approach_slide_leave", ["compute.adc_channel_time=3e-6"])

@@ -21,7 +21,9 @@ def scenario():
 
 def test_ports(scenario):
     dut = TrajectoryPlanner(scenario)
-    assert dut.num_input_ports() == 0
+    assert dut.num_input_ports() == 1
+    assert dut.get_input_port(0).get_name() == "safety_mode"
+    assert dut.get_input_port(0).size() == 1
     sizes = {
         dut.get_output_port(i).get_name(): dut.get_output_port(i).size()
         for i in range(dut.num_output_ports())
