@@ -44,7 +44,7 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
-    Adder,
+    AffineSystem,
     ConstantVectorSource,
     MatrixGain,
     Multiplexer,
@@ -64,7 +64,6 @@ from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
 from mm_drake.kinematics.macro import MacroKinematics
 from mm_drake.layouts import (
     FORCE_READING,
-    MACRO_SENSORS,
     MACRO_TARGET,
     MICRO_SENSORS,
     PLANNER_TARGETS,
@@ -154,23 +153,19 @@ class Station:
 
 def _export_joint_messages(builder: DiagramBuilder, unit: PositionVelocityUnit) -> None:
     """Exports the position/velocity unit's messages ``macro_sensors`` and ``micro_sensors``
-    (its state output ports) and, for loggers and users, the per-quantity ports q, q_dot,
-    theta, theta_dot (Drake's C++ MatrixGain selections of the messages) and the flags."""
-    for message, layout, fields in (
-        ("macro_sensors", MACRO_SENSORS, ("q", "q_dot")),
-        ("micro_sensors", MICRO_SENSORS, ("theta", "theta_dot")),
+    (its state output ports), for loggers and users the per-quantity ports q, q_dot, theta,
+    theta_dot (the unit's slices of the messages, computed only when read) and the flags."""
+    for message in ("macro_sensors", "micro_sensors"):
+        builder.ExportOutput(unit.GetOutputPort(message), message)
+    for port, name in (
+        ("macro_q", "q"),
+        ("macro_q_dot", "q_dot"),
+        ("micro_theta", "theta"),
+        ("micro_theta_dot", "theta_dot"),
+        ("encoder_valid", "encoder_valid"),
+        ("velocity_valid", "velocity_valid"),
     ):
-        port = unit.GetOutputPort(message)
-        builder.ExportOutput(port, message)
-        for field in fields:
-            rows = list(range(layout.size))[layout.slice(field)]
-            pick = builder.AddNamedSystem(
-                f"{field}_channels", MatrixGain(_selector(rows, layout.size))
-            )
-            builder.Connect(port, pick.get_input_port())
-            builder.ExportOutput(pick.get_output_port(), field)
-    builder.ExportOutput(unit.GetOutputPort("encoder_valid"), "encoder_valid")
-    builder.ExportOutput(unit.GetOutputPort("velocity_valid"), "velocity_valid")
+        builder.ExportOutput(unit.GetOutputPort(port), name)
 
 
 def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None) -> Station:
@@ -217,15 +212,9 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     builder.ConnectInput("f_disturbance_W", wrench.GetInputPort("f_disturbance_W"))
     gauges = builder.AddNamedSystem("strain_gauge_adc", StrainGaugeADC(hardware.gauges))
     builder.Connect(wrench.GetOutputPort("wrench"), gauges.GetInputPort("wrench"))
-    reading = gauges.GetOutputPort("force_reading")
-    builder.ExportOutput(reading, "force_reading")
-    for name, field in (("f", "f"), ("f_valid", "f_valid")):
-        rows = list(range(FORCE_READING.size))[FORCE_READING.slice(field)]
-        pick = builder.AddNamedSystem(
-            f"{name}_channels", MatrixGain(_selector(rows, FORCE_READING.size))
-        )
-        builder.Connect(reading, pick.get_input_port())
-        builder.ExportOutput(pick.get_output_port(), name)
+    builder.ExportOutput(gauges.GetOutputPort("force_reading"), "force_reading")
+    builder.ExportOutput(gauges.GetOutputPort("f"), "f")
+    builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
 
     dac = builder.AddNamedSystem(
         "dac", DacAmplifier(hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))
@@ -236,20 +225,24 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
 
     tool = scenario.robot.tool
     spindle_v = nq + micro.spindle_joint.velocity_start()
-    speed_error = builder.AddNamedSystem(
-        "spindle_tachometer", MatrixGain(-tool.speed_gain * _selector([spindle_v], nx))
+    # The drive's request k (w* - w) from the plant's state, one C++ AffineSystem without
+    # state: y = D x + y0, D = -k e_w^T, y0 = k w*.
+    drive = builder.AddNamedSystem(
+        "spindle_drive",
+        AffineSystem(
+            A=np.zeros((0, 0)),
+            B=np.zeros((0, nx)),
+            f0=np.zeros(0),
+            C=np.zeros((1, 0)),
+            D=-tool.speed_gain * _selector([spindle_v], nx),
+            y0=[tool.speed_gain * tool.speed],
+        ),
     )
-    builder.Connect(plant.get_state_output_port(), speed_error.get_input_port())
-    setpoint = builder.AddNamedSystem(
-        "spindle_setpoint", ConstantVectorSource([tool.speed_gain * tool.speed])
-    )
-    spindle_sum = builder.AddNamedSystem("spindle_drive", Adder(2, 1))
-    builder.Connect(setpoint.get_output_port(), spindle_sum.get_input_port(0))
-    builder.Connect(speed_error.get_output_port(), spindle_sum.get_input_port(1))
+    builder.Connect(plant.get_state_output_port(), drive.get_input_port())
     limit = builder.AddNamedSystem(
         "spindle_limit", Saturation([-tool.torque_limit], [tool.torque_limit])
     )
-    builder.Connect(spindle_sum.get_output_port(), limit.get_input_port())
+    builder.Connect(drive.get_output_port(), limit.get_input_port())
     builder.ExportOutput(limit.get_output_port(), "spindle_command")
 
     builder.ExportOutput(plant.get_state_output_port(), "state")

@@ -146,10 +146,11 @@ class PositionVelocityUnit(LeafSystem):
     Input port:  theta (8) true joint angles, rad (channels as ``mm_drake.params.hardware``).
     Output ports (from discrete state, no direct feedthrough):
       macro_sensors (10) MACRO_SENSORS [q; q_dot];  micro_sensors (6) MICRO_SENSORS
-      [theta; theta_dot] (state output ports);  theta_measured, counts, homed, encoder_valid
-      (8) as QuadratureEncoder's theta_measured, counts, homed, valid;  theta_dot, mode,
-      velocity_valid (8) as VelocityEstimator's theta_dot, mode, valid (slices of the
-      registers).
+      [theta; theta_dot] (state output ports);  macro_q, macro_q_dot (5), micro_theta,
+      micro_theta_dot (3) their fields (slices, computed only when read);  theta_measured,
+      counts, homed, encoder_valid (8) as QuadratureEncoder's theta_measured, counts, homed,
+      valid;  theta_dot, mode, velocity_valid (8) as VelocityEstimator's theta_dot, mode,
+      valid (slices of the registers).
     """
 
     def __init__(
@@ -198,6 +199,18 @@ class PositionVelocityUnit(LeafSystem):
         self._registers = self.DeclareDiscreteState(UNIT_REGISTERS.size)
         self.DeclareStateOutputPort("macro_sensors", self._macro_sensors)
         self.DeclareStateOutputPort("micro_sensors", self._micro_sensors)
+        for name, group, layout, field in (
+            ("macro_q", self._macro_sensors, MACRO_SENSORS, "q"),
+            ("macro_q_dot", self._macro_sensors, MACRO_SENSORS, "q_dot"),
+            ("micro_theta", self._micro_sensors, MICRO_SENSORS, "theta"),
+            ("micro_theta_dot", self._micro_sensors, MICRO_SENSORS, "theta_dot"),
+        ):
+            self.DeclareVectorOutputPort(
+                name,
+                layout.field_size(field),
+                self._slice_of(group, layout.slice(field)),
+                prerequisites_of_calc={self.discrete_state_ticket(group)},
+            )
         for name in (
             "counts",
             "theta_measured",
@@ -210,15 +223,15 @@ class PositionVelocityUnit(LeafSystem):
             self.DeclareVectorOutputPort(
                 name,
                 ENCODER_CHANNELS,
-                self._register(UNIT_REGISTERS.slice(name)),
+                self._slice_of(self._registers, UNIT_REGISTERS.slice(name)),
                 prerequisites_of_calc={self.discrete_state_ticket(self._registers)},
             )
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
-    def _register(self, rows: slice):
+    def _slice_of(self, group: int, rows: slice):
         def calc(context: Context, output: BasicVector) -> None:
-            output.SetFromVector(context.get_discrete_state(self._registers).value()[rows])
+            output.SetFromVector(context.get_discrete_state(group).value()[rows])
 
         return calc
 

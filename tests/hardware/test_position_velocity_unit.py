@@ -39,6 +39,10 @@ def test_ports():
     assert sizes == dict(
         macro_sensors=10,
         micro_sensors=6,
+        macro_q=5,
+        macro_q_dot=5,
+        micro_theta=3,
+        micro_theta_dot=3,
         counts=8,
         theta_measured=8,
         homed=8,
