@@ -45,7 +45,6 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     AffineSystem,
-    ConstantVectorSource,
     MatrixGain,
     Multiplexer,
     Saturation,
@@ -543,10 +542,20 @@ class _MacroHold(LeafSystem):
 
 def _pulse_source(force_W: list[float], start: float, duration: float):
     """A force f_W for start <= t < start + duration, zero otherwise (a TrajectorySource of a
-    zero-order-hold PiecewisePolynomial, so it runs in C++)."""
+    zero-order-hold PiecewisePolynomial, so it runs in C++). No pulse: zero from a stateless
+    AffineSystem without inputs (y = y0), whose output Drake knows to be independent of time,
+    so the tool force and wrench built from it are not recomputed at every step (a
+    ConstantVectorSource's output depends on time)."""
     force = np.asarray(force_W, dtype=float).reshape(3, 1)
     if duration <= 0.0 or not np.any(force):
-        return ConstantVectorSource(np.zeros(3))
+        return AffineSystem(
+            A=np.zeros((0, 0)),
+            B=np.zeros((0, 0)),
+            f0=np.zeros(0),
+            C=np.zeros((3, 0)),
+            D=np.zeros((3, 0)),
+            y0=np.zeros(3),
+        )
     times = [0.0, start, start + duration, start + duration + 1.0]
     values = np.hstack([np.zeros((3, 1)), force, np.zeros((3, 1)), np.zeros((3, 1))])
     if start == 0.0:
