@@ -7,7 +7,7 @@ from pydrake.common.value import Value
 from pydrake.geometry import FramePoseVector
 from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.multibody.tree import RigidBody
-from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from mm_drake.jit import kernel
 
@@ -80,9 +80,11 @@ class ToolWrench(LeafSystem):
         carriage and X_WM of the micro housing, read by their bodies' geometry frames (two
         poses, not a list of every body's pose);
       f_disturbance_W (3) the force pushed onto the pad centre, N.
-    Output ports (evaluated on demand and cached on the inputs alone, the contact sums in a
-    cache entry both share; the plant is discrete, so they change only at its steps; the
-    arithmetic is the kernels ``add_contact`` and ``wrench_about_tip``):
+    Output ports (evaluated on demand and cached on the inputs alone; the plant is discrete,
+    so they change only at its steps; each sums the contacts itself, which costs less than a
+    cache entry the two would share, since the A/D reads the wrench at every step and the
+    logger the force at every other; the arithmetic is the kernels ``add_contact`` and
+    ``wrench_about_tip``):
       wrench (6) on the tool about the tip, in M [N*m, N] (the strain gauges' input);
       contact_force_W (3) the force of the work piece on the tool, N (logged).
     """
@@ -114,18 +116,13 @@ class ToolWrench(LeafSystem):
             "geometry_pose", Value(FramePoseVector())
         )
         self._f_disturbance = self.DeclareVectorInputPort("f_disturbance_W", 3)
+        # Kernel scratch, rewritten before every use (no state).
+        self._sums = np.zeros(CONTACT_SUMS_SIZE)
         # Functions of the inputs only (not of time): evaluated once per change of the plant's
-        # outputs, however many samplers read them between two plant steps. The contact sums
-        # are a cache entry of their own, so the logger's contact_force_W and the gauges'
-        # wrench share one pass over the contacts per plant step.
+        # outputs, however many samplers read them between two plant steps.
         contact_ticket = self.input_port_ticket(self._contact_results.get_index())
-        self._contact_sums = self.DeclareCacheEntry(
-            "contact force and moment about W's origin on the tool, W",
-            ValueProducer(allocate=lambda: Value[object](None), calc=self._calc_contact_sums),
-            {contact_ticket},
-        )
         inputs = {
-            self._contact_sums.ticket(),
+            contact_ticket,
             self.input_port_ticket(self._geometry_pose.get_index()),
             self.input_port_ticket(self._f_disturbance.get_index()),
         }
@@ -134,32 +131,32 @@ class ToolWrench(LeafSystem):
             "contact_force_W",
             3,
             self._calc_contact_force,
-            prerequisites_of_calc={self._contact_sums.ticket()},
+            prerequisites_of_calc={contact_ticket},
         )
 
-    def _calc_contact_sums(self, context: Context, value) -> None:
-        """[f_W; m_Wo] of the contacts on the tool (``add_contact`` per point pair)."""
+    def _contact_sums(self, context: Context) -> np.ndarray:
+        """[f_W; m_Wo] of the contacts on the tool (``add_contact`` per point pair), in the
+        scratch array."""
         results = self._contact_results.Eval(context)
         tool = self._tool
-        sums = np.zeros(CONTACT_SUMS_SIZE)
+        sums = self._sums
+        sums.fill(0.0)
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
-            if info.bodyB_index() == tool:
-                add_contact(sums, info.contact_force(), info.contact_point(), 1.0)
-            elif info.bodyA_index() == tool:
+            if info.bodyA_index() == tool:
                 add_contact(sums, info.contact_force(), info.contact_point(), -1.0)
-        value.set_value(sums)
+            elif info.bodyB_index() == tool:
+                add_contact(sums, info.contact_force(), info.contact_point(), 1.0)
+        return sums
 
     def _calc_contact_force(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._contact_sums.Eval(context)[0:3])
+        output.SetFromVector(self._contact_sums(context)[0:3])
 
     def _calc_wrench(self, context: Context, output: BasicVector) -> None:
         poses = self._geometry_pose.Eval(context)
+        X_WT = poses.value(self._tip_frame).GetAsMatrix34()
+        X_WM = poses.value(self._micro_frame).GetAsMatrix34()
+        f_d = self._f_disturbance.Eval(context)
         wrench_about_tip(
-            self._contact_sums.Eval(context),
-            poses.value(self._tip_frame).GetAsMatrix34(),
-            poses.value(self._micro_frame).GetAsMatrix34(),
-            self._p_TipPad,
-            self._f_disturbance.Eval(context),
-            output.get_mutable_value(),
+            self._contact_sums(context), X_WT, X_WM, self._p_TipPad, f_d, output.get_mutable_value()
         )
