@@ -44,8 +44,7 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
-    Adder,
-    ConstantVectorSource,
+    AffineSystem,
     MatrixGain,
     Multiplexer,
     Saturation,
@@ -64,7 +63,6 @@ from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
 from mm_drake.kinematics.macro import MacroKinematics
 from mm_drake.layouts import (
     FORCE_READING,
-    MACRO_SENSORS,
     MACRO_TARGET,
     MICRO_SENSORS,
     PLANNER_TARGETS,
@@ -165,23 +163,19 @@ class Station:
 
 def _export_joint_messages(builder: DiagramBuilder, unit: PositionVelocityUnit) -> None:
     """Exports the position/velocity unit's messages ``macro_sensors`` and ``micro_sensors``
-    (its state output ports) and, for loggers and users, the per-quantity ports q, q_dot,
-    theta, theta_dot (Drake's C++ MatrixGain selections of the messages) and the flags."""
-    for message, layout, fields in (
-        ("macro_sensors", MACRO_SENSORS, ("q", "q_dot")),
-        ("micro_sensors", MICRO_SENSORS, ("theta", "theta_dot")),
+    (its state output ports), for loggers and users the per-quantity ports q, q_dot, theta,
+    theta_dot (the unit's slices of the messages, computed only when read) and the flags."""
+    for message in ("macro_sensors", "micro_sensors"):
+        builder.ExportOutput(unit.GetOutputPort(message), message)
+    for port, name in (
+        ("macro_q", "q"),
+        ("macro_q_dot", "q_dot"),
+        ("micro_theta", "theta"),
+        ("micro_theta_dot", "theta_dot"),
+        ("encoder_valid", "encoder_valid"),
+        ("velocity_valid", "velocity_valid"),
     ):
-        port = unit.GetOutputPort(message)
-        builder.ExportOutput(port, message)
-        for field in fields:
-            rows = list(range(layout.size))[layout.slice(field)]
-            pick = builder.AddNamedSystem(
-                f"{field}_channels", MatrixGain(_selector(rows, layout.size))
-            )
-            builder.Connect(port, pick.get_input_port())
-            builder.ExportOutput(pick.get_output_port(), field)
-    builder.ExportOutput(unit.GetOutputPort("encoder_valid"), "encoder_valid")
-    builder.ExportOutput(unit.GetOutputPort("velocity_valid"), "velocity_valid")
+        builder.ExportOutput(unit.GetOutputPort(port), name)
 
 
 def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None) -> Station:
@@ -228,15 +222,9 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     builder.ConnectInput("f_disturbance_W", wrench.GetInputPort("f_disturbance_W"))
     gauges = builder.AddNamedSystem("strain_gauge_adc", StrainGaugeADC(hardware.gauges))
     builder.Connect(wrench.GetOutputPort("wrench"), gauges.GetInputPort("wrench"))
-    reading = gauges.GetOutputPort("force_reading")
-    builder.ExportOutput(reading, "force_reading")
-    for name, field in (("f", "f"), ("f_valid", "f_valid")):
-        rows = list(range(FORCE_READING.size))[FORCE_READING.slice(field)]
-        pick = builder.AddNamedSystem(
-            f"{name}_channels", MatrixGain(_selector(rows, FORCE_READING.size))
-        )
-        builder.Connect(reading, pick.get_input_port())
-        builder.ExportOutput(pick.get_output_port(), name)
+    builder.ExportOutput(gauges.GetOutputPort("force_reading"), "force_reading")
+    builder.ExportOutput(gauges.GetOutputPort("f"), "f")
+    builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
 
     dac = builder.AddNamedSystem(
         "dac", DacAmplifier(hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))
@@ -247,20 +235,24 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
 
     tool = scenario.robot.tool
     spindle_v = nq + micro.spindle_joint.velocity_start()
-    speed_error = builder.AddNamedSystem(
-        "spindle_tachometer", MatrixGain(-tool.speed_gain * _selector([spindle_v], nx))
+    # The drive's request k (w* - w) from the plant's state, one C++ AffineSystem without
+    # state: y = D x + y0, D = -k e_w^T, y0 = k w*.
+    drive = builder.AddNamedSystem(
+        "spindle_drive",
+        AffineSystem(
+            A=np.zeros((0, 0)),
+            B=np.zeros((0, nx)),
+            f0=np.zeros(0),
+            C=np.zeros((1, 0)),
+            D=-tool.speed_gain * _selector([spindle_v], nx),
+            y0=[tool.speed_gain * tool.speed],
+        ),
     )
-    builder.Connect(plant.get_state_output_port(), speed_error.get_input_port())
-    setpoint = builder.AddNamedSystem(
-        "spindle_setpoint", ConstantVectorSource([tool.speed_gain * tool.speed])
-    )
-    spindle_sum = builder.AddNamedSystem("spindle_drive", Adder(2, 1))
-    builder.Connect(setpoint.get_output_port(), spindle_sum.get_input_port(0))
-    builder.Connect(speed_error.get_output_port(), spindle_sum.get_input_port(1))
+    builder.Connect(plant.get_state_output_port(), drive.get_input_port())
     limit = builder.AddNamedSystem(
         "spindle_limit", Saturation([-tool.torque_limit], [tool.torque_limit])
     )
-    builder.Connect(spindle_sum.get_output_port(), limit.get_input_port())
+    builder.Connect(drive.get_output_port(), limit.get_input_port())
     builder.ExportOutput(limit.get_output_port(), "spindle_command")
 
     builder.ExportOutput(plant.get_state_output_port(), "state")
@@ -580,10 +572,20 @@ class _MacroHold(LeafSystem):
 
 def _pulse_source(force_W: list[float], start: float, duration: float):
     """A force f_W for start <= t < start + duration, zero otherwise (a TrajectorySource of a
-    zero-order-hold PiecewisePolynomial, so it runs in C++)."""
+    zero-order-hold PiecewisePolynomial, so it runs in C++). No pulse: zero from a stateless
+    AffineSystem without inputs (y = y0), whose output Drake knows to be independent of time,
+    so the tool force and wrench built from it are not recomputed at every step (a
+    ConstantVectorSource's output depends on time)."""
     force = np.asarray(force_W, dtype=float).reshape(3, 1)
     if duration <= 0.0 or not np.any(force):
-        return ConstantVectorSource(np.zeros(3))
+        return AffineSystem(
+            A=np.zeros((0, 0)),
+            B=np.zeros((0, 0)),
+            f0=np.zeros(0),
+            C=np.zeros((3, 0)),
+            D=np.zeros((3, 0)),
+            y0=np.zeros(3),
+        )
     times = [0.0, start, start + duration, start + duration + 1.0]
     values = np.hstack([np.zeros((3, 1)), force, np.zeros((3, 1)), np.zeros((3, 1))])
     if start == 0.0:
