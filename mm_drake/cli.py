@@ -12,6 +12,7 @@ import argparse
 import json
 import logging
 import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -34,6 +35,7 @@ examples:
   mm-drake schema > scenario.schema.json              JSON Schema of a scenario file
   mm-drake params                                     every parameter, unit, provenance
   mm-drake study rates --quick                        force tracking vs rate and latency
+  mm-drake sweep approach_slide_leave --grid 'task.desired_force_N=[6.0, 12.0]' --out out/sw
 """
 
 
@@ -158,6 +160,12 @@ def _run(args: argparse.Namespace) -> None:
         f"wrote {out}/scenario.yaml, log.npz, summary.json, plots.png"
         + ("" if args.no_html else ", animation.html")
     )
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from mm_drake.sweep import sweep_command
+
+    return sweep_command(args)
 
 
 def _replay(args: argparse.Namespace) -> None:
@@ -361,6 +369,77 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.set_defaults(func=_run)
 
+    sweep = _add(
+        sub,
+        "sweep",
+        help="run a scenario over a grid of overrides (local processes or Ray)",
+        description="Runs SCENARIO once per case, each case's folder DIR/cases/<case>/ as "
+        "'mm-drake run --no-html'\nwrites it; the cases are the product of the --grid "
+        "flags, or the list in --cases FILE.yaml\n(mappings of KEY.PATH: VALUE). DIR also "
+        "gets:\n  results.csv   one row per case: case, the values, status (ok or the "
+        "error's kind, crash\n                for a dead worker), error, wall_s, and "
+        "summary.json's scalar figures\n  results.json  the same in full\n"
+        "  sweep.json    the grid or cases, the base scenario, the commands\n"
+        "A failing case is recorded and the others go on; results.csv is rewritten after "
+        "every case, so\na stopped sweep loses only its running cases and --resume "
+        "finishes it. Exit code 1 when\na case failed.",
+        epilog="examples:\n"
+        "  mm-drake sweep approach_slide_leave --grid 'task.desired_force_N=[6.0, 12.0]' \\\n"
+        "      --grid 'impedance.stiffness=[[800,800,1000],[1000,1000,1500]]' --out out/sw\n"
+        "  mm-drake sweep polish_plate --cases cases.yaml --duration 2 --workers 4 --out out/p\n"
+        "  mm-drake sweep approach_slide_leave --grid 'task.speed_m_s=[0.02,0.05]' "
+        "--out out/sw --resume\n"
+        "  mm-drake sweep approach_slide_leave --grid 'task.desired_force_N=[5,10,15]' \\\n"
+        "      --backend ray --address auto --out out/ray",
+    )
+    sweep.add_argument("scenario", help="a bundled scenario name (mm-drake scenarios) or a .yaml")
+    sweep.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUES",
+        help="a scenario field and its values, a YAML list, e.g. "
+        "'task.desired_force_N=[6.0, 12.0]' (repeatable: the grids combine as a product)",
+    )
+    sweep.add_argument(
+        "--cases", metavar="FILE.yaml", help="the cases instead: a YAML list of KEY.PATH: VALUE"
+    )
+    sweep.add_argument("--out", help="the sweep folder (default: out/sweep_<scenario name>)")
+    sweep.add_argument(
+        "--duration", type=float, help="simulated time of every case, s (sets duration_s)"
+    )
+    sweep.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY.PATH=VALUE",
+        help="override a field in every case (repeatable; VALUE is YAML)",
+    )
+    sweep.add_argument(
+        "--workers", type=int, help="cases at once (default: every core, os.cpu_count())"
+    )
+    sweep.add_argument(
+        "--backend", default="local", choices=["local", "ray"], help="where the cases run"
+    )
+    sweep.add_argument(
+        "--address",
+        help="an existing Ray cluster (e.g. auto, HOST:6379) for --backend ray; "
+        "default: start a local Ray of --workers CPUs",
+    )
+    sweep.add_argument(
+        "--resume", action="store_true", help="keep the finished cases in --out, run the rest"
+    )
+    sweep.add_argument("--html", action="store_true", help="write each case's animation.html")
+    sweep.add_argument(
+        "--quiet",
+        dest="verbosity",
+        action="store_const",
+        const=-1,
+        default=argparse.SUPPRESS,
+        help="as mm-drake --quiet: no progress bar, warnings only",
+    )
+    sweep.set_defaults(func=_sweep)
+
     replay = _add(
         sub,
         "replay",
@@ -434,9 +513,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Runs ``mm-drake`` with ``argv`` (default: the command line); returns the exit code."""
     args = build_parser().parse_args(argv)
+    args.command_line = shlex.join(["mm-drake", *(sys.argv[1:] if argv is None else argv)])
     configure_logging(args.verbosity)
     try:
-        args.func(args)
+        code = args.func(args)
     except ValueError as error:
         print(f"mm-drake: error: {error}", file=sys.stderr)
         return 2
@@ -444,7 +524,7 @@ def main(argv: list[str] | None = None) -> int:
         # The reader went away (``mm-drake params | head``): stop quietly.
         sys.stdout = open(os.devnull, "w")
         return 0
-    return 0
+    return code or 0
 
 
 if __name__ == "__main__":
