@@ -400,6 +400,9 @@ def _pack(folder: Path) -> bytes:
 def _unpack(data: bytes, folder: Path) -> None:
     """Writes a packed case folder to ``folder``, replacing it as a whole."""
     staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    staging.chmod(0o777 & ~umask)
     try:
         with tarfile.open(fileobj=io.BytesIO(data), mode="r") as archive:
             archive.extractall(staging, filter="data")
@@ -571,7 +574,7 @@ def run_cases(
     if backend == "local":
         where = f"{min(workers, len(todo))} local worker processes"
         if workers > len(todo):
-            where += f" (--workers {workers}, but only {len(todo)} cases to run)"
+            where += f" (workers = {workers}, but only {len(todo)} cases to run)"
     elif address is None:
         where = f"a local Ray of {workers} CPUs"
     else:
@@ -610,11 +613,9 @@ def run_cases(
 
     try:
         with _sigterm_as_interrupt():
-            if not todo:
-                pass
-            elif backend == "local":
+            if todo and backend == "local":
                 _run_local(todo, run_one, out_dir, workers, finish)
-            else:
+            elif todo:
                 _run_ray(todo, run_one, out_dir, workers, address, finish)
     finally:
         bar.close()

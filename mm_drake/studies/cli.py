@@ -17,7 +17,12 @@ def add_study_parser(subparsers) -> None:
     partition.add_argument(
         "--quick", action="store_true", help="two short cases per sweep (for tests, ~30 s)"
     )
-    partition.add_argument("--workers", type=int, default=2, help="simulations at once (default 2)")
+    partition.add_argument(
+        "--workers", type=int, help="simulations at once (default: every core, os.cpu_count())"
+    )
+    partition.add_argument(
+        "--resume", action="store_true", help="keep the cases an interrupted run had finished"
+    )
     partition.add_argument("--quiet", action="store_true", help="no progress bar")
     partition.set_defaults(func=run_partition_study)
 
@@ -30,7 +35,7 @@ def run_partition_study(args: argparse.Namespace) -> None:
 
     config = StudyConfig.quick() if args.quick else StudyConfig()
     config = dataclasses.replace(config, workers=args.workers)
-    result = run_study(config, Path(args.out), progress=not args.quiet)
+    result = run_study(config, Path(args.out), progress=not args.quiet, resume=args.resume)
     for record in result["cases"] + result["control_runs"]:
         figures = record["figures"]
         rms, peak = (

@@ -35,14 +35,16 @@ read), or tracks with an RMS error above ``rms_fraction`` F_d. The boundary is b
 between the last stable and the first unstable value of each sweep and narrowed by ``refine``
 rounds of two more runs each.
 
-Every case is plain data (the base scenario name and its overrides); each worker of the
-process pool builds its own diagram from it (nothing but plain data crosses processes). The
-latencies are the partition's, on the task graph's messages (``mm_drake.compute.task_graph``).
+Every case is plain data (the base scenario name and its overrides), run through the sweep
+engine (``mm_drake.sweep.run_cases``): each worker builds its own diagram from it; each case's
+record is saved as it finishes, in ``OUT/cases/<case>/record.json`` and a row of
+``OUT/results.csv``; a case whose worker dies is recorded as unstable (``crash``) and the study
+goes on; ``resume`` keeps the cases an interrupted study had finished. The latencies are the
+partition's, on the task graph's messages (``mm_drake.compute.task_graph``).
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import json
 import math
@@ -50,15 +52,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from mm_drake import sweep
 from mm_drake.params.base import param, validate
 
 BASE_SCENARIO = "approach_slide_leave"
 POSITION_RATIO = 4
 """force_rate / position_rate in every case (the default 2000 Hz / 500 Hz)."""
-DEFAULT_WORKERS = 2
-"""Simulations at once by default (one per core of a two-core machine)."""
+DEFAULT_WORKERS = None
+"""Simulations at once by default: None, one per core (``os.cpu_count()``)."""
 PARTITIONS = ("paper", "gauges_remote")
 """``paper``: the default assignment (ComputeConfig); ``gauges_remote``: adc_read on unit 3, so
 the force readings reach the force group on unit 2 through the mailbox."""
@@ -123,6 +125,14 @@ class StudyCase:
         return (
             f"{self.sweep}: {self.force_rate:g} Hz, h {self.plant_step * 1e3:g} ms, "
             f"+{self.extra_latency * 1e3:g} ms, {self.compute}/{self.partition}"
+        )
+
+    @property
+    def name(self) -> str:
+        """The case's folder name in the study's output."""
+        return (
+            f"{self.sweep}-{self.force_rate:g}Hz-h{self.plant_step * 1e3:g}ms-"
+            f"{self.extra_latency * 1e3:g}ms-{self.compute}-{self.partition}"
         )
 
 
@@ -362,24 +372,56 @@ def run_case(case: StudyCase, criteria: StabilityCriteria | None = None) -> dict
     return record
 
 
-def run_cases(cases: list[StudyCase], *, workers: int = DEFAULT_WORKERS, progress: bool = True):
-    """Runs ``cases`` in a process pool of ``workers`` processes; records in the cases' order.
+def _failed_record(case: StudyCase, reason: str) -> dict:
+    record = dict(case=dataclasses.asdict(case), label=case.label)
+    record["case"]["overrides"] = list(case.overrides)
+    record.update(stable=False, reasons=[reason], figures={}, wall_s=None)
+    return record
+
+
+def _run_into(case: sweep.Case, folder: Path) -> dict:
+    """The sweep engine's ``run_one``: the case's record, also written to ``folder``."""
+    record = run_case(case.data)
+    folder.mkdir(parents=True)
+    (folder / "record.json").write_text(json.dumps(record, indent=2) + "\n")
+    return record
+
+
+def run_cases(
+    cases: list[StudyCase],
+    *,
+    out_dir: Path,
+    workers: int | None = DEFAULT_WORKERS,
+    progress: bool = True,
+    resume: bool = False,
+    spec: dict | None = None,
+) -> list[dict]:
+    """Runs ``cases`` on ``workers`` processes through the sweep engine into ``out_dir``
+    (``mm_drake.sweep.run_cases``, with ``spec`` and ``resume``); their records in the cases'
+    order, a case that did not finish (its worker died, an unexpected error) as unstable.
 
     Raises:
-      ValueError: if ``workers`` is not an integer >= 1.
+      ValueError: if ``workers`` is not None or an integer >= 1.
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers:
-        raise ValueError(f"workers = {workers!r}: must be an integer >= 1")
-    records: list[dict | None] = [None] * len(cases)
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = {pool.submit(run_case, case): k for k, case in enumerate(cases)}
-        bar = tqdm(total=len(cases), disable=not progress, desc="study rates", unit="run")
-        for future in concurrent.futures.as_completed(futures):
-            records[futures[future]] = future.result()
-            bar.update()
-            bar.set_postfix_str(cases[futures[future]].label, refresh=True)
-        bar.close()
-    return records
+    results = sweep.run_cases(
+        [sweep.Case(case.name, _case_params(case), data=case) for case in cases],
+        _run_into,
+        out_dir=out_dir,
+        workers=workers,
+        progress=progress,
+        resume=resume,
+        spec=spec,
+    )
+    return [
+        result.result if result.ok else _failed_record(case, f"{result.status}: {result.error}")
+        for case, result in zip(cases, results, strict=True)
+    ]
+
+
+def _case_params(case: StudyCase) -> dict:
+    """The values of a case that results.csv shows."""
+    names = ("sweep", "force_rate", "extra_latency", "compute", "partition", "plant_step")
+    return {name: getattr(case, name) for name in names}
 
 
 def bracket(values: list[float], stable: list[bool], *, unstable_above: bool) -> dict:
@@ -506,10 +548,18 @@ def _is_control(record: dict) -> bool:
     return case["sweep"] == "rate" and case["plant_step"] < min(5e-4, 1.0 / case["force_rate"])
 
 
-def run_study(config: StudyConfig, out_dir: Path, *, progress: bool = True) -> dict:
+def run_study(
+    config: StudyConfig, out_dir: Path, *, progress: bool = True, resume: bool = False
+) -> dict:
     """Runs both sweeps (and the refinement rounds), writes ``partition_study.json`` and
-    ``partition_study.png`` into ``out_dir`` and returns the JSON's content."""
+    ``partition_study.png`` into ``out_dir`` and returns the JSON's content; each case's
+    record is kept under ``out_dir`` as it finishes (module docstring), and with ``resume``
+    the cases an interrupted study of the same config had finished are not run again."""
     out_dir = Path(out_dir)
+    settings = dataclasses.asdict(config)
+    del settings["workers"]
+    spec = dict(study="rates", scenario=BASE_SCENARIO, config=settings)
+    engine = dict(out_dir=out_dir, workers=config.workers, progress=progress, spec=spec)
     summaries = _Summaries()
     cases = _rate_cases(config, config.rates, summaries) + _latency_cases(config, config.latencies)
     if config.control_run:
@@ -522,7 +572,7 @@ def run_study(config: StudyConfig, out_dir: Path, *, progress: bool = True) -> d
                 duration=config.duration,
             )
         )
-    records = run_cases(cases, workers=config.workers, progress=progress)
+    records = run_cases(cases, resume=resume, **engine)
     for _ in range(config.refine):
         main = [r for r in records if not _is_control(r)]
         bounds = _boundaries(main)
@@ -542,7 +592,7 @@ def run_study(config: StudyConfig, out_dir: Path, *, progress: bool = True) -> d
         if not extra:
             break
         cases += extra
-        records += run_cases(extra, workers=config.workers, progress=progress)
+        records += run_cases(extra, resume=True, **engine)
     for case, record in zip(cases, records, strict=True):
         record["partition"] = summaries.of(case)
     main = [r for r in records if not _is_control(r)]

@@ -2,6 +2,8 @@
 
 import dataclasses
 import json
+import os
+import time
 
 import matplotlib.image
 import pytest
@@ -58,24 +60,31 @@ def test_quick_cli(tmp_path, capsys):
     assert (tmp_path / "partition_study.png").stat().st_size > 10_000
 
 
-def test_workers_are_honoured_without_a_cap(monkeypatch):
-    """``--workers N`` sizes the process pool at N, also above two; N < 1 is refused."""
-    import concurrent.futures
+def _fake_run_case(case):
+    """A record without a simulation: the worker's pid; the 1 ms latency case kills its worker."""
+    if case.extra_latency == 1e-3:
+        os._exit(3)
+    time.sleep(0.5)
+    return {"label": case.label, "pid": os.getpid(), "stable": True}
 
+
+def test_workers_are_honoured_and_a_crashed_case_is_recorded(monkeypatch, tmp_path):
+    """``--workers N`` runs N cases at once, also above two; a case whose worker dies is
+    recorded as unstable and the others go on, each record saved as it finishes."""
     import mm_drake.studies.partition as study
 
-    sizes = []
-
-    class RecordingPool(concurrent.futures.ThreadPoolExecutor):
-        def __init__(self, max_workers):
-            sizes.append(max_workers)
-            super().__init__(max_workers=max_workers)
-
-    monkeypatch.setattr(study.concurrent.futures, "ProcessPoolExecutor", RecordingPool)
-    monkeypatch.setattr(study, "run_case", lambda case: {"label": case.label})
-    cases = [study.make_case("latency", 2000.0, extra_latency=k * 1e-3) for k in range(2)]
-    records = study.run_cases(cases, workers=5, progress=False)
-    assert sizes == [5]
+    monkeypatch.setattr(study, "run_case", _fake_run_case)
+    cases = [study.make_case("latency", 2000.0, extra_latency=k * 1e-3) for k in (0, 2, 3, 4, 5)]
+    records = study.run_cases(cases, out_dir=tmp_path, workers=5, progress=False)
+    assert len({r["pid"] for r in records}) == 5
     assert [r["label"] for r in records] == [c.label for c in cases]
+    crashed = study.make_case("latency", 2000.0, extra_latency=1e-3)
+    records = study.run_cases([cases[0], crashed], out_dir=tmp_path, workers=2, progress=False)
+    assert records[0]["stable"] and records[0]["label"] == cases[0].label
+    assert not records[1]["stable"]
+    assert records[1]["reasons"] == ["crash: the worker died (exit code 3)"]
+    assert records[1]["case"]["extra_latency"] == 1e-3
+    saved = json.loads((tmp_path / "cases" / cases[0].name / "record.json").read_text())
+    assert saved == records[0]
     with pytest.raises(ValueError, match="workers = 0"):
-        study.run_cases(cases, workers=0, progress=False)
+        study.run_cases(cases, out_dir=tmp_path, workers=0, progress=False)
