@@ -700,15 +700,23 @@ def run_scenario_case(
     scenario: str,
     overrides: Sequence[str] = (),
     html: bool = False,
+    scenario_yaml: str | None = None,
 ) -> dict:
-    """``run_one`` of ``mm-drake sweep``: runs ``scenario`` with ``overrides`` then the case's
-    values (``case.params``, dotted keys) and writes ``folder`` as ``mm-drake run`` does
-    (``run_scenario``); returns summary.json's figures."""
+    """``run_one`` of ``mm-drake sweep``: runs ``scenario`` (a bundled name, or the name of the
+    scenario file whose text is ``scenario_yaml``, so that a Ray node needs no copy of it) with
+    ``overrides`` then the case's values (``case.params``, dotted keys), and writes ``folder``
+    as ``mm-drake run --no-html`` does (``run_scenario``); returns summary.json's figures."""
     from mm_drake.run import run_scenario
     from mm_drake.scenario import load_scenario
 
     sets = list(overrides) + [override(key, value) for key, value in case.params.items()]
-    summary = run_scenario(load_scenario(scenario, sets), Path(folder), html=html, progress=False)
+    with tempfile.TemporaryDirectory(prefix="mm_drake-scenario-") as scratch:
+        source = scenario
+        if scenario_yaml is not None:
+            source = str(Path(scratch) / Path(scenario).name)
+            Path(source).write_text(scenario_yaml)
+        resolved = load_scenario(source, sets)
+    summary = run_scenario(resolved, Path(folder), html=html, progress=False)
     return summary["figures"]
 
 
@@ -755,8 +763,13 @@ def sweep_command(args) -> int:
     cases = [
         Case(name, params) for name, params in zip(case_names(len(values)), values, strict=True)
     ]
+    path = Path(args.scenario)
     run_one = functools.partial(
-        run_scenario_case, scenario=args.scenario, overrides=tuple(overrides), html=args.html
+        run_scenario_case,
+        scenario=args.scenario,
+        overrides=tuple(overrides),
+        html=args.html,
+        scenario_yaml=path.read_text() if path.suffix in (".yaml", ".yml") else None,
     )
     command = getattr(args, "command_line", None)
     try:

@@ -334,3 +334,28 @@ def test_the_2x2_grid_is_identical_on_ray_and_locally(tmp_path):
     for record in runs["ray"]:
         desired = record.params["task.desired_force_N"]
         assert record.result["mean_normal_force_N"] == pytest.approx(desired, rel=0.25)
+
+
+def test_cases_file_over_a_scenario_file(tmp_path, capsys):
+    """--cases gives the cases one by one; a scenario .yaml is read once, by the sweep (no
+    simulation here: both values are refused by the scenario's checks, each in its own case)."""
+    scenario = tmp_path / "my_task.yaml"
+    scenario.write_text("description: a plate task\nrobot:\n  workpiece: {kind: flat_plate}\n")
+    cases = tmp_path / "cases.yaml"
+    cases.write_text(
+        "- {task.desired_force_N: 40.0}\n"
+        "- {task.desired_force_N: 5.0, impedance.stiffness: [1, 2]}\n"
+    )
+    out = tmp_path / "sweep"
+    assert main(["--quiet", "sweep", str(scenario), "--cases", str(cases), "--out", str(out)]) == 1
+    rows = _csv(out / "results.csv")
+    assert [row["case"] for row in rows] == ["case000", "case001"]
+    assert list(rows[0])[:4] == ["case", "task.desired_force_N", "impedance.stiffness", "status"]
+    assert [row["status"] for row in rows] == ["ValueError", "ValueError"]
+    assert rows[0]["error"].startswith("task.desired_force_N")
+    assert rows[1]["error"].startswith("impedance.stiffness")
+    assert rows[1]["impedance.stiffness"] == "[1, 2]" and rows[0]["impedance.stiffness"] == ""
+    sweep = json.loads((out / "sweep.json").read_text())
+    assert sweep["spec"]["grid"] is None
+    assert sweep["spec"]["base_scenario"]["name"] == "my_task"
+    assert "case000, case001" in capsys.readouterr().err
