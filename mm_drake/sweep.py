@@ -5,8 +5,9 @@ the values that set it apart, and any plain data ``run_one`` needs) is run as
 ``run_one(case, folder)``, which writes what it likes into ``folder`` and returns a mapping of
 figures (plain JSON data). The engine keeps, in ``out_dir``:
 
-    sweep.json     what the sweep is (the caller's ``spec``: grid or cases, base scenario,
-                   command) and its cases with their values
+    sweep.json     what the sweep is (the caller's ``spec``: for mm-drake sweep the grid or
+                   cases and the base scenario), the commands run on the folder, and its
+                   cases with their values
     results.csv    one row per case: ``case``, the values, ``status`` (``ok``, or the kind of
                    error: ``ValueError``, ``crash`` for a worker that died), ``error`` (its
                    message), ``wall_s``, then the result's scalar entries (nested mappings
@@ -434,7 +435,11 @@ def _run_ray(todo, run_one, out_dir, workers, address, finish) -> None:
         options = dict(address=address, logging_level=logging.WARNING)
         if address is None:
             options.update(num_cpus=workers, include_dashboard=False)
-        ray.init(**options)
+        try:
+            ray.init(**options)
+        except ConnectionError as error:
+            message = " ".join(str(error).split())
+            raise ValueError(f"address = {address!r}: no Ray cluster reached ({message})") from None
     try:
         cpus = int(ray.cluster_resources().get("CPU", 0))
         logger.info("Ray: %d CPUs in the cluster", cpus)
@@ -450,9 +455,9 @@ def _run_ray(todo, run_one, out_dir, workers, address, finish) -> None:
             try:
                 status, result, error, wall, packed = ray.get(ref)
             except ray.exceptions.RayError as failure:
-                kind = CRASH if isinstance(failure, ray.exceptions.WorkerCrashedError) else None
+                crashed = isinstance(failure, ray.exceptions.WorkerCrashedError)
+                kind = CRASH if crashed else type(failure).__name__
                 message = " ".join(str(failure).split())
-                kind = kind or type(failure).__name__
                 finish(case, kind, None, message, time.perf_counter() - start, None)
                 continue
             finish(case, status, result, error, wall, packed)
@@ -467,9 +472,9 @@ def _run_ray(todo, run_one, out_dir, workers, address, finish) -> None:
 def _check(cases: Sequence[Case], workers, backend: str) -> None:
     if backend not in BACKENDS:
         raise ValueError(f"backend = {backend!r}: must be one of {BACKENDS}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)):
-        raise ValueError(f"workers = {workers!r}: must be an integer >= 1")
-    if workers is not None and workers < 1:
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
         raise ValueError(f"workers = {workers!r}: must be an integer >= 1")
     seen = set()
     for case in cases:

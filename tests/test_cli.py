@@ -35,7 +35,8 @@ def test_version(capsys):
 
 
 @pytest.mark.parametrize(
-    "command", ["run", "export", "compare", "params", "replay", "partition", "schema", "show"]
+    "command",
+    ["run", "export", "compare", "params", "replay", "partition", "schema", "show", "sweep"],
 )
 def test_help_has_a_description_and_examples(capsys, command):
     with pytest.raises(SystemExit):
