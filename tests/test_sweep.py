@@ -303,8 +303,15 @@ def test_the_2x2_grid_is_identical_on_ray_and_locally(tmp_path):
         assert here.ok and there.ok
         assert here.params == there.params
         assert here.result == there.result
-        assert here.files == there.files
+        assert set(here.files) == set(there.files)
         assert here.result["normal_force_rms_error_N"] is not None
+        summaries = [
+            json.loads((path / "cases" / here.name / "summary.json").read_text())
+            for path in (local, ray)
+        ]
+        for summary in summaries:
+            del summary["wall_time_s"], summary["realtime_factor"]
+        assert summaries[0] == summaries[1]
         with (
             np.load(local / "cases" / here.name / "log.npz") as a,
             np.load(ray / "cases" / there.name / "log.npz") as b,
