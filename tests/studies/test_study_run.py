@@ -88,3 +88,40 @@ def test_workers_are_honoured_and_a_crashed_case_is_recorded(monkeypatch, tmp_pa
     assert saved == records[0]
     with pytest.raises(ValueError, match="workers = 0"):
         study.run_cases(cases, out_dir=tmp_path, workers=0, progress=False)
+
+
+def test_an_interrupted_study_resumes_without_rerunning_its_cases(monkeypatch, tmp_path):
+    """The study's records are kept per case: with resume, a second run of the same config
+    simulates nothing again and writes the same JSON; another config is refused."""
+    import mm_drake.studies.partition as study
+
+    started = tmp_path / "started.txt"
+
+    def fake_run_case(case):
+        with open(started, "a") as stream:
+            stream.write(case.name + "\n")
+        record = dict(case=dataclasses.asdict(case), label=case.label, reasons=[], wall_s=0.0)
+        record["case"]["overrides"] = list(case.overrides)
+        # Stable above about 1.7 kHz and below about 1.5 ms: the refinement round adds cases.
+        rms = 20.0 / case.force_rate + case.extra_latency
+        figures = dict.fromkeys(study._FIGURE_KEYS, rms)
+        return dict(record, stable=rms < 0.0115, figures=figures)
+
+    monkeypatch.setattr(study, "run_case", fake_run_case)
+    config = dataclasses.replace(
+        StudyConfig.quick(), rates=(2000.0, 500.0), latencies=(0.0, 2e-3), refine=1
+    )
+    out = tmp_path / "study"
+    first = run_study(config, out, progress=False)
+    names = started.read_text().split()
+    assert len(names) == len(set(names)) == len(first["cases"])
+    refined = {c["case"]["force_rate"] for c in first["cases"]} - {2000.0, 500.0}
+    assert sorted(refined) == pytest.approx([2000.0 / 3.0, 1000.0])
+    started.write_text("")
+    again = run_study(config, out, progress=False, resume=True)
+    assert started.read_text() == ""
+    assert again == first
+    rows = (out / "results.csv").read_text().splitlines()
+    assert len(rows) == 1 + len(names)
+    with pytest.raises(ValueError, match="different sweep"):
+        run_study(dataclasses.replace(config, duration=1.0), out, progress=False, resume=True)
