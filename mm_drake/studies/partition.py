@@ -347,36 +347,39 @@ _FIGURE_KEYS = (
 )
 
 
+def _record(case: StudyCase, **fields) -> dict:
+    """A case's record: the case as plain data, its label and ``fields``."""
+    record = dict(case=dataclasses.asdict(case), label=case.label)
+    record["case"]["overrides"] = list(case.overrides)
+    record.update(fields)
+    return record
+
+
+def _failed_record(case: StudyCase, reason: str) -> dict:
+    """The record of a case that produced no figures: unstable for ``reason``."""
+    return _record(case, stable=False, reasons=[reason], figures={}, wall_s=None)
+
+
 def run_case(case: StudyCase, criteria: StabilityCriteria | None = None) -> dict:
     """Simulates one case (in a worker: it builds its own diagram) and returns its record:
     the case, ``stable``, ``reasons``, the figures (None where the run produced none) and the
     wall time."""
     criteria = StabilityCriteria() if criteria is None else criteria
-    record = dict(case=dataclasses.asdict(case), label=case.label)
-    record["case"]["overrides"] = list(case.overrides)
     try:
         scenario = case_scenario(case)
         log, note, wall = _simulate(scenario, case.compute == "partition", criteria)
     except (RuntimeError, ValueError, SystemExit) as error:
-        record.update(stable=False, reasons=[f"failed: {error}"], figures={}, wall_s=None)
-        return record
+        return _failed_record(case, f"failed: {error}")
     figures, reasons = ({}, []) if log is None else assess(scenario, log, criteria)
     if note is not None:
         reasons.insert(0, note)
-    record.update(
+    return _record(
+        case,
         stable=not reasons,
         reasons=reasons,
         figures={key: figures.get(key) for key in _FIGURE_KEYS},
         wall_s=wall,
     )
-    return record
-
-
-def _failed_record(case: StudyCase, reason: str) -> dict:
-    record = dict(case=dataclasses.asdict(case), label=case.label)
-    record["case"]["overrides"] = list(case.overrides)
-    record.update(stable=False, reasons=[reason], figures={}, wall_s=None)
-    return record
 
 
 def _run_into(case: sweep.Case, folder: Path) -> dict:
