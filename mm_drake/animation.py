@@ -55,6 +55,32 @@ def _arrow_pose(p_W: np.ndarray, f_W: np.ndarray) -> tuple[RigidTransform, float
     return RigidTransform(R, p_W + 0.5 * length * direction), length
 
 
+def _check_frames(t, positions, contact_force_W, p_WTool, nq: int) -> None:
+    """Refuses arrays the plant cannot draw, before it sees them.
+
+    Raises:
+      ValueError: naming the array, its shape or its first non-finite row.
+    """
+    shapes = dict(t=(None,), positions=(None, nq), contact_force_W=(None, 3), p_WTool=(None, 3))
+    arrays = dict(t=t, positions=positions, contact_force_W=contact_force_W, p_WTool=p_WTool)
+    rows = len(t) if np.ndim(t) == 1 else None
+    for name, array in arrays.items():
+        array = np.asarray(array)
+        shape = shapes[name]
+        if array.ndim != len(shape) or (len(shape) == 2 and array.shape[1] != shape[1]):
+            width = "" if len(shape) == 1 else f", {shape[1]}"
+            raise ValueError(f"{name}: must have shape (N{width}), got {array.shape}")
+        if array.shape[0] != rows or rows == 0:
+            raise ValueError(f"{name}: {array.shape[0]} rows, must match t's {rows} (>= 1)")
+        if array.dtype.kind not in "fiu":
+            raise ValueError(f"{name}: must be numbers, got dtype {array.dtype}")
+        bad = np.flatnonzero(~np.isfinite(array.reshape(rows, -1)).all(axis=1))
+        if bad.size:
+            raise ValueError(f"{name}: row {bad[0]} is not finite (NaN or infinity)")
+    if np.any(np.diff(t) < 0.0):
+        raise ValueError("t: must not decrease")
+
+
 def animation_html(
     scenario: Scenario,
     t: np.ndarray,
@@ -66,6 +92,7 @@ def animation_html(
     (N,), with the contact force (N, 3) drawn at the tool tip (N, 3)."""
     builder = DiagramBuilder()
     robot = add_robot(builder, scenario.robot, time_step=scenario.time_step)
+    _check_frames(t, positions, contact_force_W, p_WTool, robot.plant.num_positions())
     meshcat = Meshcat()
     visualizer = MeshcatVisualizer.AddToBuilder(
         builder,

@@ -43,6 +43,8 @@ import shutil
 import subprocess
 import tempfile
 import time
+import uuid
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -53,6 +55,7 @@ from tqdm import tqdm
 from mm_drake import PACKAGE_DIR, __version__
 from mm_drake.diagram import MacroMicroDiagram, build_diagram
 from mm_drake.layouts import ACTUATION, FORCE_READING, GAUGE_READING, MACRO_TARGET, PLANNER_TARGETS
+from mm_drake.limits import run_limits
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
 from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
 
@@ -316,14 +319,28 @@ def load_log(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
     """The log arrays of a run folder and the log's metadata (empty for an old log).
 
     Raises:
-      ValueError: if ``run_dir/log.npz`` does not exist.
+      ValueError: naming ``run_dir/log.npz`` if it does not exist, is truncated or corrupt,
+        or its arrays do not have one row per sample of ``t``.
     """
     path = Path(run_dir) / "log.npz"
     if not path.is_file():
-        raise ValueError(f"{path} does not exist (run the scenario first)")
-    with np.load(path, allow_pickle=False) as data:
-        log = {name: data[name] for name in data.files if name != META_KEY}
-        meta = json.loads(str(data[META_KEY])) if META_KEY in data.files else {}
+        raise ValueError(f"{path}: does not exist (run the scenario first)")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            log = {name: data[name] for name in data.files if name != META_KEY}
+            meta = json.loads(str(data[META_KEY])) if META_KEY in data.files else {}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{path}: not a readable log (truncated or corrupt: {error})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: its {META_KEY} entry is not a JSON object")
+    if "t" not in log or log["t"].ndim != 1:
+        raise ValueError(f"{path}: has no time column t of shape (N,)")
+    for name, value in log.items():
+        if value.ndim == 0 or len(value) != len(log["t"]):
+            raise ValueError(
+                f"{path}: {name} has shape {value.shape}, not one row per sample of t "
+                f"({len(log['t'])})"
+            )
     return log, meta
 
 
@@ -337,12 +354,61 @@ def _is_run_folder(directory: Path) -> bool:
     return not entries or bool(entries & {"summary.json", "log.npz"})
 
 
+STAGING_ROOM = 24
+"""Characters a folder name leaves for the staging sibling's prefix and suffix."""
+
+
+def check_output_folder(out_dir, what: str = "out") -> Path:
+    """Refuses an output folder that cannot be made or written: an empty name, a name too
+    long for the file system, an existing file, or a folder whose nearest existing ancestor
+    is a file or not writable. Returns it as a Path.
+
+    Raises:
+      TypeError: if ``out_dir`` is not a str or Path.
+      ValueError: starting with ``what`` (the option or argument) and the folder.
+    """
+    if not isinstance(out_dir, str | os.PathLike):
+        raise TypeError(f"{what}: must be a folder path (str or Path), got {out_dir!r}")
+    text = os.fspath(out_dir)
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"{what}: must be a folder name, got {text!r}")
+    if "\0" in text:
+        raise ValueError(f"{what} {text!r}: a folder name may not hold a NUL character")
+    path = Path(text)
+    longest = max(len(part.encode()) for part in path.parts)
+    limit = os.pathconf("/", "PC_NAME_MAX") - STAGING_ROOM
+    if longest > limit:
+        raise ValueError(f"{what} {text[:40]}...: a name in it is {longest} bytes, at most {limit}")
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{what} {text}: exists and is not a folder")
+    ancestor = path.absolute()
+    while not ancestor.exists():
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ValueError(f"{what} {text}: {ancestor} is a file, not a folder")
+    writable_dir = path.parent.absolute() if path.exists() else ancestor
+    if not _writable(writable_dir):
+        raise ValueError(f"{what} {text}: cannot write in {writable_dir} (permission denied)")
+    return path
+
+
+def _writable(folder: Path) -> bool:
+    """True if a file can be created in ``folder`` (tried, so it holds for root too)."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return True
+    except OSError:
+        return False
+
+
 def _check_out_dir(out_dir: Path) -> None:
-    """Raises ValueError if ``out_dir`` exists and is neither empty nor a run folder (so a
-    mistyped ``--out`` never removes unrelated files)."""
-    if out_dir.exists() and (not out_dir.is_dir() or not _is_run_folder(out_dir)):
+    """Raises ValueError if ``out_dir`` is no usable folder (``check_output_folder``) or
+    exists and is neither empty nor a run folder (so a mistyped ``--out`` never removes
+    unrelated files)."""
+    check_output_folder(out_dir)
+    if out_dir.exists() and not _is_run_folder(out_dir):
         raise ValueError(
-            f"out = {out_dir}: exists and is not a run folder (no summary.json or log.npz); "
+            f"out {out_dir}: exists and is not a run folder (no summary.json or log.npz); "
             "choose a new or empty folder"
         )
 
@@ -366,7 +432,12 @@ def _replace_folder(out_dir: Path, write) -> None:
         if out_dir.exists():
             retired = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old.", dir=out_dir.parent))
             os.replace(out_dir, retired / out_dir.name)
-            os.replace(staging, out_dir)
+            try:
+                os.replace(staging, out_dir)
+            except BaseException:
+                os.replace(retired / out_dir.name, out_dir)
+                retired.rmdir()
+                raise
             shutil.rmtree(retired)
         else:
             os.replace(staging, out_dir)
@@ -403,13 +474,20 @@ def run_scenario(
     """
     from mm_drake.plots import plot_run
 
-    out_dir = Path(out_dir)
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario: must be a mm_drake.scenario.Scenario, got {scenario!r}")
+    for name, flag in (("html", html), ("progress", progress)):
+        if not isinstance(flag, bool):
+            raise TypeError(f"{name}: must be True or False, got {flag!r}")
+    out_dir = check_output_folder(out_dir, "out_dir")
     _check_out_dir(out_dir)
     log, wall = simulate(scenario, progress=progress, **build_options)
     origin = provenance()
     units = log_units(log)
+    run_id = uuid.uuid4().hex
     summary = dict(
         schema_version=SCHEMA_VERSION,
+        run_id=run_id,
         provenance=origin,
         scenario=scenario_dict(scenario),
         build_options={
@@ -421,11 +499,12 @@ def run_scenario(
         phases=list(PHASE_NAMES),
         log_units=units,
         figures=task_figures(scenario, log),
+        limits=run_limits(scenario, log),
     )
-    meta = dict(schema_version=SCHEMA_VERSION, provenance=origin, units=units)
+    meta = dict(schema_version=SCHEMA_VERSION, run_id=run_id, provenance=origin, units=units)
 
     def write(folder: Path) -> None:
-        (folder / "scenario.yaml").write_text(dump_scenario(scenario))
+        (folder / "scenario.yaml").write_text(f"{RUN_ID_LINE}{run_id}\n" + dump_scenario(scenario))
         _write_npz(folder / "log.npz", log, meta)
         plot_run(scenario, log, folder / "plots.png")
         if html:
@@ -449,26 +528,95 @@ def write_animation(scenario: Scenario, log: dict[str, np.ndarray], path: Path) 
     _write_file(Path(path), lambda p: p.write_text(_animation(scenario, log)))
 
 
-def load_run_scenario(run_dir: Path) -> Scenario:
-    """The scenario of a run folder (its scenario.yaml, or the summary of an older run).
+RUN_ID_LINE = "# run_id: "
+"""The first line of a run folder's scenario.yaml starts with this, then the run id."""
+
+
+def load_summary(run_dir: Path) -> dict:
+    """A run folder's summary.json.
 
     Raises:
-      ValueError: if the folder holds neither.
+      ValueError: naming the file if it is missing, not JSON, or has no ``scenario`` mapping.
+    """
+    path = Path(run_dir) / "summary.json"
+    if not path.is_file():
+        raise ValueError(f"{path}: does not exist (not a run folder; run the scenario first)")
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: not readable JSON ({error})") from None
+    if not isinstance(summary, dict) or not isinstance(summary.get("scenario"), dict):
+        raise ValueError(f"{path}: has no 'scenario' mapping (not written by mm-drake run)")
+    return summary
+
+
+def _scenario_run_id(path: Path) -> str | None:
+    with open(path, encoding="utf-8", errors="replace") as stream:
+        first = stream.readline()
+    return first[len(RUN_ID_LINE) :].strip() if first.startswith(RUN_ID_LINE) else None
+
+
+def load_run(run_dir: Path) -> tuple[Scenario, dict, dict[str, np.ndarray], dict]:
+    """(scenario, summary, log, log metadata) of a run folder whose files belong to one run:
+    summary.json, log.npz and scenario.yaml carry the same run id.
+
+    Raises:
+      ValueError: naming the folder's file that is missing, corrupt, or of another run.
     """
     run_dir = Path(run_dir)
-    if (run_dir / "scenario.yaml").is_file():
-        return load_scenario(str(run_dir / "scenario.yaml"))
-    if (run_dir / "summary.json").is_file():
-        return scenario_from_dict(json.loads((run_dir / "summary.json").read_text())["scenario"])
-    raise ValueError(f"{run_dir}: no scenario.yaml or summary.json (run the scenario first)")
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: is not a folder (a run folder written by mm-drake run)")
+    summary = load_summary(run_dir)
+    log, meta = load_log(run_dir)
+    run_id = summary.get("run_id")
+    if meta.get("run_id") != run_id:
+        raise ValueError(
+            f"{run_dir / 'log.npz'}: belongs to run {meta.get('run_id')}, not to summary.json's "
+            f"run {run_id} (the folder mixes two runs)"
+        )
+    yaml_path = run_dir / "scenario.yaml"
+    if yaml_path.is_file():
+        if _scenario_run_id(yaml_path) != run_id:
+            raise ValueError(
+                f"{yaml_path}: belongs to run {_scenario_run_id(yaml_path)}, not to "
+                f"summary.json's run {run_id} (the folder mixes two runs)"
+            )
+        scenario = load_scenario(str(yaml_path))
+    else:
+        try:
+            scenario = scenario_from_dict(summary["scenario"])
+        except ValueError as error:
+            raise ValueError(f"{run_dir / 'summary.json'}: scenario: {error}") from None
+    return scenario, summary, log, meta
+
+
+def load_run_scenario(run_dir: Path) -> Scenario:
+    """The scenario of a run folder (its scenario.yaml, or the summary of an older run),
+    checked to belong to the folder's run (``load_run``).
+
+    Raises:
+      ValueError: naming the file that is missing, corrupt or of another run.
+    """
+    return load_run(run_dir)[0]
 
 
 def replay(out_dir: Path) -> Path:
     """Redraws ``out_dir/animation.html`` from ``out_dir/log.npz`` and ``summary.json``
-    without simulating again; returns the HTML's path."""
+    without simulating again; returns the HTML's path.
+
+    Raises:
+      ValueError: naming the file of the folder that is missing, corrupt, of another run, or
+        whose log the plant cannot draw (wrong width, NaN positions).
+    """
     out_dir = Path(out_dir)
-    scenario = load_run_scenario(out_dir)
-    log, _ = load_log(out_dir)
+    scenario, _, log, _ = load_run(out_dir)
+    missing = [key for key in ("positions", "contact_force_W", "p_WTool") if key not in log]
+    if missing:
+        raise ValueError(f"{out_dir / 'log.npz'}: has no {', '.join(missing)}")
     path = out_dir / "animation.html"
-    write_animation(scenario, log, path)
+    try:
+        html = _animation(scenario, log)
+    except ValueError as error:
+        raise ValueError(f"{out_dir / 'log.npz'}: {error}") from None
+    _write_file(path, lambda p: p.write_text(html))
     return path

@@ -10,6 +10,7 @@ is then validated with an error that names the field. Bundled scenarios live in
 
 import dataclasses
 import math
+import re
 import types
 import typing
 from pathlib import Path
@@ -17,6 +18,7 @@ from pathlib import Path
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
+from mm_drake.limits import DISTURBANCE_BOUND_FACTOR, check_impedance_gains
 from mm_drake.params import (
     HardwareParams,
     ImpedanceParams,
@@ -25,7 +27,7 @@ from mm_drake.params import (
     WorkpieceParams,
     validate,
 )
-from mm_drake.params.base import FINITE, NONNEGATIVE, POSITIVE, param
+from mm_drake.params.base import FINITE, NONNEGATIVE, POSITIVE, check_data, param
 from mm_drake.params.compute import ComputeConfig
 from mm_drake.params.planner import PlannerParams
 
@@ -157,8 +159,135 @@ class Scenario:
     compute: ComputeConfig = dataclasses.field(default_factory=ComputeConfig)
 
     def _validate_extra(self, prefix: str) -> None:
+        check_name(f"{prefix}name", self.name)
         for i, phase in enumerate(self.impedance_schedule):
             validate(phase, prefix=f"{prefix}impedance_schedule[{i}].")
+        check_windows(self, prefix)
+        check_path_on_workpiece(self, prefix)
+        check_disturbance(self, prefix)
+        gains = [(f"{prefix}impedance", self.impedance)]
+        gains += [
+            (f"{prefix}impedance_schedule[{i}]", phase)
+            for i, phase in enumerate(self.impedance_schedule)
+        ]
+        for where, group in gains:
+            check_impedance_gains(
+                f"{where}.gains",
+                group.mass,
+                group.damping,
+                group.stiffness,
+                robot=self.robot,
+                period=self.impedance.force_period,
+                desired_force=self.task.desired_force_N,
+            )
+
+
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_+-][A-Za-z0-9_.+ -]{0,99}")
+"""A scenario name: it names the default run folder out/<name>, so it is one folder name
+(letters, digits, ``_ . + -`` and spaces, at most 100 characters, no leading dot, no
+path separator)."""
+
+
+def check_name(path: str, name: str) -> None:
+    """Refuses a scenario name that is not one plain folder name (see NAME_PATTERN).
+
+    Raises:
+      ValueError: naming ``path`` and what a name may hold.
+    """
+    if not NAME_PATTERN.fullmatch(name) or ".." in name:
+        raise ValueError(
+            f"{path} = {name!r}: must be a plain name of 1 to 100 letters, digits, '_', '.', "
+            "'+', '-' or spaces, not starting with '.', without '/', '\\' or '..'"
+        )
+
+
+WINDOW_START_FIELDS = ("start", "start_s")
+"""Field names that start an event or a schedule phase in time, s; every such field of any
+dataclass in a scenario is checked against the run's duration by :func:`check_windows`."""
+
+
+def _windows(obj, path: str, in_list: bool):
+    """(dotted path, start) of every event start in ``obj``, recursively; a dataclass outside
+    a list that still has its class's defaults is no event (nothing was asked of it)."""
+    if not dataclasses.is_dataclass(obj):
+        return
+    if not in_list and obj == type(obj)():
+        return
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        where = f"{path}{f.name}"
+        if f.name in WINDOW_START_FIELDS and isinstance(value, int | float):
+            yield where, float(value)
+        elif dataclasses.is_dataclass(value):
+            yield from _windows(value, f"{where}.", in_list=False)
+        elif isinstance(value, list):
+            for i, item in enumerate(value):
+                yield from _windows(item, f"{where}[{i}].", in_list=True)
+
+
+def check_windows(scenario: "Scenario", prefix: str = "") -> None:
+    """Refuses an event or a schedule phase that starts at or after the end of the run: every
+    field named in WINDOW_START_FIELDS, in any dataclass of the scenario (faults in lists,
+    the disturbance, the impedance schedule, and fields added later), must be below
+    ``duration_s``.
+
+    Raises:
+      ValueError: naming the field, e.g. "disturbance.start_s = 5.0 s: must be < duration_s".
+    """
+    for f in dataclasses.fields(scenario):
+        value = getattr(scenario, f.name)
+        if dataclasses.is_dataclass(value):
+            found = _windows(value, f"{prefix}{f.name}.", in_list=False)
+        elif isinstance(value, list):
+            found = (
+                hit
+                for i, item in enumerate(value)
+                for hit in _windows(item, f"{prefix}{f.name}[{i}].", in_list=True)
+            )
+        else:
+            continue
+        for where, start in found:
+            if not start < scenario.duration_s:
+                raise ValueError(
+                    f"{where} = {start} s: must be < duration_s = {scenario.duration_s} s "
+                    "(it would start after the run ends)"
+                )
+
+
+def check_path_on_workpiece(scenario: "Scenario", prefix: str = "") -> None:
+    """Refuses a tool path point off the work piece's top surface (``surfaces.uv_extent``)
+    for the contact tasks.
+
+    Raises:
+      ValueError: naming ``task.path_uv[i]`` and the extent allowed.
+    """
+    from mm_drake.surfaces import uv_extent
+
+    if scenario.task.kind in ("hold", "transfer"):
+        return
+    u_max, v_max = uv_extent(scenario.robot.workpiece)
+    for i, (u, v) in enumerate(scenario.task.path_uv):
+        if abs(u) > u_max or abs(v) > v_max:
+            raise ValueError(
+                f"{prefix}task.path_uv[{i}] = {[u, v]!r}: must lie on the "
+                f"{scenario.robot.workpiece.kind}, |u| <= {u_max:g} m and |v| <= {v_max:g} m"
+            )
+
+
+def check_disturbance(scenario: "Scenario", prefix: str = "") -> None:
+    """Refuses a push larger than DISTURBANCE_BOUND_FACTOR times the micro's force capacity.
+
+    Raises:
+      ValueError: naming ``disturbance.force_W`` and the bound.
+    """
+    force = math.hypot(*scenario.disturbance.force_W)
+    bound = DISTURBANCE_BOUND_FACTOR * scenario.robot.micro.force_capacity
+    if force > bound:
+        raise ValueError(
+            f"{prefix}disturbance.force_W = {scenario.disturbance.force_W!r}: |F| = {force:g} "
+            f"N must be <= {bound:g} N ({DISTURBANCE_BOUND_FACTOR:g} times the micro's "
+            "force capacity)"
+        )
 
 
 def bundled_scenarios() -> dict[str, Path]:
@@ -167,10 +296,13 @@ def bundled_scenarios() -> dict[str, Path]:
 
 
 def _resolve(name_or_path: str) -> Path:
+    if not isinstance(name_or_path, str | Path):
+        raise TypeError(f"scenario: must be a scenario name or a .yaml path, got {name_or_path!r}")
+    name_or_path = str(name_or_path)
     path = Path(name_or_path)
     if path.suffix in (".yaml", ".yml"):
         if not path.is_file():
-            raise ValueError(f"scenario file {name_or_path!r} does not exist")
+            raise ValueError(f"{name_or_path}: scenario file does not exist (or is not a file)")
         return path
     bundled = bundled_scenarios()
     if name_or_path not in bundled:
@@ -180,12 +312,101 @@ def _resolve(name_or_path: str) -> Path:
     return bundled[name_or_path]
 
 
+MAX_YAML_DEPTH = 20
+"""Deepest nesting a scenario file may have (the dataclasses need 5 levels)."""
+MAX_YAML_BYTES = 1_000_000
+"""Largest scenario file read, bytes."""
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if not isinstance(key, str):
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"key {key!r} is not a string", key_node.start_mark
+                )
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None,
+                    None,
+                    f"duplicate key {key!r} (first at line {seen[key]})",
+                    key_node.start_mark,
+                )
+            seen[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+
+def _yaml_error(source: str, error: yaml.YAMLError) -> ValueError:
+    mark = getattr(error, "problem_mark", None)
+    where = f" line {mark.line + 1}, column {mark.column + 1}:" if mark is not None else ""
+    problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+    if "\\t" in problem:
+        problem += " (a tab: indent YAML with spaces)"
+    return ValueError(f"{source}:{where} {problem}")
+
+
+def parse_yaml(text: str, source: str):
+    """YAML text as plain data, strictly: no tags (``!tag``), no duplicate keys, no nesting
+    deeper than MAX_YAML_DEPTH, one document.
+
+    Raises:
+      ValueError: starting with ``source`` (a file name or the --set text) and the line.
+    """
+    try:
+        depth = 0
+        for token in yaml.scan(text, Loader=yaml.SafeLoader):
+            if isinstance(token, yaml.TagToken):
+                line = token.start_mark.line + 1
+                raise ValueError(f"{source}: line {line}: YAML tags are not allowed")
+            if isinstance(
+                token,
+                yaml.FlowSequenceStartToken
+                | yaml.FlowMappingStartToken
+                | yaml.BlockMappingStartToken
+                | yaml.BlockSequenceStartToken,
+            ):
+                depth += 1
+                if depth > MAX_YAML_DEPTH:
+                    raise ValueError(
+                        f"{source}: line {token.start_mark.line + 1}: nested deeper than "
+                        f"{MAX_YAML_DEPTH} levels"
+                    )
+            elif isinstance(
+                token, yaml.FlowSequenceEndToken | yaml.FlowMappingEndToken | yaml.BlockEndToken
+            ):
+                depth -= 1
+        return yaml.load(text, Loader=_StrictLoader)
+    except yaml.YAMLError as error:
+        raise _yaml_error(source, error) from None
+    except RecursionError:
+        raise ValueError(f"{source}: nested too deeply") from None
+
+
+def _read_yaml(path: Path):
+    try:
+        if path.stat().st_size > MAX_YAML_BYTES:
+            raise ValueError(f"{path}: larger than {MAX_YAML_BYTES} bytes, not a scenario")
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not UTF-8 text") from None
+    except OSError as error:
+        raise ValueError(f"{path}: cannot be read ({error.strerror})") from None
+    return parse_yaml(text, str(path))
+
+
 def _load_data(data: dict, defaults: Scenario | None = None) -> Scenario:
+    if not isinstance(data, dict):
+        raise ValueError(f"scenario: must be a mapping of Scenario's fields, got {data!r}")
+    check_data(Scenario, data)
     try:
         scenario = yaml_load_typed(
             schema=Scenario, data=yaml.safe_dump(data), defaults=defaults or Scenario()
         )
-    except RuntimeError as error:
+    except (RuntimeError, ValueError, TypeError, AssertionError) as error:
         raise ValueError(f"scenario: {error}") from error
     validate(scenario)
     return scenario
@@ -204,10 +425,15 @@ def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scen
       ValueError: naming the unknown scenario, unknown key or bad field.
     """
     path = _resolve(name_or_path)
-    data = yaml.safe_load(path.read_text()) or {}
+    data = _read_yaml(path)
+    data = {} if data is None else data
     if not isinstance(data, dict):
-        raise ValueError(f"scenario file {path}: the top level must be a mapping")
+        raise ValueError(f"{path}: the top level must be a mapping of Scenario's fields")
     data.setdefault("name", path.stem)
+    if overrides is not None and (
+        isinstance(overrides, str) or not all(isinstance(o, str) for o in overrides)
+    ):
+        raise TypeError(f"overrides: must be a list of 'key.path=value' strings, got {overrides!r}")
     for override in overrides or []:
         _apply_override(data, override)
     return _load_data(data)
@@ -216,18 +442,21 @@ def load_scenario(name_or_path: str, overrides: list[str] | None = None) -> Scen
 def _apply_override(data: dict, override: str) -> None:
     """Sets ``data[a][b][c] = value`` for ``a.b.c=value`` (value parsed as YAML)."""
     if "=" not in override:
-        raise ValueError(f"override {override!r}: expected key.path=value")
+        raise ValueError(f"--set {override!r}: expected key.path=value")
     key, text = override.split("=", 1)
-    parts = key.strip().split(".")
+    key = key.strip()
+    parts = key.split(".")
     if not all(parts):
-        raise ValueError(f"override {override!r}: empty key")
+        raise ValueError(f"--set {override!r}: empty key (expected key.path=value)")
+    value = parse_yaml(text, f"--set {key}")
     node = data
-    for part in parts[:-1]:
+    for i, part in enumerate(parts[:-1]):
         child = node.setdefault(part, {})
         if not isinstance(child, dict):
-            raise ValueError(f"override {override!r}: {part!r} is not a mapping")
+            where = ".".join(parts[: i + 1])
+            raise ValueError(f"{where}: is not a mapping, so --set {key} cannot set a field in it")
         node = child
-    node[parts[-1]] = yaml.safe_load(text)
+    node[parts[-1]] = value
 
 
 def dump_scenario(scenario: Scenario) -> str:

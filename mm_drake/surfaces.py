@@ -93,6 +93,17 @@ class Surface:
         return sample.c, sample.n
 
 
+def uv_extent(workpiece: WorkpieceParams) -> tuple[float, float]:
+    """(u_max, v_max), m: the top surface spans |u| <= u_max, |v| <= v_max in surface
+    coordinates. The plates span plate_size about ``position``; the curved surface is
+    plate_size[1] long and reachable from above over a quarter turn each side of its crest
+    (u = radius * pi / 2, where its normal turns horizontal)."""
+    size_u, size_v = workpiece.plate_size
+    if workpiece.kind == "curved_surface":
+        return 0.5 * math.pi * workpiece.curvature_radius, 0.5 * size_v
+    return 0.5 * size_u, 0.5 * size_v
+
+
 def contact_stiffness(robot: RobotParams) -> float:
     """k_e = (1/k_pad + 1/k_workpiece)^-1, N/m: the tool pad and the work piece in series, as
     Drake combines two point-contact stiffnesses."""

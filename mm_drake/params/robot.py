@@ -20,6 +20,7 @@ Micro geometry (paper §1.1, Figures 3 and 4), one branch k per axis e_k of M:
 import dataclasses
 import math
 
+from mm_drake.limits import check_density, check_gyration
 from mm_drake.params.base import FINITE, NONNEGATIVE, param
 
 _ASSUMED = "assumption: "
@@ -157,6 +158,14 @@ class MicroParams:
             raise ValueError(
                 f"{prefix}workspace_half_width = {self.workspace_half_width} m must be <= "
                 f"L sin(max_link_angle) = {reach:.4f} m"
+            )
+        volume = math.prod(self.envelope)
+        check_density(f"{prefix}total_mass", self.total_mass, volume, "the micro's envelope")
+        for k, (inertia, mass, arm) in enumerate(
+            zip(self.arm_inertia, self.arm_mass, self.arm_length, strict=True)
+        ):
+            check_gyration(
+                f"{prefix}arm_inertia[{k}]", inertia, mass, arm, f"an arm of arm_length[{k}]"
             )
 
 
@@ -313,12 +322,35 @@ class MacroParams:
         "stretched (about 30 kg*m^2 with reflected inertia); checked by tests/test_models.py",
     )
 
+    def link_lengths(self) -> list[float]:
+        """Length of each link's cylinder, m: the pedestal, the upper arm, the forearm to the
+        wrist roll joint and beyond it, and the hand."""
+        return [
+            self.shoulder_height,
+            self.upper_arm_length,
+            self.wrist_roll_offset,
+            self.forearm_length - self.wrist_roll_offset,
+            self.wrist_to_flange,
+        ]
+
     def _validate_extra(self, prefix: str) -> None:
         for k, (lo, hi) in enumerate(zip(self.lower_limit, self.upper_limit, strict=True)):
             if not lo < hi:
                 raise ValueError(
                     f"{prefix}lower_limit[{k}] = {lo} rad must be < upper_limit[{k}] = {hi} rad"
                 )
+        if not self.wrist_roll_offset < self.forearm_length:
+            raise ValueError(
+                f"{prefix}wrist_roll_offset = {self.wrist_roll_offset} m must be < "
+                f"forearm_length = {self.forearm_length} m"
+            )
+        for k, (mass, radius, length) in enumerate(
+            zip(self.link_mass, self.link_radius, self.link_lengths(), strict=True)
+        ):
+            volume = math.pi * radius**2 * length
+            check_density(
+                f"{prefix}link_mass[{k}]", mass, volume, f"a cylinder of link_radius[{k}]"
+            )
 
 
 @dataclasses.dataclass
@@ -409,3 +441,11 @@ class RobotParams:
                 f"{prefix}micro.total_mass = {micro.total_mass} kg must exceed the moving masses "
                 f"(stages + arms + spindle = {moving:.4f} kg): the housing carries the rest"
             )
+        tool = self.tool
+        check_gyration(
+            f"{prefix}tool.spindle_inertia",
+            tool.spindle_inertia,
+            tool.spindle_mass,
+            0.5 * min(micro.envelope[:2]),
+            "a spindle inside the micro's cross-section (half its smaller side)",
+        )
