@@ -34,6 +34,14 @@ examples:
   mm-drake schema > scenario.schema.json              JSON Schema of a scenario file
   mm-drake params                                     every parameter, unit, provenance
   mm-drake study rates --quick                        force tracking vs rate and latency
+
+exit status:
+  0  ran, and every limit held (summary.json "limits")
+  2  bad input: one line "mm-drake: error: <field or file>: <what is allowed>"
+  3  ran, but a limit broke (force above the micro's capacity, micro out of its workspace,
+     a NaN): the last line of the output names it
+  4  the safety monitor stopped the task (summary.json "safety", final_mode "stop")
+  mm-drake partition exits 2 when the partition cannot meet its rates.
 """
 
 
@@ -42,6 +50,13 @@ Runs the Wang et al. macro-micro robot model (Drake) on its scenarios and shows 
 'mm-drake COMMAND --help' describes each command with its defaults and examples. Messages go
 through Python's logging, Drake's own too: --quiet shows warnings and errors only, --verbose
 adds debugging detail and Drake's informational messages."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors are one line, "mm-drake: error: ...", exit 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"mm-drake: error: {self.prog}: {message}\n")
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -122,7 +137,41 @@ RUN_FIGURES = (
 """The figures of merit ``mm-drake run`` prints (all are in summary.json)."""
 
 
-def _run(args: argparse.Namespace) -> None:
+EXIT_OK = 0
+"""Ran, and every limit held."""
+EXIT_BAD_INPUT = 2
+"""Bad input (a field, a file, an option): nothing ran."""
+EXIT_LIMIT_BROKE = 3
+"""Ran, but a limit of summary.json's ``limits`` broke."""
+EXIT_SAFETY_STOP = 4
+"""The safety monitor stopped the task (summary.json ``safety.final_mode`` == "stop")."""
+
+
+def run_exit_code(summary: dict) -> tuple[int, str | None]:
+    """The exit status of a finished run and the line that explains it (None for 0): a
+    broken limit (3) wins over a safety stop (4)."""
+    from mm_drake.limits import broken_limits, describe_limit
+
+    limits = summary.get("limits", {})
+    broken = broken_limits(limits)
+    if broken:
+        return EXIT_LIMIT_BROKE, "mm-drake: " + "; ".join(
+            describe_limit(name, limits[name]) for name in broken
+        )
+    safety = summary.get("safety") or {}
+    if safety.get("final_mode") == "stop":
+        events = safety.get("events") or [{}]
+        last = events[-1]
+        cause = ", ".join(
+            f"{key} {last[key]}" for key in ("t", "kind", "source") if last.get(key) is not None
+        )
+        return EXIT_SAFETY_STOP, "mm-drake: the safety monitor stopped the task" + (
+            f" ({cause})" if cause else ""
+        )
+    return EXIT_OK, None
+
+
+def _run(args: argparse.Namespace) -> int:
     from mm_drake.run import run_scenario
     from mm_drake.scenario import load_scenario
 
@@ -158,6 +207,11 @@ def _run(args: argparse.Namespace) -> None:
         f"wrote {out}/scenario.yaml, log.npz, summary.json, plots.png"
         + ("" if args.no_html else ", animation.html")
     )
+    code, line = run_exit_code(summary)
+    if line:
+        sys.stdout.flush()
+        print(line)
+    return code
 
 
 def _replay(args: argparse.Namespace) -> None:
@@ -222,7 +276,7 @@ def _add(sub, name: str, *, help: str, description: str, epilog: str | None = No
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``mm-drake`` argument parser and its sub-commands."""
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="mm-drake", description=DESCRIPTION, epilog=EXAMPLES, formatter_class=HelpFormatter
     )
     parser.add_argument("--version", action="version", version=_versions())
@@ -244,7 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
         const=1,
         help="debugging detail, and Drake's informational messages",
     )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=ArgumentParser
+    )
 
     show = _add(
         sub,
@@ -431,20 +487,41 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _error(message: str) -> int:
+    """Prints one error line (the first line of ``message``) and gives the bad-input status."""
+    line = " ".join(str(message).split()) or "bad input"
+    print(f"mm-drake: error: {line}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Runs ``mm-drake`` with ``argv`` (default: the command line); returns the exit code."""
-    args = build_parser().parse_args(argv)
+    """Runs ``mm-drake`` with ``argv`` (default: the command line); returns the exit code
+    (EXIT_OK, EXIT_BAD_INPUT, EXIT_LIMIT_BROKE, EXIT_SAFETY_STOP; see the --help epilog)."""
+    from mm_drake.folders import check_output_folder
+
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as stop:
+        if stop.code in (0, None):
+            raise  # --help, --version
+        return stop.code if isinstance(stop.code, int) else EXIT_BAD_INPUT
     configure_logging(args.verbosity)
     try:
-        args.func(args)
-    except ValueError as error:
-        print(f"mm-drake: error: {error}", file=sys.stderr)
-        return 2
+        if getattr(args, "out", None) is not None:
+            check_output_folder(args.out, "--out")
+        code = args.func(args)
+    except (ValueError, TypeError) as error:
+        return _error(str(error))
+    except RecursionError:
+        return _error("input nested too deeply")
     except BrokenPipeError:
         # The reader went away (``mm-drake params | head``): stop quietly.
         sys.stdout = open(os.devnull, "w")
-        return 0
-    return 0
+        return EXIT_OK
+    except OSError as error:
+        where = error.filename or "output"
+        return _error(f"{where}: {error.strerror or error}")
+    return EXIT_OK if code is None else code
 
 
 if __name__ == "__main__":

@@ -29,7 +29,9 @@ LOG_KEYS = {
 
 @pytest.mark.parametrize("name", sorted(bundled_scenarios()))
 def test_every_scenario_runs_a_short_horizon(name):
-    scenario = load_scenario(name, ["duration_s=0.25"])
+    # An event must start inside the run: the disturbance's push is moved to 0.1 s.
+    early = ["disturbance.start_s=0.1"] if name == "disturbance" else []
+    scenario = load_scenario(name, ["duration_s=0.25", *early])
     log, wall = simulate(scenario, progress=False)
     n = len(log["t"])
     assert n == 251 and wall > 0

@@ -63,7 +63,7 @@ def test_an_earlier_run_leaves_nothing_behind(tmp_path):
     out.mkdir()
     (out / "summary.json").write_text("{}")
     (out / "animation.html").write_text("stale")
-    scenario = load_scenario("disturbance", ["duration_s=0.05"])
+    scenario = load_scenario("disturbance", ["duration_s=0.05", "disturbance.start_s=0.01"])
     run_scenario(scenario, out, html=False, progress=False)
     names = {p.name for p in out.iterdir()}
     assert "animation.html" not in names and "summary.json" in names
@@ -72,7 +72,7 @@ def test_an_earlier_run_leaves_nothing_behind(tmp_path):
 
 def test_a_folder_that_is_not_a_run_is_refused_untouched(tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
-    scenario = load_scenario("disturbance", ["duration_s=0.05"])
+    scenario = load_scenario("disturbance", ["duration_s=0.05", "disturbance.start_s=0.01"])
     with pytest.raises(ValueError, match="not a run folder"):
         run_scenario(scenario, tmp_path, html=False, progress=False)
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]

@@ -46,7 +46,8 @@ OUT.mkdir(parents=True, exist_ok=True)
 # and `key.path=value` overrides.
 
 # %%
-scenario = load_scenario("disturbance", ["duration_s=0.3" if SHORT else "duration_s=2.5"])
+short = ["duration_s=0.3", "disturbance.start_s=0.05"]  # the push must start inside the run
+scenario = load_scenario("disturbance", short if SHORT else ["duration_s=2.5"])
 station = MakeMacroMicroStation(scenario)
 robot = station.robot
 print(
