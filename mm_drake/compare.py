@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mm_drake.plots import surface_normal  # noqa: E402
-from mm_drake.run import load_log, load_run_scenario  # noqa: E402
+from mm_drake.run import load_run  # noqa: E402
 
 
 def _difference(value, reference):
@@ -93,22 +93,18 @@ def compare_runs(run_dirs: list[Path], out_dir: Path) -> dict:
     returns the JSON data.
 
     Raises:
-      ValueError: for fewer than two runs or a folder that is not a run folder.
+      ValueError: for fewer than two runs or a folder that is not one run's
+        (``run.load_run``: a missing, corrupt or mixed file named).
     """
     run_dirs = [Path(path) for path in run_dirs]
     if len(run_dirs) < 2:
         raise ValueError(f"runs: got {len(run_dirs)}, need at least 2 run folders to compare")
-    summaries = []
-    for path in run_dirs:
-        if not (path / "summary.json").is_file():
-            raise ValueError(f"{path}: no summary.json (not a run folder)")
-        summaries.append(json.loads((path / "summary.json").read_text()))
+    runs = [load_run(path) for path in run_dirs]
+    summaries = [summary for _, summary, _, _ in runs]
     labels = _labels(run_dirs)
     fig, axes = plt.subplots(3, 1, figsize=(11, 9), sharex=True, layout="constrained")
     errors = []
-    for label, path in zip(labels, run_dirs, strict=True):
-        log, _ = load_log(path)
-        scenario = load_run_scenario(path)
+    for label, (scenario, _, log, _) in zip(labels, runs, strict=True):
         normal = surface_normal(log)
         f_normal = np.einsum("ij,ij->i", log["contact_force_W"], normal)
         f_desired = np.einsum("ij,ij->i", log["desired_force_W"], normal)

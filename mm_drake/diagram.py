@@ -70,13 +70,12 @@ from mm_drake.layouts import (
     PLANNER_TARGETS,
     Layout,
 )
-from mm_drake.params import validate
 from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
 from mm_drake.physics.tool_wrench import ToolWrench
 from mm_drake.plan import EquilibriumPlan
 from mm_drake.plant import HOME_Q, RobotHandles, add_robot
-from mm_drake.scenario import Scenario
+from mm_drake.scenario import Scenario, check_flags, check_scenario
 from mm_drake.systems.impedance_force import ImpedanceForceGroup
 from mm_drake.systems.impedance_position import ImpedancePositionGroup
 from mm_drake.systems.joint_servo import JointServos
@@ -177,8 +176,12 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     """The robot, its sensors and its actuators as one Diagram (see the module docstring).
 
     With ``meshcat``, the station also draws itself there live as it simulates (illustration
-    geometry and contact forces, ``mm_drake.animation.add_live_visualization``)."""
-    validate(scenario)
+    geometry and contact forces, ``mm_drake.animation.add_live_visualization``).
+
+    Raises:
+      TypeError: if ``scenario`` is not a Scenario or ``meshcat`` not a Meshcat.
+      ValueError: naming the scenario's first bad field."""
+    check_scenario(scenario)
     if meshcat is not None and not isinstance(meshcat, Meshcat):
         raise TypeError(f"meshcat = {meshcat!r}: must be a pydrake.geometry.Meshcat or None")
     builder = DiagramBuilder()
@@ -367,8 +370,19 @@ def build_diagram(
     Raises:
       ValueError: for a bad scenario, an unreachable start pose, an infeasible partition or a
         micro controller with an unknown input port or without ``tau``/``x_i``.
+      TypeError: naming the argument of the wrong type.
     """
-    validate(scenario)
+    check_scenario(scenario)
+    check_flags(
+        base_motion_terms=base_motion_terms,
+        centring=centring,
+        apply_partition=apply_partition,
+        exact_holds=exact_holds,
+    )
+    if micro_controller is not None and not isinstance(micro_controller, LeafSystem):
+        raise TypeError(
+            f"micro_controller: must be a pydrake LeafSystem or None, got {micro_controller!r}"
+        )
     report = partition_report(scenario) if apply_partition else None
     builder = DiagramBuilder()
     station = MakeMacroMicroStation(scenario, meshcat=meshcat)

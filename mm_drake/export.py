@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mm_drake.run import load_log, log_units
+from mm_drake.run import load_run, log_units
 
 FORMATS = ("csv", "parquet", "mat")
 
@@ -68,8 +68,8 @@ def export_run(run_dir: Path, fmt: str = "csv") -> Path:
     """Writes ``run_dir/log.<fmt>`` from ``run_dir/log.npz``; returns its path.
 
     Raises:
-      ValueError: for an unknown format, a folder without a log, or ``parquet`` without
-        pyarrow installed.
+      ValueError: for an unknown format, ``parquet`` without pyarrow installed, or a folder
+        that is not one run's (``run.load_run``: a missing, corrupt or mixed file named).
     """
     if fmt not in FORMATS:
         raise ValueError(f"format = {fmt!r}: must be one of {FORMATS}")
@@ -78,7 +78,7 @@ def export_run(run_dir: Path, fmt: str = "csv") -> Path:
             "format = 'parquet' needs pyarrow: pip install 'mm_drake[parquet]' (or pyarrow)"
         )
     run_dir = Path(run_dir)
-    log, meta = load_log(run_dir)
+    _, _, log, meta = load_run(run_dir)
     units = meta.get("units") or log_units(log)
     path = run_dir / f"log.{fmt}"
     temporary = path.with_name(f".{path.name}.partial")

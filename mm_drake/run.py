@@ -58,7 +58,14 @@ from mm_drake.folders import check_output_folder
 from mm_drake.layouts import ACTUATION, FORCE_READING, GAUGE_READING, MACRO_TARGET, PLANNER_TARGETS
 from mm_drake.limits import run_limits
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
-from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
+from mm_drake.scenario import (
+    Scenario,
+    check_flags,
+    check_scenario,
+    dump_scenario,
+    load_scenario,
+    scenario_from_dict,
+)
 
 SETTLE_S = 0.2
 """Time after the slide starts before the force-tracking figures are taken, s."""
@@ -428,11 +435,8 @@ def run_scenario(
     """
     from mm_drake.plots import plot_run
 
-    if not isinstance(scenario, Scenario):
-        raise TypeError(f"scenario: must be a mm_drake.scenario.Scenario, got {scenario!r}")
-    for name, flag in (("html", html), ("progress", progress)):
-        if not isinstance(flag, bool):
-            raise TypeError(f"{name}: must be True or False, got {flag!r}")
+    check_scenario(scenario)
+    check_flags(html=html, progress=progress)
     out_dir = check_output_folder(out_dir, "out_dir")
     _check_out_dir(out_dir)
     log, wall = simulate(scenario, progress=progress, **build_options)

@@ -27,7 +27,15 @@ from mm_drake.params import (
     WorkpieceParams,
     validate,
 )
-from mm_drake.params.base import FINITE, NONNEGATIVE, POSITIVE, check_data, param
+from mm_drake.params.base import (
+    FINITE,
+    NONNEGATIVE,
+    POSITIVE,
+    check_data,
+    check_type,
+    field_types,
+    param,
+)
 from mm_drake.params.compute import ComputeConfig
 from mm_drake.params.planner import PlannerParams
 
@@ -157,6 +165,14 @@ class Scenario:
     macro_control: MacroControlParams = dataclasses.field(default_factory=MacroControlParams)
     planner: PlannerParams = dataclasses.field(default_factory=PlannerParams)
     compute: ComputeConfig = dataclasses.field(default_factory=ComputeConfig)
+
+    def __post_init__(self) -> None:
+        types_ = field_types(Scenario)
+        for f in dataclasses.fields(self):
+            try:
+                check_type(f.name, getattr(self, f.name), types_[f.name])
+            except ValueError as error:
+                raise TypeError(f"Scenario: {error}") from None
 
     def _validate_extra(self, prefix: str) -> None:
         check_name(f"{prefix}name", self.name)
@@ -288,6 +304,34 @@ def check_disturbance(scenario: "Scenario", prefix: str = "") -> None:
             f"N must be <= {bound:g} N ({DISTURBANCE_BOUND_FACTOR:g} times the micro's "
             "force capacity)"
         )
+
+
+def check_scenario(scenario, name: str = "scenario") -> Scenario:
+    """Refuses an argument that is not a valid Scenario (the Python API's entry points call
+    it before Drake sees anything); returns it.
+
+    Raises:
+      TypeError: naming ``name`` if it is not a Scenario.
+      ValueError: naming the first bad field (``validate``).
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"{name}: must be a mm_drake.scenario.Scenario (load_scenario gives one), "
+            f"got {type(scenario).__name__}"
+        )
+    validate(scenario)
+    return scenario
+
+
+def check_flags(**flags) -> None:
+    """Refuses keyword arguments that must be True or False and are not.
+
+    Raises:
+      TypeError: naming the argument.
+    """
+    for name, value in flags.items():
+        if not isinstance(value, bool):
+            raise TypeError(f"{name}: must be True or False, got {value!r}")
 
 
 def bundled_scenarios() -> dict[str, Path]:

@@ -306,12 +306,24 @@ class MacroKinematics:
         *,
         urdf_is_text: bool = False,
     ) -> None:
+        if not isinstance(urdf, str | Path):
+            raise TypeError(f"urdf: must be a path or URDF text (str), got {urdf!r}")
+        if isinstance(flange_to_centre, bool) or not isinstance(
+            flange_to_centre, int | float | np.integer | np.floating
+        ):
+            raise TypeError(f"flange_to_centre: must be a number (m), got {flange_to_centre!r}")
         if not np.isfinite(flange_to_centre) or not flange_to_centre > 0.0:
             raise ValueError(f"flange_to_centre = {flange_to_centre!r}: must be in (0, inf) m")
-        if urdf_is_text:
-            self.model = pin.buildModelFromXML(str(urdf))
-        else:
-            self.model = pin.buildModelFromUrdf(str(urdf))
+        if not urdf_is_text and not Path(urdf).is_file():
+            raise ValueError(f"urdf {urdf}: no such file")
+        try:
+            if urdf_is_text:
+                self.model = pin.buildModelFromXML(str(urdf))
+            else:
+                self.model = pin.buildModelFromUrdf(str(urdf))
+        except (RuntimeError, ValueError) as error:
+            what = "the URDF text" if urdf_is_text else str(urdf)
+            raise ValueError(f"urdf: {what} is not a valid URDF ({error})") from None
         names = tuple(self.model.names)[1:]
         if names != JOINT_NAMES or self.model.nq != 5 or self.model.nv != 5:
             raise ValueError(f"macro URDF joints {names}: expected the 5 revolute {JOINT_NAMES}")
@@ -337,8 +349,17 @@ class MacroKinematics:
 
     @classmethod
     def from_params(cls, params: RobotParams) -> MacroKinematics:
-        """The model generated from ``params`` (same text the plant parses)."""
+        """The model generated from ``params`` (same text the plant parses).
+
+        Raises:
+          TypeError: if ``params`` is not a RobotParams.
+          ValueError: naming its first bad field."""
         from mm_drake.models.macro import macro_urdf
+        from mm_drake.params import validate
+
+        if not isinstance(params, RobotParams):
+            raise TypeError(f"params: must be a RobotParams, got {type(params).__name__}")
+        validate(params, prefix="robot.")
 
         return cls(macro_urdf(params.macro), params.micro.flange_to_centre, urdf_is_text=True)
 

@@ -77,6 +77,7 @@ from mm_drake.jit import kernel
 from mm_drake.kinematics.micro_exact import MicroKinematicState
 from mm_drake.kinematics.micro_geometry import (
     MicroGeometry,
+    check_geometry,
     joint_states,
     joint_vectors,
     one_configuration,
@@ -318,6 +319,7 @@ class ApproxMicroKinematics:
     passes: int = APPROXIMATION_PASSES
 
     def __post_init__(self) -> None:
+        check_geometry(self.geometry)
         check_passes(self.passes)
 
     def tip(self, theta: np.ndarray) -> np.ndarray:

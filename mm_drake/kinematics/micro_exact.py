@@ -48,6 +48,7 @@ from mm_drake.jit import kernel
 from mm_drake.kinematics.micro_geometry import (
     MicroGeometry,
     arm_ends,
+    check_geometry,
     joint_states,
     joint_vectors,
     one_configuration,
@@ -274,6 +275,9 @@ class ExactMicroKinematics:
     """The exact kinematics as an object, interchangeable with ApproxMicroKinematics."""
 
     geometry: MicroGeometry
+
+    def __post_init__(self) -> None:
+        check_geometry(self.geometry)
 
     def tip(self, theta: np.ndarray) -> np.ndarray:
         """X(theta), m."""

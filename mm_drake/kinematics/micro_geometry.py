@@ -121,6 +121,16 @@ class MicroGeometry:
 
     @classmethod
     def from_params(cls, micro: MicroParams) -> MicroGeometry:
+        """The geometry of ``micro``.
+
+        Raises:
+          TypeError: if ``micro`` is not a MicroParams.
+          ValueError: naming its first bad field."""
+        from mm_drake.params import validate
+
+        if not isinstance(micro, MicroParams):
+            raise TypeError(f"micro: must be a MicroParams, got {type(micro).__name__}")
+        validate(micro, prefix="micro.")
         A = np.asarray(micro.arm_length, dtype=float)
         L = np.asarray(micro.link_length, dtype=float)
         e, r = AXES.copy(), ARM_DIRECTIONS.copy()
@@ -162,3 +172,16 @@ class MicroGeometry:
         out = np.empty((3, 9))
         arm_ends(self.vector, theta, out[0], out[1], out[2])
         return out.reshape(3, 3, 3)
+
+
+def check_geometry(geometry) -> None:
+    """Refuses a ``geometry`` that is not a MicroGeometry.
+
+    Raises:
+      TypeError: naming the argument.
+    """
+    if not isinstance(geometry, MicroGeometry):
+        raise TypeError(
+            f"geometry: must be a MicroGeometry (MicroGeometry.from_params), got "
+            f"{type(geometry).__name__}"
+        )

@@ -43,7 +43,7 @@ import numpy as np
 
 from mm_drake.jit import kernel
 from mm_drake.kinematics.micro_exact import exact_tip
-from mm_drake.kinematics.micro_geometry import MicroGeometry, arm_end, joint_vectors
+from mm_drake.kinematics.micro_geometry import MicroGeometry, arm_end, check_geometry, joint_vectors
 from mm_drake.layouts import (
     MICRO_GEOMETRY_A,
     MICRO_GEOMETRY_E,
@@ -253,6 +253,15 @@ class MicroWorkspace:
     geometry: MicroGeometry
     half_width: float
     max_link_angle: float
+
+    def __post_init__(self) -> None:
+        check_geometry(self.geometry)
+        for name in ("half_width", "max_link_angle"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+                raise TypeError(f"{name}: must be a number, got {value!r}")
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} = {value!r}: must be finite and > 0")
 
     @classmethod
     def from_params(cls, micro: MicroParams) -> MicroWorkspace:
