@@ -188,7 +188,7 @@ class Scenario:
         ]
         for where, group in gains:
             check_impedance_gains(
-                f"{where}.gains",
+                where,
                 group.mass,
                 group.damping,
                 group.stiffness,
@@ -388,6 +388,9 @@ def _yaml_error(source: str, error: yaml.YAMLError) -> ValueError:
     mark = getattr(error, "problem_mark", None)
     where = f" line {mark.line + 1}, column {mark.column + 1}:" if mark is not None else ""
     problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+    context = getattr(error, "context", None)
+    if context:
+        problem = f"{context}, {problem}"
     if "\\t" in problem:
         problem += " (a tab: indent YAML with spaces)"
     return ValueError(f"{source}:{where} {problem}")
