@@ -1,6 +1,7 @@
 """A run's limits and exit status, the impedance gain bound on each side of its boundary, and
 the run folder committed as a set (a failure mid-write leaves the earlier run intact)."""
 
+import functools
 import json
 import os
 import shutil
@@ -128,17 +129,23 @@ def test_without_contact_the_bound_is_jurys_test_of_the_sampled_double_integrato
     assert radius(1.001 * m_edge, damping, 1.0) < 1.0 < radius(0.999 * m_edge, damping, 1.0)
 
 
-def _expm_radius(mass, damping, stiffness, m, k_e, period):
-    """The same closed loop discretised independently: the zero-order hold by the matrix
-    exponential of the augmented continuous system."""
-    ratio = m / mass
-    gains = np.array([[ratio * stiffness + (ratio - 1.0) * k_e, ratio * damping]])
+@functools.cache
+def _zero_order_hold(m, k_e, period):
+    """(Phi, Gamma) of the spring-mass m x'' = -k_e x + u over one period, by the matrix
+    exponential of the augmented continuous system (independent of the closed form)."""
     augmented = np.zeros((3, 3))
     augmented[:2, :2] = [[0.0, 1.0], [-k_e / m, 0.0]]
     augmented[1, 2] = 1.0 / m
     step = scipy.linalg.expm(augmented * period)
-    closed = step[:2, :2] - step[:2, 2:] @ gains
-    return float(np.abs(np.linalg.eigvals(closed)).max())
+    return step[:2, :2], step[:2, 2:]
+
+
+def _expm_radius(mass, damping, stiffness, m, k_e, period):
+    """The force group's closed loop discretised independently (``_zero_order_hold``)."""
+    ratio = m / mass
+    gains = np.array([[ratio * stiffness + (ratio - 1.0) * k_e, ratio * damping]])
+    phi, gamma = _zero_order_hold(m, k_e, period)
+    return float(np.abs(np.linalg.eigvals(phi - gamma @ gains)).max())
 
 
 @pytest.mark.parametrize("gains", [(0.2, 12.0, 1000.0), (0.5, 44.0, 2000.0), (1.0, 5.0, 40000.0)])
