@@ -1,9 +1,11 @@
 """The ``mm-drake`` command line: run the macro-micro robot's scenarios and look at the results.
 
 Each sub-command lives in the module that does the work; ``mm-drake COMMAND --help`` describes
-it with its defaults and examples. Messages go through Python's ``logging`` (Drake's own
-messages too, through the "drake" logger): ``--quiet`` shows warnings and errors only,
-``--verbose`` adds debugging detail and Drake's informational messages.
+it with its defaults and examples. The exit status (``main``'s return value): 0 ran and every
+limit held, 2 bad input (one line naming the field or file), 3 a limit broke (named on the last
+line), 4 the safety monitor stopped the task (docs/limits.md). Messages go through Python's
+``logging`` (Drake's own messages too, through the "drake" logger): ``--quiet`` shows warnings
+and errors only, ``--verbose`` adds debugging detail and Drake's informational messages.
 """
 
 from __future__ import annotations
@@ -192,9 +194,18 @@ def _run(args: argparse.Namespace) -> int:
         logger.info("MeshCat is live at %s", meshcat.web_url())
         options["meshcat"] = meshcat
     logger.debug("build options: %s", options)
-    summary = run_scenario(
-        scenario, out, html=not args.no_html, progress=args.verbosity >= 0, **options
-    )
+    try:
+        summary = run_scenario(
+            scenario, out, html=not args.no_html, progress=args.verbosity >= 0, **options
+        )
+    except RecursionError:
+        raise
+    except RuntimeError as error:
+        # The simulation itself failed (Drake refuses a NaN or a diverging state): the run
+        # started, so this is a broken limit, not bad input; nothing was written.
+        message = " ".join(str(error).split())
+        print(f"mm-drake: limit finite broke: the simulation failed ({message[:300]})")
+        return EXIT_LIMIT_BROKE
     figures = summary["figures"]
     print(
         f"{scenario.name}: {summary['sim_time_s']:.2f} s simulated in "
@@ -242,9 +253,12 @@ def _schema(args: argparse.Namespace) -> None:
 
 def _params(args: argparse.Namespace) -> None:
     from mm_drake.params import provenance
-    from mm_drake.scenario import Scenario, load_scenario
+    from mm_drake.scenario import default_scenario, load_scenario
 
-    scenario = load_scenario(args.scenario, args.set) if args.scenario else Scenario()
+    if args.scenario:
+        scenario = load_scenario(args.scenario, args.set)
+    else:
+        scenario = default_scenario(args.set)
     rows = provenance(scenario)
     if args.json:
         data = [dict(name=n, value=v, unit=u, source=s) for n, v, u, s in rows]

@@ -222,12 +222,20 @@ WINDOW_START_FIELDS = ("start", "start_s")
 dataclass in a scenario is checked against the run's duration by :func:`check_windows`."""
 
 
+def _has_defaults(obj) -> bool:
+    """True if the dataclass ``obj`` equals an instance made with its defaults."""
+    try:
+        return bool(obj == type(obj)())
+    except (TypeError, ValueError):  # a field without a default, or arrays compared
+        return False
+
+
 def _windows(obj, path: str, in_list: bool):
     """(dotted path, start) of every event start in ``obj``, recursively; a dataclass outside
     a list that still has its class's defaults is no event (nothing was asked of it)."""
     if not dataclasses.is_dataclass(obj):
         return
-    if not in_list and obj == type(obj)():
+    if not in_list and _has_defaults(obj):
         return
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
@@ -397,8 +405,9 @@ def _yaml_error(source: str, error: yaml.YAMLError) -> ValueError:
 
 
 def parse_yaml(text: str, source: str):
-    """YAML text as plain data, strictly: no tags (``!tag``), no duplicate keys, no nesting
-    deeper than MAX_YAML_DEPTH, one document.
+    """YAML text as plain data, strictly: no tags (``!tag``), no anchors or aliases (``&a``,
+    ``*a``: no expansion bombs), no duplicate keys, no nesting deeper than MAX_YAML_DEPTH,
+    one document.
 
     Raises:
       ValueError: starting with ``source`` (a file name or the --set text) and the line.
@@ -406,9 +415,10 @@ def parse_yaml(text: str, source: str):
     try:
         depth = 0
         for token in yaml.scan(text, Loader=yaml.SafeLoader):
-            if isinstance(token, yaml.TagToken):
+            if isinstance(token, yaml.TagToken | yaml.AnchorToken | yaml.AliasToken):
                 line = token.start_mark.line + 1
-                raise ValueError(f"{source}: line {line}: YAML tags are not allowed")
+                what = "tags" if isinstance(token, yaml.TagToken) else "anchors and aliases"
+                raise ValueError(f"{source}: line {line}: YAML {what} are not allowed")
             if isinstance(
                 token,
                 yaml.FlowSequenceStartToken
@@ -457,6 +467,14 @@ def _load_data(data: dict, defaults: Scenario | None = None) -> Scenario:
         raise ValueError(f"scenario: {error}") from error
     validate(scenario)
     return scenario
+
+
+def default_scenario(overrides: list[str] | None = None) -> Scenario:
+    """The default Scenario with ``key.path=value`` overrides applied and validated."""
+    data: dict = {}
+    for override in overrides or []:
+        _apply_override(data, override)
+    return _load_data(data)
 
 
 def scenario_from_dict(data: dict) -> Scenario:

@@ -111,6 +111,27 @@ def test_the_cli_exits_4_when_the_safety_monitor_stopped_the_task(monkeypatch, t
     assert "safety monitor stopped" in capsys.readouterr().out.strip().splitlines()[-1]
 
 
+def test_a_simulation_that_fails_numerically_exits_3(monkeypatch, tmp_path, capsys):
+    def diverge(scenario, **options):
+        raise RuntimeError("MultibodyPlant's discrete update: the Hessian has NaN entries")
+
+    monkeypatch.setattr("mm_drake.run.simulate", diverge)
+    out = tmp_path / "o"
+    assert main(["run", "approach_slide_leave", "--quiet", "--out", str(out)]) == 3
+    captured = capsys.readouterr()
+    assert captured.out.strip().splitlines()[-1].startswith("mm-drake: limit finite broke")
+    assert "Traceback" not in captured.err and not out.exists()
+
+
+def test_the_help_lists_the_exit_status(capsys):
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    text = capsys.readouterr().out
+    assert "exit status:" in text
+    for code in ("0  ran", "2  bad input", "3  ran, but a limit broke", "4  the safety monitor"):
+        assert code in text
+
+
 # --- the impedance gain bound ---------------------------------------------------------------
 
 T = 5.0e-4
