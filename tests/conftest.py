@@ -21,3 +21,17 @@ def no_drake_warnings(caplog):
         yield
     bad = [r for r in caplog.records if r.name.startswith("drake") and r.levelno >= logging.WARNING]
     assert not bad, [r.getMessage() for r in bad]
+
+
+SHORT_RUN = ["--duration", "0.15", "--set", "disturbance.start_s=0.01", "--no-html", "--quiet"]
+"""``mm-drake run disturbance`` options for a 0.15 s free-space hold pushed from 0.01 s."""
+
+
+@pytest.fixture(scope="session")
+def short_run(tmp_path_factory):
+    """(exit status, folder) of one nominal short run written by ``mm-drake run`` (SHORT_RUN);
+    tests copy the folder before they change it."""
+    from mm_drake.cli import main
+
+    out = tmp_path_factory.mktemp("short_run") / "nominal"
+    return main(["run", "disturbance", *SHORT_RUN, "--out", str(out)]), out

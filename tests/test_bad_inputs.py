@@ -208,12 +208,11 @@ def test_a_scenario_name_cannot_escape_the_out_folder(tmp_path, capsys, no_simul
 # --- run folders given to replay, export and compare ---------------------------------------
 
 
-@pytest.fixture(scope="module")
-def run_folder(tmp_path_factory):
-    """One nominal 0.15 s run (the disturbance pushed from 0.01 s), written by the CLI."""
-    out = tmp_path_factory.mktemp("runs") / "nominal"
-    argv = ["run", "disturbance", "--duration", "0.15", "--set", "disturbance.start_s=0.01"]
-    assert main([*argv, "--out", str(out), "--no-html", "--quiet"]) == 0
+@pytest.fixture
+def run_folder(short_run):
+    """The nominal short run's folder (conftest.short_run)."""
+    code, out = short_run
+    assert code == 0
     return out
 
 

@@ -18,14 +18,12 @@ from mm_drake.scenario import load_scenario
 from mm_drake.surfaces import contact_stiffness
 
 SHORT = ["--duration", "0.15", "--set", "disturbance.start_s=0.01", "--no-html", "--quiet"]
-"""A 0.15 s free-space hold with the 5 N push from 0.01 s."""
+"""The options of conftest's short_run: a 0.15 s free-space hold pushed from 0.01 s."""
 
 
-@pytest.fixture(scope="module")
-def nominal(tmp_path_factory):
-    out = tmp_path_factory.mktemp("limits") / "nominal"
-    code = main(["run", "disturbance", *SHORT, "--out", str(out)])
-    return code, out
+@pytest.fixture
+def nominal(short_run):
+    return short_run
 
 
 def test_a_nominal_run_exits_0_with_every_limit_held(nominal):
