@@ -113,10 +113,12 @@ def check_impedance_gains(
     robot,
     period: float,
     desired_force: float,
+    stability: bool = True,
 ) -> None:
     """Refuses impedance gains (per world axis) that the force group cannot run stably at
-    ``period`` on any of the micro's tip masses pressed on the work piece, or whose stiffness
-    cannot reach ``desired_force`` inside the workspace.
+    ``period`` on any of the micro's tip masses pressed on the work piece (unless
+    ``stability`` is false), or whose stiffness cannot reach ``desired_force`` inside the
+    workspace.
 
     Raises:
       ValueError: starting with ``prefix`` (e.g. "impedance") and the offending fields and
@@ -127,7 +129,7 @@ def check_impedance_gains(
     k_e = contact_stiffness(robot)
     reach = robot.micro.workspace_half_width
     for axis, (m_s, c_s, k_s) in enumerate(zip(mass, damping, stiffness, strict=True)):
-        for m in tip_masses(robot):
+        for m in tip_masses(robot) if stability else []:
             radius = force_group_spectral_radius(
                 m_s, c_s, k_s, tip_mass=m, contact_stiffness=k_e, period=period
             )

@@ -195,6 +195,7 @@ class Scenario:
                 robot=self.robot,
                 period=self.impedance.force_period,
                 desired_force=self.task.desired_force_N,
+                stability=self.impedance.refuse_unstable_gains,
             )
 
 

@@ -209,6 +209,19 @@ def test_a_scenario_s_gains_are_refused_just_beyond_the_boundary_and_accepted_in
         load_scenario("approach_slide_leave", [f"impedance.mass={[0.99 * m_edge] * 3}"])
 
 
+def test_a_boundary_study_may_turn_the_stability_bound_off():
+    stiff = ["impedance.stiffness=[1e12,1e12,1e12]"]
+    with pytest.raises(ValueError, match="unstable"):
+        load_scenario("approach_slide_leave", stiff)
+    off = load_scenario("approach_slide_leave", [*stiff, "impedance.refuse_unstable_gains=false"])
+    assert off.impedance.stiffness == [1e12] * 3
+    with pytest.raises(ValueError, match="cannot reach"):
+        load_scenario(
+            "approach_slide_leave",
+            ["impedance.stiffness=[10,10,10]", "impedance.refuse_unstable_gains=false"],
+        )
+
+
 def test_the_stiffness_must_reach_the_task_force_inside_the_workspace():
     reach = RobotParams().micro.workspace_half_width
     edge = 10.0 / reach  # approach_slide_leave presses 10 N

@@ -74,6 +74,15 @@ class ImpedanceParams:
     kinematics: str = "approx"
     """Kinematics the law uses: "approx" (paper §1.1's approximate solution, the default, as on
     the robot) or "exact" (the three-sphere solution)."""
+    refuse_unstable_gains: bool = dataclasses.field(
+        default=True,
+        metadata=dict(
+            unit="-",
+            source="assumption: gains the force group cannot run stably at its rate "
+            "(mm_drake.limits.check_impedance_gains, docs/limits.md) are refused; a study that "
+            "looks for the stability boundary by simulation turns this off",
+        ),
+    )
 
     @property
     def force_period(self) -> float:

@@ -176,6 +176,8 @@ def rate_overrides(
         f"{hardware}.gauges.input_period={step!r}",
         f"{hardware}.dac.sample_period={period!r}",
         f"macro_control.servo.period={servo!r}",
+        # The study finds the stability boundary by simulation, beyond the gain bound too.
+        "impedance.refuse_unstable_gains=false",
     )
     return overrides, step
 
