@@ -218,8 +218,9 @@ def check_name(path: str, name: str) -> None:
         )
 
 
-WINDOW_START_FIELDS = ("start", "start_s")
-"""Field names that start an event or a schedule phase in time, s; every such field of any
+WINDOW_START_FIELDS = ("start", "start_s", "time")
+"""Field names that start an event or a schedule phase in time (or place an instantaneous
+event, such as an encoder glitch's ``time``), s; every such field of any
 dataclass in a scenario is checked against the run's duration by :func:`check_windows`."""
 
 

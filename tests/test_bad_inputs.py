@@ -78,6 +78,7 @@ SET_CASES = [
     ("hardware.encoder.dropouts=[{channel: 9}]", "hardware.encoder.dropouts[0].channel"),
     ("hardware.encoder.dropouts=[{chanel: 1}]", "did you mean 'channel'"),
     ("hardware.encoder.glitches=[{counts: 2.5}]", "hardware.encoder.glitches[0].counts"),
+    ("hardware.encoder.glitches=[{time: 7}]", "hardware.encoder.glitches[0].time = 7.0 s"),
     ("hardware.gauges.faults=[{kind: melted}]", "hardware.gauges.faults[0].kind"),
     ("time_step=0.5", "time_step"),
     ("task.speed_m_s=true", "task.speed_m_s: must be a number"),
