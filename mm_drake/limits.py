@@ -158,19 +158,21 @@ def run_limits(scenario, log: dict[str, np.ndarray]) -> dict[str, dict]:
     finite = all(np.all(np.isfinite(value)) for value in log.values() if value.dtype.kind == "f")
     force = log["contact_force_W"]
     offset = log["x_i"]
-    max_force = float(np.nanmax(np.linalg.norm(force, axis=1))) if len(force) else 0.0
-    max_offset = float(np.nanmax(np.abs(offset))) if len(offset) else 0.0
+    # A NaN propagates through max and fails the comparison (as in task_figures); the value
+    # is then written as null (JSON has no NaN).
+    max_force = float(np.linalg.norm(force, axis=1).max()) if len(force) else 0.0
+    max_offset = float(np.abs(offset).max()) if len(offset) else 0.0
     return dict(
         force_within_capacity=dict(
             ok=bool(max_force <= micro.force_capacity),
-            value=max_force,
+            value=max_force if np.isfinite(max_force) else None,
             limit=micro.force_capacity,
             unit="N",
             what="largest contact force on the tool against the micro's 3 kg payload (§1)",
         ),
         micro_within_workspace=dict(
             ok=bool(max_offset <= micro.workspace_half_width),
-            value=max_offset,
+            value=max_offset if np.isfinite(max_offset) else None,
             limit=micro.workspace_half_width,
             unit="m",
             what="largest micro tip offset from its workspace centre along a micro axis "

@@ -74,6 +74,8 @@ def test_run_limits_against_the_micro_s_capacity_and_nan():
     log["x_i"][2, 1] = np.nan
     limits = run_limits(scenario, log)
     assert not limits["finite"]["ok"] and limits["force_within_capacity"]["ok"]
+    assert not limits["micro_within_workspace"]["ok"]
+    assert limits["micro_within_workspace"]["value"] is None
 
 
 def test_exit_status_3_wins_over_a_safety_stop():
