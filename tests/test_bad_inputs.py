@@ -187,12 +187,13 @@ def _out_cases(tmp_path: Path) -> list[tuple[str, str]]:
     ]
 
 
-@pytest.mark.parametrize("case", range(7))
-@pytest.mark.parametrize("command", ["run", "fig10"])
+# fig10 writes its files into any folder, so only run refuses one that is not a run folder.
+OUT_CASES = [("run", case) for case in range(7)] + [("fig10", case) for case in range(6)]
+
+
+@pytest.mark.parametrize("command, case", OUT_CASES)
 def test_an_unusable_out_folder_is_refused(case, command, tmp_path, capsys, no_simulation):
     out, needle = _out_cases(tmp_path)[case]
-    if command == "fig10" and "run folder" in needle:
-        return  # fig10 writes its files into any folder
     argv = ["run", "approach_slide_leave", "--quiet"] if command == "run" else ["fig10"]
     refused([*argv, "--out", out], capsys, needle)
     assert (tmp_path / "notes" / "notes.txt").read_text() == "mine"
