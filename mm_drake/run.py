@@ -46,6 +46,8 @@ import shutil
 import subprocess
 import tempfile
 import time
+import uuid
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -72,9 +74,18 @@ from mm_drake.dynamics.safety_law import (
     REASON_NAMES,
     REASON_NONE,
 )
+from mm_drake.folders import check_output_folder
 from mm_drake.layouts import ACTUATION, FORCE_READING, GAUGE_READING, MACRO_TARGET, PLANNER_TARGETS
+from mm_drake.limits import run_limits
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
-from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
+from mm_drake.scenario import (
+    Scenario,
+    check_flags,
+    check_scenario,
+    dump_scenario,
+    load_scenario,
+    scenario_from_dict,
+)
 
 SAFETY_LOG_KEYS = ("safety_mode", "safety_reason", "safety_source")
 """The safety monitor's log keys (one code per sample)."""
@@ -393,14 +404,28 @@ def load_log(run_dir: Path) -> tuple[dict[str, np.ndarray], dict]:
     """The log arrays of a run folder and the log's metadata (empty for an old log).
 
     Raises:
-      ValueError: if ``run_dir/log.npz`` does not exist.
+      ValueError: naming ``run_dir/log.npz`` if it does not exist, is truncated or corrupt,
+        or its arrays do not have one row per sample of ``t``.
     """
     path = Path(run_dir) / "log.npz"
     if not path.is_file():
-        raise ValueError(f"{path} does not exist (run the scenario first)")
-    with np.load(path, allow_pickle=False) as data:
-        log = {name: data[name] for name in data.files if name != META_KEY}
-        meta = json.loads(str(data[META_KEY])) if META_KEY in data.files else {}
+        raise ValueError(f"{path}: does not exist (run the scenario first)")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            log = {name: data[name] for name in data.files if name != META_KEY}
+            meta = json.loads(str(data[META_KEY])) if META_KEY in data.files else {}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{path}: not a readable log (truncated or corrupt: {error})") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: its {META_KEY} entry is not a JSON object")
+    if "t" not in log or log["t"].ndim != 1:
+        raise ValueError(f"{path}: has no time column t of shape (N,)")
+    for name, value in log.items():
+        if value.ndim == 0 or len(value) != len(log["t"]):
+            raise ValueError(
+                f"{path}: {name} has shape {value.shape}, not one row per sample of t "
+                f"({len(log['t'])})"
+            )
     return log, meta
 
 
@@ -415,11 +440,13 @@ def _is_run_folder(directory: Path) -> bool:
 
 
 def _check_out_dir(out_dir: Path) -> None:
-    """Raises ValueError if ``out_dir`` exists and is neither empty nor a run folder (so a
-    mistyped ``--out`` never removes unrelated files)."""
-    if out_dir.exists() and (not out_dir.is_dir() or not _is_run_folder(out_dir)):
+    """Raises ValueError if ``out_dir`` is no usable folder (``check_output_folder``) or
+    exists and is neither empty nor a run folder (so a mistyped ``--out`` never removes
+    unrelated files)."""
+    check_output_folder(out_dir)
+    if out_dir.exists() and not _is_run_folder(out_dir):
         raise ValueError(
-            f"out = {out_dir}: exists and is not a run folder (no summary.json or log.npz); "
+            f"out {out_dir}: exists and is not a run folder (no summary.json or log.npz); "
             "choose a new or empty folder"
         )
 
@@ -443,7 +470,12 @@ def _replace_folder(out_dir: Path, write) -> None:
         if out_dir.exists():
             retired = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old.", dir=out_dir.parent))
             os.replace(out_dir, retired / out_dir.name)
-            os.replace(staging, out_dir)
+            try:
+                os.replace(staging, out_dir)
+            except BaseException:
+                os.replace(retired / out_dir.name, out_dir)
+                retired.rmdir()
+                raise
             shutil.rmtree(retired)
         else:
             os.replace(staging, out_dir)
@@ -480,13 +512,17 @@ def run_scenario(
     """
     from mm_drake.plots import plot_run
 
-    out_dir = Path(out_dir)
+    check_scenario(scenario)
+    check_flags(html=html, progress=progress)
+    out_dir = check_output_folder(out_dir, "out_dir")
     _check_out_dir(out_dir)
     log, wall = simulate(scenario, progress=progress, **build_options)
     origin = provenance()
     units = log_units(log)
+    run_id = uuid.uuid4().hex
     summary = dict(
         schema_version=SCHEMA_VERSION,
+        run_id=run_id,
         provenance=origin,
         scenario=scenario_dict(scenario),
         build_options={
@@ -499,11 +535,12 @@ def run_scenario(
         log_units=units,
         figures=task_figures(scenario, log),
         safety=safety_summary(log),
+        limits=run_limits(scenario, log),
     )
-    meta = dict(schema_version=SCHEMA_VERSION, provenance=origin, units=units)
+    meta = dict(schema_version=SCHEMA_VERSION, run_id=run_id, provenance=origin, units=units)
 
     def write(folder: Path) -> None:
-        (folder / "scenario.yaml").write_text(dump_scenario(scenario))
+        (folder / "scenario.yaml").write_text(f"{RUN_ID_LINE}{run_id}\n" + dump_scenario(scenario))
         _write_npz(folder / "log.npz", log, meta)
         plot_run(scenario, log, folder / "plots.png")
         if html:
@@ -527,26 +564,95 @@ def write_animation(scenario: Scenario, log: dict[str, np.ndarray], path: Path) 
     _write_file(Path(path), lambda p: p.write_text(_animation(scenario, log)))
 
 
-def load_run_scenario(run_dir: Path) -> Scenario:
-    """The scenario of a run folder (its scenario.yaml, or the summary of an older run).
+RUN_ID_LINE = "# run_id: "
+"""The first line of a run folder's scenario.yaml starts with this, then the run id."""
+
+
+def load_summary(run_dir: Path) -> dict:
+    """A run folder's summary.json.
 
     Raises:
-      ValueError: if the folder holds neither.
+      ValueError: naming the file if it is missing, not JSON, or has no ``scenario`` mapping.
+    """
+    path = Path(run_dir) / "summary.json"
+    if not path.is_file():
+        raise ValueError(f"{path}: does not exist (not a run folder; run the scenario first)")
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ValueError(f"{path}: not readable JSON ({error})") from None
+    if not isinstance(summary, dict) or not isinstance(summary.get("scenario"), dict):
+        raise ValueError(f"{path}: has no 'scenario' mapping (not written by mm-drake run)")
+    return summary
+
+
+def _scenario_run_id(path: Path) -> str | None:
+    with open(path, encoding="utf-8", errors="replace") as stream:
+        first = stream.readline()
+    return first[len(RUN_ID_LINE) :].strip() if first.startswith(RUN_ID_LINE) else None
+
+
+def load_run(run_dir: Path) -> tuple[Scenario, dict, dict[str, np.ndarray], dict]:
+    """(scenario, summary, log, log metadata) of a run folder whose files belong to one run:
+    summary.json, log.npz and scenario.yaml carry the same run id.
+
+    Raises:
+      ValueError: naming the folder's file that is missing, corrupt, or of another run.
     """
     run_dir = Path(run_dir)
-    if (run_dir / "scenario.yaml").is_file():
-        return load_scenario(str(run_dir / "scenario.yaml"))
-    if (run_dir / "summary.json").is_file():
-        return scenario_from_dict(json.loads((run_dir / "summary.json").read_text())["scenario"])
-    raise ValueError(f"{run_dir}: no scenario.yaml or summary.json (run the scenario first)")
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: is not a folder (a run folder written by mm-drake run)")
+    summary = load_summary(run_dir)
+    log, meta = load_log(run_dir)
+    run_id = summary.get("run_id")
+    if meta.get("run_id") != run_id:
+        raise ValueError(
+            f"{run_dir / 'log.npz'}: belongs to run {meta.get('run_id')}, not to summary.json's "
+            f"run {run_id} (the folder mixes two runs)"
+        )
+    yaml_path = run_dir / "scenario.yaml"
+    if yaml_path.is_file():
+        if _scenario_run_id(yaml_path) != run_id:
+            raise ValueError(
+                f"{yaml_path}: belongs to run {_scenario_run_id(yaml_path)}, not to "
+                f"summary.json's run {run_id} (the folder mixes two runs)"
+            )
+        scenario = load_scenario(str(yaml_path))
+    else:
+        try:
+            scenario = scenario_from_dict(summary["scenario"])
+        except ValueError as error:
+            raise ValueError(f"{run_dir / 'summary.json'}: scenario: {error}") from None
+    return scenario, summary, log, meta
+
+
+def load_run_scenario(run_dir: Path) -> Scenario:
+    """The scenario of a run folder (its scenario.yaml, or the summary of an older run),
+    checked to belong to the folder's run (``load_run``).
+
+    Raises:
+      ValueError: naming the file that is missing, corrupt or of another run.
+    """
+    return load_run(run_dir)[0]
 
 
 def replay(out_dir: Path) -> Path:
     """Redraws ``out_dir/animation.html`` from ``out_dir/log.npz`` and ``summary.json``
-    without simulating again; returns the HTML's path."""
+    without simulating again; returns the HTML's path.
+
+    Raises:
+      ValueError: naming the file of the folder that is missing, corrupt, of another run, or
+        whose log the plant cannot draw (wrong width, NaN positions).
+    """
     out_dir = Path(out_dir)
-    scenario = load_run_scenario(out_dir)
-    log, _ = load_log(out_dir)
+    scenario, _, log, _ = load_run(out_dir)
+    missing = [key for key in ("positions", "contact_force_W", "p_WTool") if key not in log]
+    if missing:
+        raise ValueError(f"{out_dir / 'log.npz'}: has no {', '.join(missing)}")
     path = out_dir / "animation.html"
-    write_animation(scenario, log, path)
+    try:
+        html = _animation(scenario, log)
+    except ValueError as error:
+        raise ValueError(f"{out_dir / 'log.npz'}: {error}") from None
+    _write_file(path, lambda p: p.write_text(html))
     return path
