@@ -70,7 +70,7 @@ from mm_drake.layouts import (
     PLANNER_TARGETS,
     Layout,
 )
-from mm_drake.params import validate
+from mm_drake.params import RobotParams, validate
 from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
 from mm_drake.physics.tool_wrench import ToolWrench
@@ -334,6 +334,7 @@ def build_diagram(
     micro_controller: LeafSystem | None = None,
     meshcat=None,
     exact_holds: bool = False,
+    controller_robot: RobotParams | None = None,
 ) -> MacroMicroDiagram:
     """The station and the Figure 9 controllers in one diagram, with a logger at LOG_PERIOD.
 
@@ -363,25 +364,36 @@ def build_diagram(
       exact_holds: put a hold of the exact latency on every wire between units, also where
         the receiver cannot observe it (for tests); by default only the observable holds are
         built, each on its receiver's coarse grid (``mm_drake.compute.apply``).
+      controller_robot: the robot as the controllers know it (default ``scenario.robot``, the
+        plant's own parameters): the impedance groups' micro model (tip masses, flex-bearing
+        stiffness, micro geometry), the macro kinematics of the state estimator, the inverse
+        kinematics and the start pose, the joint servos' gear ratios and torque limits, and the
+        planner's surface, tool reach and contact stiffness. The plant and the hardware keep
+        ``scenario.robot``, so a different model here is a model error (the ``model-error``
+        study).
 
     Raises:
-      ValueError: for a bad scenario, an unreachable start pose, an infeasible partition or a
-        micro controller with an unknown input port or without ``tau``/``x_i``.
+      ValueError: for a bad scenario or controller_robot, an unreachable start pose, an
+        infeasible partition or a micro controller with an unknown input port or without
+        ``tau``/``x_i``.
     """
     validate(scenario)
+    model = scenario.robot if controller_robot is None else controller_robot
+    validate(model, prefix="controller_robot.")
     report = partition_report(scenario) if apply_partition else None
     builder = DiagramBuilder()
     station = MakeMacroMicroStation(scenario, meshcat=meshcat)
     builder.AddNamedSystem("station", station.diagram)
     st = station.diagram
-    kinematics = MacroKinematics.from_params(scenario.robot)
+    kinematics = MacroKinematics.from_params(model)
     planner = builder.AddNamedSystem(
-        task("planner").system, TrajectoryPlanner(scenario, scenario.planner)
+        task("planner").system,
+        TrajectoryPlanner(dataclasses.replace(scenario, robot=model), scenario.planner),
     )
     q0 = initial_macro_configuration(planner.plan, kinematics)
     if micro_controller is None:
         micro_controller = ImpedanceForceGroup(
-            scenario.robot, scenario.impedance, base_motion_terms=base_motion_terms
+            model, scenario.impedance, base_motion_terms=base_motion_terms
         )
     else:
         _check_micro_controller(micro_controller)
@@ -390,7 +402,7 @@ def build_diagram(
     if impedance.HasInputPort("position_group"):
         position = builder.AddNamedSystem(
             task("impedance_position").system,
-            ImpedancePositionGroup(scenario.robot, scenario.impedance),
+            ImpedancePositionGroup(model, scenario.impedance),
         )
     estimator = builder.AddNamedSystem(
         task("macro_state").system,
@@ -404,7 +416,7 @@ def build_diagram(
         task("macro_ik").system, MacroInverseKinematics(q0, control.ik, kinematics)
     )
     servos = builder.AddNamedSystem(
-        task("joint_servos").system, JointServos(control.servo, scenario.robot.macro)
+        task("joint_servos").system, JointServos(control.servo, model.macro)
     )
     commands = builder.AddNamedSystem(
         task("micro_dac_write").system, Multiplexer(list(TAU_COMMAND_SIZES))

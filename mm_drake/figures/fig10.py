@@ -131,19 +131,29 @@ class ForceErrorStudy:
 
     def forces(self, tip: np.ndarray, tip_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(F_exact, F_approx), the two law torques mapped to the tip by J_exact^-T, N."""
+        f_exact, (f_approx,) = self.forces_by_passes(tip, tip_velocity, (self.passes,))
+        return f_exact, f_approx
+
+    def forces_by_passes(
+        self, tip: np.ndarray, tip_velocity: np.ndarray, passes: tuple[int, ...]
+    ) -> tuple[np.ndarray, list[np.ndarray]]:
+        """F_exact and F_approx for each number of passes in ``passes`` at one tip state (the
+        IK and the exact law evaluated once), N."""
         workspace, dynamics = self._models
         geometry = workspace.geometry
         theta = workspace.inverse_kinematics(tip)
         theta_dot = np.linalg.solve(micro_exact.jacobian(geometry, theta), tip_velocity)
         exact = micro_exact.evaluate(geometry, theta, theta_dot)
-        approx = micro_approx.evaluate(geometry, theta, theta_dot, self.passes)
+        kinematics = [exact] + [
+            micro_approx.evaluate(geometry, theta, theta_dot, p) for p in passes
+        ]
         forces = []
-        for kinematics in (exact, approx):
+        for state in kinematics:
             tau = impedance_torque(
                 dynamics,
                 theta,
                 theta_dot,
-                kinematics,
+                state,
                 np.zeros(3),
                 np.zeros(3),
                 np.zeros(3),
@@ -154,7 +164,7 @@ class ForceErrorStudy:
                 self.base,
             )
             forces.append(np.linalg.solve(exact.J.T, tau))
-        return forces[0], forces[1]
+        return forces[0], forces[1:]
 
     def errors(self, tip: np.ndarray, tip_velocity: np.ndarray) -> tuple[float, float, float]:
         """(magnitude error %, direction error deg, force error %) at one tip state."""

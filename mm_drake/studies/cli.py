@@ -1,5 +1,7 @@
 """``mm-drake study rates [--out DIR] [--quick] [--workers N]``: force tracking against the
-force group's rate and the inter-unit latency (``mm_drake.studies.partition``)."""
+force group's rate and the inter-unit latency (``mm_drake.studies.partition``);
+``mm-drake study deviation|model-error [--out DIR] [--quick]``: ``mm_drake.studies.deviation``
+and ``mm_drake.studies.model_error``."""
 
 import argparse
 from pathlib import Path
@@ -20,6 +22,17 @@ def add_study_parser(subparsers) -> None:
     partition.add_argument("--workers", type=int, default=2, help="simulations at once (default 2)")
     partition.add_argument("--quiet", action="store_true", help="no progress bar")
     partition.set_defaults(func=run_partition_study)
+    for name, help_text in (
+        ("deviation", "micro deviation from centre under a force pulse: closed-form bound vs runs"),
+        (
+            "model-error",
+            "controllers' robot model perturbed +-20 % against the plant (Monte-Carlo)",
+        ),
+    ):
+        parser = studies.add_parser(name, help=help_text)
+        parser.add_argument("--out", default=f"out/study_{name.replace('-', '_')}")
+        parser.add_argument("--quick", action="store_true", help="a few short cases (for tests)")
+        parser.set_defaults(func=run_studya)
 
 
 def run_partition_study(args: argparse.Namespace) -> None:
@@ -46,3 +59,21 @@ def run_partition_study(args: argparse.Namespace) -> None:
             f"first unstable {bound['first_unstable']}"
         )
     print(f"wrote {args.out}/partition_study.json, partition_study.png")
+
+
+def run_studya(args: argparse.Namespace) -> None:
+    """Runs the ``deviation`` or ``model-error`` study and prints its headline figures."""
+    out = Path(args.out)
+    if args.study == "deviation":
+        from mm_drake.studies.deviation import run_study
+
+        result = run_study(out, quick=args.quick)
+        print(
+            f"bound_max_rel_error {result['bound_max_rel_error']:.3f}; wrote {out}/deviation.json"
+        )
+        return
+    from mm_drake.studies.model_error import ModelErrorConfig, run_study
+
+    config = ModelErrorConfig.quick_config() if args.quick else ModelErrorConfig()
+    result = run_study(config, out)
+    print(f"stable fraction {result['stable_fraction']}; wrote {out}/model_error.json")
