@@ -39,7 +39,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import scipy.signal
 
 BASE_SCENARIO = "disturbance"
 PULSE_START_S = 1.0
@@ -166,11 +165,11 @@ def loop_constants(scenario, servo: tuple[float, float, float] | None = None) ->
 
 def _step_response(numerator, denominator, t: np.ndarray, derivative: int = 0) -> np.ndarray:
     """The ``derivative``-th time derivative of the unit step response of num/den at t >= 0
-    (zero before), by residues: L^-1[num / (den s)] = sum_i r_i p_i^d e^(p_i t) (distinct
-    poles)."""
-    residues, poles, direct = scipy.signal.residue(numerator, np.polymul(denominator, [1.0, 0.0]))
-    if np.size(direct):
-        raise ValueError("step response: the transfer function must be strictly proper")
+    (zero before), by residues: L^-1[num / (den s)] = sum_i r_i p_i^d e^(p_i t) over the
+    (distinct) poles p_i of num / (den s), r_i = num(p_i) / (den s)'(p_i)."""
+    full = np.polymul(denominator, [1.0, 0.0])
+    poles = np.roots(full)
+    residues = np.polyval(numerator, poles) / np.polyval(np.polyder(full), poles)
     tt = np.clip(t, 0.0, None)[:, None]
     out = np.real(np.sum(residues * poles**derivative * np.exp(poles * tt), axis=1))
     return np.where(t >= 0.0, out, 0.0)
