@@ -98,6 +98,24 @@ def _fig10(args: argparse.Namespace) -> None:
         f"fig10: max magnitude error {summary['max_magnitude_error_pct']:.3f} %, "
         f"max direction error {summary['max_direction_error_deg']:.3f} deg -> {args.out}"
     )
+    comparison = summary["one_pass_and_refined"]
+    for name, entry in comparison["methods"].items():
+        cost = comparison["costs"][name]
+        print(
+            f"  {name}: +x edge {entry['x_edge_magnitude_error_pct']:.3f} % / "
+            f"{entry['x_edge_direction_error_deg']:.3f} deg, workspace worst "
+            f"{entry['grid_max_magnitude_error_pct']:.2f} % / "
+            f"{entry['grid_max_direction_error_deg']:.2f} deg, bound met on "
+            f"{100 * entry['grid_fraction_within_bound']:.1f} % of the grid; "
+            f"{cost['flop_equivalents']['evaluate']:.0f} flop-eq per evaluation"
+        )
+    exact = comparison["costs"]["exact"]
+    print(f"  exact: error 0; {exact['flop_equivalents']['evaluate']:.0f} flop-eq per evaluation")
+    default = comparison["default"]
+    print(
+        f"  default: {default['current_default']}; "
+        f"the study recommends {default['recommended_default']}"
+    )
 
 
 def _scenarios(args: argparse.Namespace) -> None:

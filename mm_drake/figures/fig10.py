@@ -83,6 +83,13 @@ class Figure10Params:
         "the controller (ImpedanceForceGroup) runs",
     )
 
+    timing_calls: int = param(
+        2000,
+        unit="-",
+        source="assumption: calls per timing repeat of each kinematics kernel (best of 5 "
+        "repeats), enough for a stable time per call of about a microsecond",
+    )
+
     def _validate_extra(self, prefix: str) -> None:
         micro_approx.check_passes(self.approximation_passes, f"{prefix}approximation_passes")
 
@@ -287,6 +294,191 @@ PLOT_ERROR_FLOOR = 1e-8
 agree to rounding (about 1e-14), falls below it."""
 
 
+COMPARED_PASSES = (1, 2, 3, 4)
+"""Pass counts of the link-angle recipe compared with the exact kinematics: 1 is the paper's
+formula with the link angles taken from the first-order tip, more passes refine them."""
+COST_THETA = np.array([0.05, -0.03, 0.02])
+COST_THETA_DOT = np.array([0.1, 0.2, -0.1])
+"""The configuration at which the kernels' operations are counted and timed, rad and rad/s
+(the counts do not depend on it: the kernels have no data-dependent loops)."""
+
+
+def _method_kernels(geometry: np.ndarray, passes: int | None) -> dict:
+    """name -> (kernel, arguments without the outputs, output sizes) for one method (passes
+    None: the exact kinematics): ``tip_rates`` (the force group's kinematics, every force
+    tick), ``jacobian`` (the position group's) and ``evaluate`` (tip, J theta_dot, J, J_dot:
+    what Figure 10 evaluates)."""
+    theta, rate = COST_THETA, COST_THETA_DOT
+    if passes is None:
+        return dict(
+            tip_rates=(micro_exact.exact_tip_rates, (geometry, theta, rate), (3, 3, 3)),
+            jacobian=(micro_exact.exact_jacobian, (geometry, theta), (3, 9)),
+            evaluate=(micro_exact.exact_evaluate, (geometry, theta, rate), (3, 3, 9, 9)),
+        )
+    return dict(
+        tip_rates=(micro_approx.approx_tip_rates, (geometry, theta, rate, passes), (3, 3, 3)),
+        jacobian=(micro_approx.approx_jacobian, (geometry, theta, passes), (3, 9)),
+        evaluate=(micro_approx.approx_evaluate, (geometry, theta, rate, passes), (3, 3, 9, 9)),
+    )
+
+
+def kinematics_costs(passes=COMPARED_PASSES, timing_calls: int = 2000) -> dict:
+    """Per method ("approx_<n>_pass", "exact"): the operation counts of each kernel of
+    :func:`_method_kernels` (the counter of ``mm_drake.compute.flops`` on the kernel's own
+    code), their C31 flop-equivalents (``ComputeConfig().flop_weights``) and time on a C31
+    unit (peak MFLOPS x efficiency), the controller's load (tip_rates at the force rate plus
+    jacobian at the position rate, ``ImpedanceParams``), and the measured wall time per call
+    of the compiled kernel here (best of 5 repeats of ``timing_calls`` calls; it varies with the
+    machine's load). The geometry is a known constant (free multiplies by its zeros and
+    ones, as in hand-written DSP code); theta and theta_dot are counted."""
+    import timeit
+
+    from mm_drake.compute import flops
+    from mm_drake.jit import interpreted
+    from mm_drake.kinematics.micro_geometry import MicroGeometry
+    from mm_drake.params.compute import ComputeConfig
+
+    compute = ComputeConfig()
+    weights, unit = compute.flop_weights, compute.units[0]
+    impedance = ImpedanceParams()
+    geometry = MicroGeometry.from_params(RobotParams().micro).vector
+    methods = {f"approx_{n}_pass": n for n in passes}
+    methods["exact"] = None
+    out = {}
+    for name, n in methods.items():
+        entry = dict(passes=n, flop_equivalents={}, c31_us={}, wall_us={}, counts={})
+        for kind, (kernel, args, sizes) in _method_kernels(geometry, n).items():
+            counted_args = [
+                flops.counted(a) if a is COST_THETA or a is COST_THETA_DOT else a for a in args
+            ]
+            objects = [np.empty(k, dtype=object) for k in sizes]
+            ops, ok = flops.count(interpreted(kernel), *counted_args, *objects)
+            if not ok:
+                raise RuntimeError(f"{kernel.__name__} failed at {COST_THETA.tolist()}")
+            cost = ops.weighted(weights.divide, weights.sqrt, weights.trig, weights.compare)
+            entry["counts"][kind] = ops.as_dict()
+            entry["flop_equivalents"][kind] = float(cost)
+            entry["c31_us"][kind] = float(cost / (unit.peak_mflops * unit.efficiency))
+            outputs = [np.empty(k) for k in sizes]
+            call = functools.partial(kernel, *args, *outputs)
+            call()
+            best = min(timeit.repeat(call, number=timing_calls, repeat=5))
+            entry["wall_us"][kind] = best / timing_calls * 1e6
+        entry["controller_kflop_eq_per_s"] = (
+            entry["flop_equivalents"]["tip_rates"] * impedance.force_rate
+            + entry["flop_equivalents"]["jacobian"] * impedance.position_rate
+        ) / 1e3
+        out[name] = entry
+    return out
+
+
+def _holds(magnitude: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    return (magnitude <= PAPER_MAGNITUDE_BOUND_PCT) & (direction <= PAPER_DIRECTION_BOUND_DEG)
+
+
+def passes_comparison(params: Figure10Params, passes=COMPARED_PASSES) -> dict:
+    """Where the paper's bound holds for each pass count: along x_M at rest (Figure 10a) and on
+    the workspace grid at rest and at each Figure 10b speed (the worst of the speeds at each
+    point; relative errors where |F_exact| >= RELATIVE_ERROR_FLOOR |F|, as the figure).
+
+    Per pass count: the errors at the +x edge, the largest |x| along x_M within which the
+    bound holds, the largest centred cube (half-width on the grid's axis values) within which
+    it holds at every grid point, the fraction of grid points where it holds, and the grid's
+    worst errors."""
+    passes = tuple(passes)
+    study = ForceErrorStudy.nominal(params.force_lbf, passes[0])
+    half_width = study.robot.micro.workspace_half_width
+    offsets = np.linspace(-half_width, half_width, int(params.offsets))
+    workspace = MicroWorkspace.from_params(study.robot.micro)
+    axis = np.linspace(-half_width, half_width, int(params.grid))
+    grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), axis=-1).reshape(-1, 3)
+    grid = grid[workspace.in_workspace(grid)]
+    floor = RELATIVE_ERROR_FLOOR * np.linalg.norm(study.force)
+    direction = np.ones(3) / np.sqrt(3.0)
+    velocities = [np.zeros(3), *(speed * direction for speed in params.speeds)]
+
+    def errors_at(tips, velocity):
+        """(magnitude %, direction deg) arrays (points, passes) and |F_exact| (points,)."""
+        magnitude = np.zeros((len(tips), len(passes)))
+        angle = np.zeros_like(magnitude)
+        norms = np.zeros(len(tips))
+        for i, tip in enumerate(tips):
+            f_exact, approximations = study.forces_by_passes(tip, velocity, passes)
+            norms[i] = np.linalg.norm(f_exact)
+            for j, f_approx in enumerate(approximations):
+                magnitude[i, j], angle[i, j], _ = _errors(f_approx, f_exact)
+        return magnitude, angle, norms
+
+    line = errors_at(np.stack([offsets, 0 * offsets, 0 * offsets], axis=1), np.zeros(3))
+    worst_magnitude = np.zeros((len(grid), len(passes)))
+    worst_angle = np.zeros_like(worst_magnitude)
+    for velocity in velocities:
+        magnitude, angle, norms = errors_at(grid, velocity)
+        relative = (norms >= floor)[:, None]
+        worst_magnitude = np.maximum(worst_magnitude, np.where(relative, magnitude, 0.0))
+        worst_angle = np.maximum(worst_angle, np.where(relative, angle, 0.0))
+    reach = np.abs(grid).max(axis=1)
+    out = {}
+    for j, n in enumerate(passes):
+        holds_line = _holds(line[0][:, j], line[1][:, j])
+        inside_line = np.abs(offsets)
+        bad_line = inside_line[~holds_line]
+        holds_grid = _holds(worst_magnitude[:, j], worst_angle[:, j])
+        bad_grid = reach[~holds_grid]
+        cube = [r for r in np.abs(axis) if not np.any(bad_grid <= r + 1e-12)]
+        edge = int(np.argmax(offsets))
+        out[f"approx_{n}_pass"] = dict(
+            passes=n,
+            fig10a_magnitude_error_pct=line[0][:, j].tolist(),
+            fig10a_direction_error_deg=line[1][:, j].tolist(),
+            x_edge_m=float(offsets[edge]),
+            x_edge_magnitude_error_pct=float(line[0][edge, j]),
+            x_edge_direction_error_deg=float(line[1][edge, j]),
+            bound_holds_along_x_within_m=float(
+                bad_line.min() - (offsets[1] - offsets[0]) if bad_line.size else half_width
+            ),
+            bound_holds_in_cube_within_m=float(max(cube)) if cube else 0.0,
+            grid_fraction_within_bound=float(holds_grid.mean()),
+            grid_max_magnitude_error_pct=float(worst_magnitude[:, j].max()),
+            grid_max_direction_error_deg=float(worst_angle[:, j].max()),
+            met_paper_bounds_everywhere=bool(holds_grid.all() and holds_line.all()),
+        )
+    return dict(offsets_m=offsets.tolist(), grid_points=int(len(grid)), methods=out)
+
+
+def choose_default(comparison: dict, costs: dict) -> dict:
+    """The kinematics the study recommends: the cheapest method (controller load,
+    ``controller_kflop_eq_per_s``) among those that meet the paper's bound everywhere (the
+    exact kinematics always do: their error is zero), with the reason."""
+    meeting = {
+        name: costs[name]["controller_kflop_eq_per_s"]
+        for name, entry in comparison["methods"].items()
+        if entry["met_paper_bounds_everywhere"]
+    }
+    meeting["exact"] = costs["exact"]["controller_kflop_eq_per_s"]
+    best = min(meeting, key=meeting.get)
+    current = ImpedanceParams().kinematics
+    current_name = (
+        "exact" if current == "exact" else f"approx_{micro_approx.APPROXIMATION_PASSES}_pass"
+    )
+    reason = (
+        f"{best} is the cheapest of the methods that meet the paper's 2 % / 1 deg bound over the "
+        f"whole workspace: {meeting[best]:.0f} kflop-eq/s for the controller "
+        f"(tip_rates at the force rate + jacobian at the position rate) against "
+        + ", ".join(
+            f"{k} {v:.0f}" for k, v in sorted(meeting.items(), key=lambda kv: kv[1]) if k != best
+        )
+    )
+    if best == "exact":
+        reason += "; the exact kinematics also have no kinematic error at all"
+    return dict(
+        current_default=current_name,
+        recommended_default=best,
+        change_recommended=best != current_name,
+        reason=reason,
+    )
+
+
 def _plot(path: Path, offsets: np.ndarray, sets: list[dict], labels: list[str], title: str):
     figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(6.4, 6.4))
     panels = (
@@ -313,6 +505,20 @@ def write_fig10(out_dir: Path, params: Figure10Params | None = None) -> dict:
     """Writes out_dir/fig10.json, fig10a.png, fig10b.png; returns the JSON dict."""
     params = Figure10Params() if params is None else params
     data = compute_fig10(params)
+    comparison = passes_comparison(params)
+    costs = kinematics_costs(timing_calls=int(params.timing_calls))
+    data["one_pass_and_refined"] = dict(
+        description=(
+            "The paper's one-pass formula (approx_1_pass) and the refined passes side by side "
+            "with the exact kinematics: where the paper's 2 % / 1 deg bound holds (along x_M "
+            "at rest, and on the workspace grid at rest and at the Figure 10b speeds) and what "
+            "each costs (operation counts of the kernels, C31 flop-equivalents and time, "
+            "wall time per call of the compiled kernel here)"
+        ),
+        **comparison,
+        costs=costs,
+        default=choose_default(comparison, costs),
+    )
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "fig10.json").write_text(json.dumps(data, indent=2))
@@ -331,4 +537,49 @@ def write_fig10(out_dir: Path, params: Figure10Params | None = None) -> dict:
         [f"|V| = {s} m/s along (1,1,1)" for s in params.speeds],
         "Fig. 10b: force error with non-zero tip velocity",
     )
+    _plot_passes(out_dir / "fig10_passes.png", data["one_pass_and_refined"])
     return data
+
+
+def _plot_passes(path: Path, comparison: dict) -> None:
+    """Figure 10a's errors for each pass count (left) and each method's worst grid error
+    against its controller cost (right)."""
+    figure, (left, right) = plt.subplots(1, 2, figsize=(12, 4.8))
+    offsets = np.array(comparison["offsets_m"]) * 1e3
+    for name, entry in comparison["methods"].items():
+        left.semilogy(offsets, entry["fig10a_magnitude_error_pct"], label=f"{name}, magnitude %")
+        left.semilogy(
+            offsets, entry["fig10a_direction_error_deg"], "--", label=f"{name}, direction deg"
+        )
+    left.axhline(PAPER_MAGNITUDE_BOUND_PCT, color="k", label="paper bound 2 % (1 deg dotted)")
+    left.axhline(PAPER_DIRECTION_BOUND_DEG, color="k", linestyle=":")
+    left.set_ylim(PLOT_ERROR_FLOOR * 1e4, 20.0)
+    left.set_xlabel("tip offset along x_M [mm] (v = 0)")
+    left.set_ylabel("force error")
+    left.legend(fontsize=6)
+    left.grid(True, alpha=0.3)
+    costs = comparison["costs"]
+    for name, entry in comparison["methods"].items():
+        x = costs[name]["controller_kflop_eq_per_s"]
+        right.scatter(x, entry["grid_max_magnitude_error_pct"], label=name)
+        right.annotate(
+            f"{entry['grid_max_direction_error_deg']:.2f} deg",
+            (x, entry["grid_max_magnitude_error_pct"]),
+            fontsize=7,
+        )
+    right.axvline(
+        costs["exact"]["controller_kflop_eq_per_s"],
+        color="k",
+        linestyle=":",
+        label="exact (error 0)",
+    )
+    right.axhline(PAPER_MAGNITUDE_BOUND_PCT, color="k", linestyle="--", label="paper bound")
+    right.set_yscale("log")
+    right.set_xlabel("controller load, kflop-eq/s on a C31 (tip_rates at 2 kHz + J at 500 Hz)")
+    right.set_ylabel("worst magnitude error on the workspace grid [%]")
+    right.legend(fontsize=7)
+    right.grid(True, alpha=0.3)
+    figure.suptitle(f"Recommended default: {comparison['default']['recommended_default']}")
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)

@@ -320,6 +320,7 @@ def workspace_region(
     from mm_drake.scenario import load_scenario
 
     limits = [0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0]
+    servo = servo_constants(load_scenario(scenario_name))
     out = []
     for duration, (period, latency) in itertools.product(durations, reactions):
         for limit in limits:
@@ -331,7 +332,7 @@ def workspace_region(
                 after_s=0.0,
             )
             scenario = load_scenario(scenario_name, case_overrides(case))
-            constants = loop_constants(scenario)
+            constants = loop_constants(scenario, servo)
             capacity = scenario.robot.micro.force_capacity
             forces = np.linspace(capacity / 40.0, capacity, 40)
             fits = [

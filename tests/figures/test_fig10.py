@@ -26,7 +26,7 @@ from mm_drake.layouts import FORCE_READING, MACRO_STATE, MICRO_SENSORS, PLANNER_
 from mm_drake.params import ImpedanceParams, RobotParams
 from mm_drake.systems.impedance_force import ImpedanceForceGroup
 
-SMALL = Figure10Params(offsets=21, grid=9)
+SMALL = Figure10Params(offsets=21, grid=9, timing_calls=200)
 
 
 @pytest.fixture(scope="module")
@@ -192,3 +192,56 @@ def test_figure_10_law_is_the_law_the_controller_runs(kinematics):
                                    atol=1e-12)  # fmt: skip
     if kinematics == "approx":
         assert controller.passes == Figure10Params().approximation_passes
+
+
+def test_one_pass_and_refined_side_by_side(fig10):
+    out, data = fig10
+    comparison = data["one_pass_and_refined"]
+    methods = comparison["methods"]
+    assert list(methods) == ["approx_1_pass", "approx_2_pass", "approx_3_pass", "approx_4_pass"]
+    # the paper's one-pass formula misses the bound at the +25 mm edge on x (2.9 % / 1.15 deg),
+    # as the per-point law says; four passes meet it everywhere on the grid
+    edge = np.array([0.025, 0.0, 0.0])
+    magnitude, direction, _ = ForceErrorStudy.nominal(passes=1).errors(edge, np.zeros(3))
+    one = methods["approx_1_pass"]
+    assert one["x_edge_magnitude_error_pct"] == pytest.approx(magnitude, rel=1e-12)
+    assert one["x_edge_direction_error_deg"] == pytest.approx(direction, rel=1e-12)
+    assert magnitude > PAPER_MAGNITUDE_BOUND_PCT and not one["met_paper_bounds_everywhere"]
+    assert one["bound_holds_along_x_within_m"] < 0.025
+    assert methods["approx_4_pass"]["met_paper_bounds_everywhere"]
+    fractions = [m["grid_fraction_within_bound"] for m in methods.values()]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert (out / "fig10_passes.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_kinematics_costs_grow_by_one_recipe_per_pass(fig10):
+    costs = fig10[1]["one_pass_and_refined"]["costs"]
+    for kind in ("tip_rates", "jacobian", "evaluate"):
+        # one square root per link angle: 2 per link, 3 links, per pass (micro_approx)
+        for n in (1, 2, 3, 4):
+            assert costs[f"approx_{n}_pass"]["counts"][kind]["sqrt"] == 6 * n
+        # the trilateration takes one square root (micro_exact)
+        assert costs["exact"]["counts"][kind]["sqrt"] == 1
+        # every pass runs the same recipe: a constant increment
+        steps = np.diff([costs[f"approx_{n}_pass"]["flop_equivalents"][kind] for n in (1, 2, 3, 4)])
+        assert np.all(steps == steps[0]) and steps[0] > 0
+    for entry in costs.values():
+        assert all(t > 0.0 for t in entry["wall_us"].values())
+
+
+def test_the_default_is_the_cheapest_method_that_meets_the_bound():
+    from mm_drake.figures.fig10 import choose_default
+
+    def method(meets):
+        return dict(met_paper_bounds_everywhere=meets)
+
+    comparison = dict(methods=dict(approx_1_pass=method(True), approx_4_pass=method(True)))
+    costs = dict(
+        approx_1_pass=dict(controller_kflop_eq_per_s=500.0),
+        approx_4_pass=dict(controller_kflop_eq_per_s=3000.0),
+        exact=dict(controller_kflop_eq_per_s=900.0),
+    )
+    assert choose_default(comparison, costs)["recommended_default"] == "approx_1_pass"
+    comparison["methods"]["approx_1_pass"] = method(False)
+    choice = choose_default(comparison, costs)
+    assert choice["recommended_default"] == "exact" and choice["change_recommended"]
