@@ -191,8 +191,9 @@ def _macro(c: LoopConstants) -> tuple[list[float], list[float]]:
 
 
 def linear_deviation(c: LoopConstants, force: float, duration: float, t: np.ndarray) -> dict:
-    """The unsaturated offset e(t) = y(t) - x_a(t) [m] and the macro's acceleration [m/s^2]
-    for a pulse ``force`` N for ``duration`` s (module docstring)."""
+    """The unsaturated tool y(t), macro x_a(t) and offset e(t) = y(t) - x_a(t) [m] and the
+    generator's acceleration xdd_ad(t) [m/s^2] (the one a_M limits) for a pulse ``force`` N
+    for ``duration`` s (module docstring)."""
     d = abs(force) / c.stiffness
     tool_num, tool_den = _tool(c)
     macro_num, macro_den = _macro(c)
@@ -205,10 +206,11 @@ def linear_deviation(c: LoopConstants, force: float, duration: float, t: np.ndar
             - _step_response(num, den, t - shift - duration, derivative)
         )
 
+    lq_num, lq_den = np.polymul(tool_num, [c.k_d, c.k_p]), np.polymul(tool_den, [1.0, c.k_d, c.k_p])
     tool = pulse(tool_num, tool_den, 0.0)
     macro = pulse(both_num, both_den, tau)
     return dict(
-        tool=tool, macro=macro, offset=tool - macro, acceleration=pulse(both_num, both_den, tau, 2)
+        tool=tool, macro=macro, offset=tool - macro, acceleration=pulse(lq_num, lq_den, tau, 2)
     )
 
 
