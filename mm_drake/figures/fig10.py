@@ -146,9 +146,14 @@ class ForceErrorStudy:
     ) -> tuple[np.ndarray, list[np.ndarray]]:
         """F_exact and F_approx for each number of passes in ``passes`` at one tip state (the
         IK and the exact law evaluated once), N."""
+        return self.forces_at_joints(self._models[0].inverse_kinematics(tip), tip_velocity, passes)
+
+    def forces_at_joints(
+        self, theta: np.ndarray, tip_velocity: np.ndarray, passes: tuple[int, ...]
+    ) -> tuple[np.ndarray, list[np.ndarray]]:
+        """:meth:`forces_by_passes` at the joint angles ``theta`` of the tip (its IK), N."""
         workspace, dynamics = self._models
         geometry = workspace.geometry
-        theta = workspace.inverse_kinematics(tip)
         theta_dot = np.linalg.solve(micro_exact.jacobian(geometry, theta), tip_velocity)
         exact = micro_exact.evaluate(geometry, theta, theta_dot)
         kinematics = [exact] + [
@@ -396,14 +401,18 @@ def passes_comparison(params: Figure10Params, passes=COMPARED_PASSES) -> dict:
     floor = RELATIVE_ERROR_FLOOR * np.linalg.norm(study.force)
     direction = np.ones(3) / np.sqrt(3.0)
     velocities = [np.zeros(3), *(speed * direction for speed in params.speeds)]
+    joints: dict[int, list[np.ndarray]] = {}
 
     def errors_at(tips, velocity):
         """(magnitude %, direction deg) arrays (points, passes) and |F_exact| (points,)."""
+        key = id(tips)
+        if key not in joints:
+            joints[key] = [workspace.inverse_kinematics(tip) for tip in tips]
         magnitude = np.zeros((len(tips), len(passes)))
         angle = np.zeros_like(magnitude)
         norms = np.zeros(len(tips))
-        for i, tip in enumerate(tips):
-            f_exact, approximations = study.forces_by_passes(tip, velocity, passes)
+        for i, theta in enumerate(joints[key]):
+            f_exact, approximations = study.forces_at_joints(theta, velocity, passes)
             norms[i] = np.linalg.norm(f_exact)
             for j, f_approx in enumerate(approximations):
                 magnitude[i, j], angle[i, j], _ = _errors(f_approx, f_exact)
