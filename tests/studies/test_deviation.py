@@ -112,3 +112,12 @@ def test_full_study(tmp_path):
     result = run_study(tmp_path)
     assert len(result["grid"]) == 54 and not result["failed"]
     assert result["bound_max_rel_error"] is not None
+
+
+def test_both_studies_are_registered_with_the_cli():
+    from mm_drake import cli
+    from mm_drake.studies.cli import run_studya
+
+    for name in ("deviation", "model-error"):
+        args = cli.build_parser().parse_args(["study", name, "--quick", "--out", "x"])
+        assert args.study == name and args.quick and args.func is run_studya
