@@ -32,6 +32,10 @@ def add_study_parser(subparsers) -> None:
         parser = studies.add_parser(name, help=help_text)
         parser.add_argument("--out", default=f"out/study_{name.replace('-', '_')}")
         parser.add_argument("--quick", action="store_true", help="a few short cases (for tests)")
+        if name == "deviation":
+            parser.add_argument(
+                "--reuse", help="an earlier deviation.json: take its runs, recompute the bounds"
+            )
         parser.set_defaults(func=run_studya)
 
 
@@ -67,7 +71,7 @@ def run_studya(args: argparse.Namespace) -> None:
     if args.study == "deviation":
         from mm_drake.studies.deviation import run_study
 
-        result = run_study(out, quick=args.quick)
+        result = run_study(out, quick=args.quick, reuse=args.reuse)
         print(
             f"bound_max_rel_error {result['bound_max_rel_error']:.3f}; wrote {out}/deviation.json"
         )

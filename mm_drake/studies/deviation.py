@@ -14,7 +14,9 @@ The bound, per axis of the pulse (docs/studies.md, section "deviation"):
 * the tool under the impedance law is the mass-spring-damper M_s, C_s, K_s pushed by F for T:
   y(t) = D [s(t) - s(t - T)], D = F / K_s, s the unit step response (omega_s, zeta_s);
 * the macro follows the tool through the generator's LQ law (gains k_p, k_d of
-  ``macro_trajectory.lq_gain``) after the reaction time tau = 3 h / 2 + the compute partition's
+  ``macro_trajectory.lq_gain``; x_ad'' = k_p (X_R - x_ad) - k_d x_ad' in a hold, the velocity
+  target being the equilibrium point's), the joint servos and the push the micro passes on to
+  the arm, after the reaction time tau = 3 h / 2 + the compute partition's
   latencies on the path impedance_force -> macro_trajectory -> macro_ik -> joint_servos; while
   its acceleration stays below a_M the micro's offset is e(t) = y(t) - (G_LQ y)(t - tau), a sum
   of exponentials (residues of the two second-order systems in series), and
@@ -88,13 +90,15 @@ class LoopConstants:
     servo_inertia: float  # lambda_x, kg: the macro's inertia along x_W at the joints
     servo_stiffness: float  # k_x, N/m: the joint servos' P gains seen along x_W
     servo_damping: float  # c_x, N*s/m: their D gains seen along x_W
+    servo_integral: float  # k_i,x, N/(m*s): their I gains seen along x_W
 
 
-def servo_constants(scenario) -> tuple[float, float, float]:
+def servo_constants(scenario) -> tuple[float, float, float, float]:
     """The joint servos seen along x_W at the start pose: lambda_x = (J M^-1 J^T)^-1,
-    k_x = (J K_p^-1 J^T)^-1, c_x = (J K_d^-1 J^T)^-1 [kg, N/m, N*s/m], J the x row of the
-    macro tip's translational Jacobian, M the macro block of the plant's mass matrix (reflected
-    rotor inertia included), K_p, K_d the joint-side servo gains (N^2 times the motor-side)."""
+    k_x = (J K_p^-1 J^T)^-1, c_x = (J K_d^-1 J^T)^-1, k_i,x = (J K_i^-1 J^T)^-1 [kg, N/m,
+    N*s/m, N/(m*s)], J the x row of the macro tip's translational Jacobian, M the macro block
+    of the plant's mass matrix (reflected rotor inertia included), K_p, K_d, K_i the joint-side
+    servo gains (N^2 times the motor-side)."""
     from pydrake.multibody.tree import JacobianWrtVariable
 
     from mm_drake.diagram import build_diagram
@@ -117,6 +121,7 @@ def servo_constants(scenario) -> tuple[float, float, float]:
         float(1.0 / (j_x @ np.linalg.solve(mass, j_x))),
         float(1.0 / (j_x @ (j_x / servo.kp))),
         float(1.0 / (j_x @ (j_x / servo.kd))),
+        float(1.0 / (j_x @ (j_x / servo.ki))),
     )
 
 
@@ -134,7 +139,9 @@ def case_overrides(case: dict) -> list[str]:
     ]
 
 
-def loop_constants(scenario, servo: tuple[float, float, float] | None = None) -> LoopConstants:
+def loop_constants(
+    scenario, servo: tuple[float, float, float, float] | None = None
+) -> LoopConstants:
     """The bound's constants of a scenario (x axis of the impedance; the partition's
     latencies; ``servo`` as :func:`servo_constants`, computed when None)."""
     from mm_drake.diagram import partition_report
@@ -155,7 +162,7 @@ def loop_constants(scenario, servo: tuple[float, float, float] | None = None) ->
         reaction_time=1.5 * trajectory.period + latency,
         **dict(
             zip(
-                ("servo_inertia", "servo_stiffness", "servo_damping"),
+                ("servo_inertia", "servo_stiffness", "servo_damping", "servo_integral"),
                 servo_constants(scenario) if servo is None else servo,
                 strict=True,
             )
@@ -181,13 +188,29 @@ def _tool(c: LoopConstants) -> tuple[list[float], list[float]]:
     return [c.stiffness], [c.mass, c.damping, c.stiffness]
 
 
+def _servo_denominator(c: LoopConstants) -> list[float]:
+    """lambda_x s^3 + c_x s^2 + k_x s + k_i,x: the PID-servoed arm along x_W."""
+    return [c.servo_inertia, c.servo_damping, c.servo_stiffness, c.servo_integral]
+
+
 def _macro(c: LoopConstants) -> tuple[list[float], list[float]]:
-    """The generator's LQ law closed on the tool, (k_d s + k_p) / (s^2 + k_d s + k_p), then the
-    joint servos with velocity feed-forward, (c_x s + k_x) / (lambda_x s^2 + c_x s + k_x)."""
+    """The generator's LQ law closed on the tool, k_p / (s^2 + k_d s + k_p) (its velocity
+    target is the equilibrium point's, zero in a hold, not the tool's), then the joint servos
+    (PID with velocity feed-forward), (c_x s^2 + k_x s + k_i,x) / (lambda_x s^3 + c_x s^2 +
+    k_x s + k_i,x)."""
     return (
-        np.polymul([c.k_d, c.k_p], [c.servo_damping, c.servo_stiffness]),
-        np.polymul([1.0, c.k_d, c.k_p], [c.servo_inertia, c.servo_damping, c.servo_stiffness]),
+        np.polymul([c.k_p], [c.servo_damping, c.servo_stiffness, c.servo_integral]),
+        np.polymul([1.0, c.k_d, c.k_p], _servo_denominator(c)),
     )
+
+
+def passive_deflection(c: LoopConstants, force: float, duration: float, t: np.ndarray):
+    """The macro pushed by the micro: the push F reaches the housing through the micro's
+    actuators (the impedance holds the tool against it) and deflects the servoed arm until the
+    servos' integral takes it back, X(s) = s F(s) / (lambda_x s^3 + c_x s^2 + k_x s + k_i,x), m.
+    """
+    num, den = [1.0, 0.0], _servo_denominator(c)
+    return abs(force) * (_step_response(num, den, t) - _step_response(num, den, t - duration))
 
 
 def linear_deviation(c: LoopConstants, force: float, duration: float, t: np.ndarray) -> dict:
@@ -206,9 +229,9 @@ def linear_deviation(c: LoopConstants, force: float, duration: float, t: np.ndar
             - _step_response(num, den, t - shift - duration, derivative)
         )
 
-    lq_num, lq_den = np.polymul(tool_num, [c.k_d, c.k_p]), np.polymul(tool_den, [1.0, c.k_d, c.k_p])
+    lq_num, lq_den = np.polymul(tool_num, [c.k_p]), np.polymul(tool_den, [1.0, c.k_d, c.k_p])
     tool = pulse(tool_num, tool_den, 0.0)
-    macro = pulse(both_num, both_den, tau)
+    macro = pulse(both_num, both_den, tau) + passive_deflection(c, force, duration, t)
     return dict(
         tool=tool, macro=macro, offset=tool - macro, acceleration=pulse(lq_num, lq_den, tau, 2)
     )
@@ -229,8 +252,11 @@ def _saturated_macro(c: LoopConstants, d: float, run: np.ndarray) -> tuple[np.nd
     return x, v
 
 
-def saturated_deviation(c: LoopConstants, force: float, duration: float) -> float:
-    """The offset's maximum when the macro is held to a_M (module docstring), m: during the
+def saturated_deviation(
+    c: LoopConstants, force: float, duration: float
+) -> tuple[float, float | None]:
+    """The offset's maximum when the macro is held to a_M (module docstring), m, and when it
+    happens after the pulse's start, s (None for the run-out after the release): during the
     pulse the tool's lead over the macro, after it the macro's run-out x(T) + v(T)^2 / (2 a_M)
     (it notices the release tau after it, having chased the tool for T)."""
     d = abs(force) / c.stiffness
@@ -238,26 +264,31 @@ def saturated_deviation(c: LoopConstants, force: float, duration: float) -> floa
     t = np.linspace(0.0, max(duration, 1e-6), 2001)
     tool = d * _step_response(tool_num, tool_den, t)
     chased, _ = _saturated_macro(c, d, t - c.reaction_time)
-    during = float(np.max(tool - chased))
+    lead = tool - chased - passive_deflection(c, force, duration, t)
     x, v = _saturated_macro(c, d, np.array([duration]))
     after = float(x[0] + v[0] ** 2 / (2.0 * c.acceleration_limit))
-    return max(during, after)
+    k = int(np.argmax(lead))
+    return (float(lead[k]), float(t[k])) if lead[k] >= after else (after, None)
 
 
 def deviation_bound(c: LoopConstants, force: float, duration: float) -> dict:
     """The closed-form maximum of the micro's offset from its centre [m] for a pulse of
-    ``force`` N lasting ``duration`` s, with the regime that gives it ("linear" or
+    ``force`` N lasting ``duration`` s, when it happens after the pulse's start (s; None for
+    the saturated run-out) and whether after the release, the regime that gives it ("linear" or
     "saturated"), the macro's peak demanded acceleration and the ratio rho = a_M / (F / M_s)."""
     horizon = duration + c.reaction_time + 10.0 / min(np.sqrt(c.k_p), c.stiffness / c.damping)
     t = np.linspace(0.0, horizon, 20001)
     linear = linear_deviation(c, force, duration, t)
     demand = float(np.max(np.abs(linear["acceleration"])))
     if demand <= c.acceleration_limit:
-        value, regime = float(np.max(np.abs(linear["offset"]))), "linear"
+        k = int(np.argmax(np.abs(linear["offset"])))
+        value, at, regime = float(abs(linear["offset"][k])), float(t[k]), "linear"
     else:
-        value, regime = saturated_deviation(c, force, duration), "saturated"
+        (value, at), regime = saturated_deviation(c, force, duration), "saturated"
     return dict(
         bound_m=value,
+        bound_at_s=at,
+        bound_after_release=at is None or at >= duration,
         regime=regime,
         peak_demanded_acceleration_m_s2=demand,
         acceleration_ratio=c.acceleration_limit / (abs(force) / c.mass),
@@ -275,33 +306,66 @@ def simulated_deviation(log: dict) -> tuple[float, float]:
     return float(offset[k]), float(t[start + k])
 
 
-def run_case(case: dict) -> dict:
-    """Simulates one case dict (keys of FULL_GRID and ``after_s``) and returns its record: the
-    case, the simulated maximum, the bound and its relative error."""
+SIMULATED_KEYS = ("simulated_m", "simulated_at_s", "macro_limit_active", "wall_s")
+"""What a run contributes to a case's record (the rest is the bound, computed from the case)."""
+
+
+def simulate_case(case: dict) -> dict:
+    """Simulates one case dict (keys of FULL_GRID and ``after_s``): the case with the simulated
+    maximum, when it happened and whether the generator's acceleration limit was met, or with
+    ``failed``."""
     from mm_drake.run import simulate
     from mm_drake.scenario import load_scenario
 
     record = dict(case)
     try:
-        scenario = load_scenario(BASE_SCENARIO, case_overrides(case))
-        constants = loop_constants(scenario)
-        log, wall = simulate(scenario, progress=False)
+        log, wall = simulate(load_scenario(BASE_SCENARIO, case_overrides(case)), progress=False)
     except (RuntimeError, ValueError) as error:
         record.update(failed=str(error))
         return record
     simulated, at = simulated_deviation(log)
-    bound = deviation_bound(constants, case["force_N"], case["duration_s"])
-    half_width = scenario.robot.micro.workspace_half_width
     record.update(
         simulated_m=simulated,
         simulated_at_s=at,
-        **bound,
-        relative_error=(bound["bound_m"] - simulated) / simulated,
-        within_half_workspace=simulated <= half_width,
         macro_limit_active=bool(np.any(log["limit_active"][:, 0] > 0.0)),
         wall_s=wall,
     )
     return record
+
+
+def add_bound(record: dict, servo: tuple[float, float, float] | None = None) -> dict:
+    """The record with the bound of its case (:func:`deviation_bound`), its relative error
+    (bound - simulated) / simulated and whether the simulated maximum stays within the micro's
+    half-workspace (its workspace_half_width, centre to edge)."""
+    from mm_drake.scenario import load_scenario
+
+    if "simulated_m" not in record:
+        return record
+    scenario = load_scenario(BASE_SCENARIO, case_overrides(record))
+    bound = deviation_bound(
+        loop_constants(scenario, servo), record["force_N"], record["duration_s"]
+    )
+    simulated = record["simulated_m"]
+    return dict(
+        record,
+        **bound,
+        relative_error=(bound["bound_m"] - simulated) / simulated,
+        within_half_workspace=simulated <= scenario.robot.micro.workspace_half_width,
+    )
+
+
+def run_case(case: dict) -> dict:
+    """Simulates one case dict and returns its record with the bound (:func:`simulate_case`,
+    :func:`add_bound`)."""
+    return add_bound(simulate_case(case))
+
+
+def _reused(case: dict, earlier: list[dict]) -> dict | None:
+    """The simulated part of an earlier record of the same case, if any."""
+    for record in earlier:
+        if all(record.get(k) == v for k, v in case.items()) and "simulated_m" in record:
+            return dict(case, **{k: record[k] for k in SIMULATED_KEYS})
+    return None
 
 
 def grid_cases(grid: dict, after_s: float) -> list[dict]:
@@ -403,19 +467,31 @@ def plot(result: dict, path: Path) -> Path:
     return path
 
 
-def run_study(out_dir: Path, *, quick: bool = False, workers: int = MAX_WORKERS) -> dict:
+def run_study(
+    out_dir: Path, *, quick: bool = False, workers: int = MAX_WORKERS, reuse: Path | None = None
+) -> dict:
     """Runs the grid (a pool of at most MAX_WORKERS processes), writes ``deviation.json`` and
-    ``deviation.png`` into ``out_dir`` and returns the JSON's content."""
+    ``deviation.png`` into ``out_dir`` and returns the JSON's content. With ``reuse`` (a
+    ``deviation.json`` of an earlier study), the runs it holds for the same cases are taken
+    from it instead of simulated again; the bounds are always computed afresh (they are cheap,
+    the runs are not)."""
     from mm_drake.scenario import load_scenario
 
     grid = QUICK_GRID if quick else FULL_GRID
     cases = grid_cases(grid, QUICK_AFTER_S if quick else AFTER_S)
+    earlier = json.loads(Path(reuse).read_text())["grid"] if reuse is not None else []
+    simulated = [_reused(case, earlier) for case in cases]
+    missing = [case for case, done in zip(cases, simulated, strict=True) if done is None]
     workers = max(1, min(workers, MAX_WORKERS))
-    if workers == 1:
-        records = [run_case(case) for case in cases]
+    if workers == 1 or len(missing) <= 1:
+        fresh = [simulate_case(case) for case in missing]
     else:
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-            records = list(pool.map(run_case, cases))
+            fresh = list(pool.map(simulate_case, missing))
+    fresh.reverse()
+    simulated = [done if done is not None else fresh.pop() for done in simulated]
+    servo = servo_constants(load_scenario(BASE_SCENARIO))
+    records = [add_bound(record, servo) for record in simulated]
     done = [r for r in records if "simulated_m" in r]
     errors = [abs(r["relative_error"]) for r in done]
     worst = max(done, key=lambda r: abs(r["relative_error"])) if done else None

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from mm_drake.studies import deviation
 from mm_drake.studies.deviation import (
     ACCEPTANCE,
     LoopConstants,
@@ -30,6 +31,7 @@ CONSTANTS = LoopConstants(
     servo_inertia=9.3,
     servo_stiffness=12000.0,
     servo_damping=600.0,
+    servo_integral=36000.0,
 )
 
 
@@ -89,7 +91,7 @@ def test_the_bound_picks_its_regime_from_the_macro_demand():
     assert slow["acceleration_ratio"] == pytest.approx(0.05 / (5.0 / CONSTANTS.mass))
 
 
-def test_quick_study_against_the_closed_loop(tmp_path):
+def test_quick_study_against_the_closed_loop(tmp_path, monkeypatch):
     result = run_study(tmp_path, quick=True)
     data = json.loads((tmp_path / "deviation.json").read_text())
     assert data == json.loads(json.dumps(result))
@@ -105,6 +107,10 @@ def test_quick_study_against_the_closed_loop(tmp_path):
     assert data["bound_max_rel_error"] <= ACCEPTANCE
     assert data["half_workspace_region"]
     assert matplotlib.image.imread(tmp_path / "deviation.png").shape[1] > 600
+    # the runs of an earlier study are reused, the bounds computed again: no simulation
+    monkeypatch.setattr(deviation, "simulate_case", lambda case: pytest.fail("simulated"))
+    again = run_study(tmp_path / "again", quick=True, reuse=tmp_path / "deviation.json")
+    assert again["grid"] == result["grid"]
 
 
 @pytest.mark.slow
