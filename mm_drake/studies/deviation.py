@@ -67,6 +67,12 @@ QUICK_GRID = dict(
 )
 QUICK_AFTER_S = 0.6
 
+BOUND_SAMPLES = 6001
+"""Instants at which the closed-form offset is evaluated for its maximum (0.2 ms apart over
+the 1.2 s after a 0.05 s pulse)."""
+REGION_FORCES = 16
+"""Forces, up to the micro's capacity, at which the half-workspace region is evaluated."""
+
 REACTION_PATH = (
     ("impedance_force", "macro_trajectory"),
     ("macro_trajectory", "macro_ik"),
@@ -277,7 +283,7 @@ def deviation_bound(c: LoopConstants, force: float, duration: float) -> dict:
     the saturated run-out) and whether after the release, the regime that gives it ("linear" or
     "saturated"), the macro's peak demanded acceleration and the ratio rho = a_M / (F / M_s)."""
     horizon = duration + c.reaction_time + 10.0 / min(np.sqrt(c.k_p), c.stiffness / c.damping)
-    t = np.linspace(0.0, horizon, 20001)
+    t = np.linspace(0.0, horizon, BOUND_SAMPLES)
     linear = linear_deviation(c, force, duration, t)
     demand = float(np.max(np.abs(linear["acceleration"])))
     if demand <= c.acceleration_limit:
@@ -400,7 +406,7 @@ def workspace_region(
             scenario = load_scenario(scenario_name, case_overrides(case))
             constants = loop_constants(scenario, servo)
             capacity = scenario.robot.micro.force_capacity
-            forces = np.linspace(capacity / 40.0, capacity, 40)
+            forces = np.linspace(capacity / REGION_FORCES, capacity, REGION_FORCES)
             fits = [
                 f
                 for f in forces

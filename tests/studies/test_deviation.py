@@ -86,8 +86,12 @@ def test_the_bound_picks_its_regime_from_the_macro_demand():
     )
     assert fast["regime"] == "linear" and slow["regime"] == "saturated"
     assert fast["peak_demanded_acceleration_m_s2"] <= CONSTANTS.acceleration_limit
-    # a macro that cannot follow leaves the micro at least the tool's own deflection
-    assert slow["bound_m"] >= 0.95 * 5.0 / CONSTANTS.stiffness
+    # a macro that cannot follow leaves the micro at least the tool's own peak deflection less
+    # the arm's full give under the push, F / k_x
+    d = 5.0 / CONSTANTS.stiffness
+    zeta = CONSTANTS.damping / (2.0 * np.sqrt(CONSTANTS.stiffness * CONSTANTS.mass))
+    peak = d * (1.0 + np.exp(-np.pi * zeta / np.sqrt(1.0 - zeta**2)))
+    assert peak - 5.0 / CONSTANTS.servo_stiffness <= slow["bound_m"] <= peak
     assert slow["acceleration_ratio"] == pytest.approx(0.05 / (5.0 / CONSTANTS.mass))
 
 
