@@ -383,15 +383,19 @@ def grid_cases(grid: dict, after_s: float) -> list[dict]:
     ]
 
 
+REGION_LIMITS = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0)
+"""Acceleration limits a_M [m/s^2] at which the half-workspace region is evaluated (the quick
+study takes those of its grid)."""
+
+
 def workspace_region(
-    half_width: float, durations, reactions, scenario_name: str = BASE_SCENARIO
+    half_width: float, durations, reactions, limits=REGION_LIMITS, scenario_name=BASE_SCENARIO
 ) -> list[dict]:
     """Where the micro's half-workspace suffices, by the bound: for each pulse duration and
     reaction, the largest force (up to the micro's capacity) whose bound stays within
     ``half_width``, at each of a range of acceleration limits."""
     from mm_drake.scenario import load_scenario
 
-    limits = [0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0]
     servo = servo_constants(load_scenario(scenario_name))
     out = []
     for duration, (period, latency) in itertools.product(durations, reactions):
@@ -515,7 +519,10 @@ def run_study(
         half_workspace_m=half_width,
         all_simulated_within_half_workspace=all(r["within_half_workspace"] for r in done),
         half_workspace_region=workspace_region(
-            half_width, grid["duration_s"], grid["reaction"][:1]
+            half_width,
+            grid["duration_s"],
+            grid["reaction"][:1],
+            grid["acceleration_limit"] if quick else REGION_LIMITS,
         ),
         grid=records,
     )
