@@ -67,6 +67,14 @@ def gauge_volts(wrench: np.ndarray, gauge: np.ndarray, volts: np.ndarray) -> Non
         volts[i] = total
 
 
+HELD_WEIGHT_TOLERANCE = 0.1
+"""|C_ji| / |C_jj| up to which an invalid channel i leaves f_j valid, entering with its last valid
+code: the calibration's correction of the gauges' cross-coupling (weights about the coupling
+c, 0.02 by default) then moves f_j by at most a tenth of that channel's change since it went
+bad (0.1 N per N of a stuck f_x at the default), while a channel that carries f_j itself
+still invalidates it."""
+
+
 @kernel
 def gauge_reading(
     lsb: float,
@@ -82,8 +90,10 @@ def gauge_reading(
     verdict (1.0 = a number was converted); a channel is valid when that holds and its code is
     inside the rails, code_min < code < code_max; valid codes become the held codes. Then
     f_j = q sum_i C_ji held_i [N, N*m] (``calibration`` C row-major, 5 x 5) and f_valid_j = 1
-    when every channel i with C_ji != 0 is valid; an invalid f_j holds its last value in
-    ``reading`` (FORCE_READING).
+    when channel j and every channel i with |C_ji| > HELD_WEIGHT_TOLERANCE |C_jj| are valid
+    (a channel of smaller weight, the calibration's cross-coupling correction, enters with its
+    last valid code: one bad channel does not invalidate the other axes); an invalid f_j holds
+    its last value in ``reading`` (FORCE_READING).
     """
     n = GAUGE_CHANNELS
     for i in range(n):
@@ -95,10 +105,12 @@ def gauge_reading(
     for j in range(n):
         total = 0.0
         row_ok = True
+        own = abs(calibration[j * n + j])
         for i in range(n):
             weight = calibration[j * n + i]
             if weight != 0.0:
-                row_ok = row_ok and codes[GAUGE_CODES_CHANNEL_VALID + i] > 0.5
+                if i == j or abs(weight) > HELD_WEIGHT_TOLERANCE * own:
+                    row_ok = row_ok and codes[GAUGE_CODES_CHANNEL_VALID + i] > 0.5
                 total += weight * codes[GAUGE_CODES_HELD + i]
         if row_ok:
             reading[FORCE_READING_F + j] = lsb * total
@@ -213,10 +225,12 @@ class StrainGaugeADC(LeafSystem):
 
     Invalid readings: a code at either rail (clipped), a non-finite v (the converter's code is
     then held) or an injected fault sets channel_valid = 0; a stuck channel repeats its code.
-    valid[j] = 0 when any channel with a non-zero calibration weight in row j is invalid, and
-    f[j] then holds its last valid value. The law is the kernel ``adc_convert`` (faults enter
-    it as data; ``adc_sample`` samples every channel and converts it, one call a read); its
-    controller part ``gauge_reading`` is what the compute partition counts.
+    valid[j] = 0 when channel j or a channel with a calibration weight in row j above
+    HELD_WEIGHT_TOLERANCE |C_jj| is invalid (the smaller cross-coupling weights use the
+    channel's last valid code), and f[j] then holds its last valid value. The law is the kernel
+    ``adc_convert`` (faults enter it as data; ``adc_sample`` samples every channel and converts
+    it, one call a read); its controller part ``gauge_reading`` is what the compute partition
+    counts.
 
     Input port:  wrench (6) [torque; force] on the tool in frame M, N*m and N.
     Output ports (sampled at T = sample_period, no direct feedthrough):

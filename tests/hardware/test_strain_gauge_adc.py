@@ -78,7 +78,9 @@ def test_clipping_flags_channel():
     counts = out(dut, context, "counts")
     assert counts[0] == 2047 and counts[2] == -2048
     np.testing.assert_array_equal(out(dut, context, "channel_valid"), [0, 1, 0, 1, 1])
-    np.testing.assert_array_equal(out(dut, context, "valid"), np.zeros(5))
+    # The other rows use the clipped channels only through the 2 % cross-coupling correction
+    # (relative weight below HELD_WEIGHT_TOLERANCE): they stay valid.
+    np.testing.assert_array_equal(out(dut, context, "valid"), [0, 1, 0, 1, 1])
 
 
 @settings(max_examples=80, deadline=None)
@@ -235,8 +237,12 @@ def test_gauge_faults_flagged_and_held(kind):
     before_counts, before_f = out(dut, context, "counts"), out(dut, context, "f")
     simulator.AdvanceTo(0.0051)
     assert out(dut, context, "channel_valid")[2] == 0.0
-    assert np.all(out(dut, context, "valid") == 0.0)  # every f row uses channel 2
-    np.testing.assert_array_equal(out(dut, context, "f"), before_f)  # held, never a new value
+    # Only f_z is invalid: the other rows use channel 2 through the cross-coupling correction
+    # alone, with its last valid code.
+    np.testing.assert_array_equal(out(dut, context, "valid"), [1, 1, 0, 1, 1])
+    f = out(dut, context, "f")
+    assert f[2] == before_f[2]  # held, never a new value
+    assert np.all(f[[3, 4]] != before_f[[3, 4]])  # the moments carry on
     assert np.all(np.isfinite(out(dut, context, "counts")))
     counts = out(dut, context, "counts")
     if kind == "stuck":
