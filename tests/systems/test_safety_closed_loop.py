@@ -10,6 +10,7 @@ from mm_drake.dynamics.safety_law import (
     MODE_HOLD,
     MODE_RETREAT,
     MODE_RUN,
+    REASON_GAUGE_DEGRADED,
     REASON_GAUGE_NEEDED,
     REASON_MACRO_ENCODER,
 )
@@ -83,3 +84,23 @@ def test_pull_off_does_not_strike_on_the_return():
     assert mode == MODE_RETREAT
     assert when - ONSET <= 2e-3
     assert peak < PAYLOAD
+
+
+def test_a_bad_f_x_gauge_degrades_its_axis_and_the_task_goes_on():
+    """Without the monitor's per-axis degradation the law dropped to its safe torque and the
+    tool left the plate (0 N); now the slide keeps pressing at F_d = 10 N."""
+    log, t, peak = run("hardware.gauges.faults=[{channel: 0, kind: nan, start: 0.6}]", duration=1.0)
+    assert np.all(log["safety_mode"] == MODE_RUN)
+    degraded = log["safety_reason"][t >= ONSET + 2e-3]
+    assert np.all(degraded == REASON_GAUGE_DEGRADED)
+    assert np.all(log["safety_source"][t >= ONSET + 2e-3] == 0)
+    normal = -np.einsum("ij,ij->i", log["contact_force_W"], log["o_d"])
+    sliding = (t >= 0.7) & (t <= 0.9)
+    assert np.abs(normal[sliding] - 10.0).max() < 2.0
+    assert peak < PAYLOAD
+    (event,) = safety_summary(log)["events"]
+    assert (event["kind"], event["source"], event["reaction"]) == (
+        "gauge_degraded",
+        "gauge f_x",
+        "degraded_axis",
+    )
