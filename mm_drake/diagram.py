@@ -71,12 +71,14 @@ from mm_drake.layouts import (
     Layout,
 )
 from mm_drake.params import validate
+from mm_drake.params.commercial_macro import CommercialMacroParams
 from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
 from mm_drake.physics.tool_wrench import ToolWrench
 from mm_drake.plan import EquilibriumPlan
 from mm_drake.plant import HOME_Q, RobotHandles, add_robot
 from mm_drake.scenario import Scenario
+from mm_drake.systems.commercial_macro import CommercialMacroInterface
 from mm_drake.systems.impedance_force import ImpedanceForceGroup
 from mm_drake.systems.impedance_position import ImpedancePositionGroup
 from mm_drake.systems.joint_servo import JointServos
@@ -272,7 +274,8 @@ class MacroMicroDiagram:
     system that runs it (the station for the sensor reads, the ``tau_command`` Multiplexer for
     the D/A writes); ``impedance`` is the force group (or the micro controller that replaced
     it) and ``impedance_position`` the position group (None when the replacement has no
-    ``position_group`` input). ``logger`` samples, every LOG_PERIOD, one row laid out as
+    ``position_group`` input); ``macro_ik`` and ``servos`` are None when a commercial macro
+    interface (``macro_interface``) runs both tasks. ``logger`` samples, every LOG_PERIOD, one row laid out as
     ``log_layout`` (one field per logged port: the station's state, contact_force_W,
     force_reading and tau, the planner's targets, f_desired (as desired_force_W), phase and
     o_d, the disturbance f_disturbance_W, the macro trajectory generator's macro_target,
@@ -287,8 +290,8 @@ class MacroMicroDiagram:
     impedance_position: ImpedancePositionGroup | None
     estimator: MacroStateEstimator
     macro_trajectory: LeafSystem
-    macro_ik: MacroInverseKinematics
-    servos: JointServos
+    macro_ik: MacroInverseKinematics | None
+    servos: JointServos | None
     logger: VectorLogSink
     log_layout: Layout
     q0: np.ndarray
@@ -296,6 +299,7 @@ class MacroMicroDiagram:
     systems: dict[str, object]
     holds: list
     meshcat: object = None
+    macro_interface: CommercialMacroInterface | None = None
 
     def initialize(self, root_context) -> None:
         """Puts the plant at the start pose (macro at q0, micro centred, spindle at speed) and
@@ -334,6 +338,7 @@ def build_diagram(
     micro_controller: LeafSystem | None = None,
     meshcat=None,
     exact_holds: bool = False,
+    macro_interface: CommercialMacroParams | None = None,
 ) -> MacroMicroDiagram:
     """The station and the Figure 9 controllers in one diagram, with a logger at LOG_PERIOD.
 
@@ -363,6 +368,11 @@ def build_diagram(
       exact_holds: put a hold of the exact latency on every wire between units, also where
         the receiver cannot observe it (for tests); by default only the observable holds are
         built, each on its receiver's coarse grid (``mm_drake.compute.apply``).
+      macro_interface: run a commercial robot's position interface
+        (``mm_drake.systems.commercial_macro.CommercialMacroInterface`` with these settings)
+        instead of the macro IK and the joint servos; it runs both tasks, its wires (x_ad and
+        o_d in, the sensors in, tau out) are direct (the interface models its own latency; the
+        partition's holds are those of the C31 units). None (default): the paper's macro.
 
     Raises:
       ValueError: for a bad scenario, an unreachable start pose, an infeasible partition or a
@@ -400,12 +410,21 @@ def build_diagram(
     x_a0, _ = kinematics.fk(q0)
     generator = MacroTrajectoryGenerator(x_a0, control.trajectory) if centring else _MacroHold(x_a0)
     macro_trajectory = builder.AddNamedSystem(task("macro_trajectory").system, generator)
-    macro_ik = builder.AddNamedSystem(
-        task("macro_ik").system, MacroInverseKinematics(q0, control.ik, kinematics)
-    )
-    servos = builder.AddNamedSystem(
-        task("joint_servos").system, JointServos(control.servo, scenario.robot.macro)
-    )
+    interface = macro_ik = servos = None
+    if macro_interface is None:
+        macro_ik = builder.AddNamedSystem(
+            task("macro_ik").system, MacroInverseKinematics(q0, control.ik, kinematics)
+        )
+        servos = builder.AddNamedSystem(
+            task("joint_servos").system, JointServos(control.servo, scenario.robot.macro)
+        )
+    else:
+        interface = builder.AddNamedSystem(
+            "commercial_macro_interface",
+            CommercialMacroInterface(
+                q0, macro_interface, kinematics, scenario.robot.macro, control.servo, control.ik
+            ),
+        )
     commands = builder.AddNamedSystem(
         task("micro_dac_write").system, Multiplexer(list(TAU_COMMAND_SIZES))
     )
@@ -418,15 +437,17 @@ def build_diagram(
         "impedance_force": impedance,
         "impedance_position": position,
         "macro_trajectory": macro_trajectory,
-        "macro_ik": macro_ik,
-        "joint_servos": servos,
+        "macro_ik": macro_ik or interface,
+        "joint_servos": servos or interface,
         "micro_dac_write": commands,
         "macro_dac_write": commands,
     }
     holds = []
 
     def wire(sender: str, receiver: str, output, input_) -> None:
-        if report is None:
+        if report is None or (
+            interface is not None and interface in (systems[sender], systems[receiver])
+        ):
             builder.Connect(output, input_)
             return
         hold = connect_with_latency(
@@ -505,6 +526,7 @@ def build_diagram(
         systems=systems,
         holds=holds,
         meshcat=meshcat,
+        macro_interface=interface,
     )
 
 

@@ -390,3 +390,35 @@ IMPEDANCE_CONFIG_ALPHA = IMPEDANCE_CONFIG.offset("alpha")
 IMPEDANCE_CONFIG_GEOMETRY = IMPEDANCE_CONFIG.offset("geometry")
 IMPEDANCE_CONFIG_MODEL = IMPEDANCE_CONFIG.offset("model")
 IMPEDANCE_CONFIG_SIZE = IMPEDANCE_CONFIG.size
+
+# --- studyb: a commercial robot as the macro (mm_drake.systems.commercial_macro) ----------------
+
+COMMERCIAL_RING_SLOTS = 128
+"""Servo periods of command history the interface keeps: the largest latency it can model is
+COMMERCIAL_RING_SLOTS - 1 servo periods (63.5 ms at 0.5 ms)."""
+COMMERCIAL_MEMORY = Layout(
+    "commercial_memory",
+    joint_target=JOINT_TARGET.size,
+    target_time=1,
+    reference=5,
+    tick=1,
+    ring=5 * COMMERCIAL_RING_SLOTS,
+)
+"""The commercial macro interface's state between servo ticks: the client's last IK solution
+(JOINT_TARGET: q_d rad, qd_d rad/s) and the time q_d last changed [s], the lagged reference r
+[rad], the servo tick count k, and the ring of the commands c sent at the last
+COMMERCIAL_RING_SLOTS ticks [rad] (slot k mod COMMERCIAL_RING_SLOTS)."""
+COMMERCIAL_MEMORY_JOINT_TARGET = COMMERCIAL_MEMORY.offset("joint_target")
+COMMERCIAL_MEMORY_TARGET_TIME = COMMERCIAL_MEMORY.offset("target_time")
+COMMERCIAL_MEMORY_REFERENCE = COMMERCIAL_MEMORY.offset("reference")
+COMMERCIAL_MEMORY_TICK = COMMERCIAL_MEMORY.offset("tick")
+COMMERCIAL_MEMORY_RING = COMMERCIAL_MEMORY.offset("ring")
+COMMERCIAL_CONSTANTS = Layout(
+    "commercial_constants", command_ticks=1, delay_ticks=1, lag_gain=1, lag_rate=1
+)
+"""The interface's constants: servo ticks per command n_c and of latency n_L (integers as
+floats), the lag's per-tick gain a = 1 - exp(-w_b h) [-] and w_b = 2 pi f_b [1/s]."""
+COMMERCIAL_CONSTANTS_COMMAND_TICKS = COMMERCIAL_CONSTANTS.offset("command_ticks")
+COMMERCIAL_CONSTANTS_DELAY_TICKS = COMMERCIAL_CONSTANTS.offset("delay_ticks")
+COMMERCIAL_CONSTANTS_LAG_GAIN = COMMERCIAL_CONSTANTS.offset("lag_gain")
+COMMERCIAL_CONSTANTS_LAG_RATE = COMMERCIAL_CONSTANTS.offset("lag_rate")
