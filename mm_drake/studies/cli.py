@@ -1,5 +1,7 @@
 """``mm-drake study rates [--out DIR] [--quick] [--workers N]``: force tracking against the
-force group's rate and the inter-unit latency (``mm_drake.studies.partition``)."""
+force group's rate and the inter-unit latency (``mm_drake.studies.partition``);
+``mm-drake study commercial-macro|bandwidth [--out DIR] [--quick]``
+(``mm_drake.studies.commercial_macro``, ``mm_drake.studies.bandwidth``)."""
 
 import argparse
 from pathlib import Path
@@ -20,6 +22,14 @@ def add_study_parser(subparsers) -> None:
     partition.add_argument("--workers", type=int, default=2, help="simulations at once (default 2)")
     partition.add_argument("--quiet", action="store_true", help="no progress bar")
     partition.set_defaults(func=run_partition_study)
+    for name, text in (
+        ("commercial-macro", "a commercial robot's position interface as the macro: which serve"),
+        ("bandwidth", "force bandwidth, disturbance rejection, tip inertia: macro-micro vs macro"),
+    ):
+        sub = studies.add_parser(name, help=text)
+        sub.add_argument("--out", default=f"out/study_{name.replace('-', '_')}")
+        sub.add_argument("--quick", action="store_true", help="a short form (for tests)")
+        sub.set_defaults(func=run_studyb)
 
 
 def run_partition_study(args: argparse.Namespace) -> None:
@@ -46,3 +56,14 @@ def run_partition_study(args: argparse.Namespace) -> None:
             f"first unstable {bound['first_unstable']}"
         )
     print(f"wrote {args.out}/partition_study.json, partition_study.png")
+
+
+def run_studyb(args: argparse.Namespace) -> None:
+    """Runs ``commercial-macro`` or ``bandwidth``; writes DIR/<name>.json and its PNGs."""
+    import importlib
+
+    name = args.study.replace("-", "_")
+    module = importlib.import_module(f"mm_drake.studies.{name}")
+    result = module.run_study(Path(args.out), quick=args.quick)
+    print(module.summary_text(result))
+    print(f"wrote {args.out}/{name}.json")
