@@ -106,6 +106,14 @@ MICRO_CONTROLLER_INPUTS = tuple(
 )
 """Every input port name a micro controller may have (connected by name)."""
 
+MACRO_TRAJECTORY_SIGNALS = {
+    "f_desired": ("planner", "f_desired"),
+    "o_d": ("planner", "o_d"),
+    "force_reading": ("adc_read", "force_reading"),
+}
+"""Signals a replacement of the macro trajectory generator may read besides the generator's
+messages: input port name -> (sender task, port), wired directly."""
+
 LOG_PERIOD = 1.0e-3
 """Sample period of the logger, s (1 kHz: the force metrics resolve the contact transients)."""
 
@@ -339,6 +347,8 @@ def build_diagram(
     meshcat=None,
     exact_holds: bool = False,
     macro_interface: CommercialMacroParams | None = None,
+    macro_trajectory: LeafSystem | None = None,
+    plan: EquilibriumPlan | None = None,
 ) -> MacroMicroDiagram:
     """The station and the Figure 9 controllers in one diagram, with a logger at LOG_PERIOD.
 
@@ -373,6 +383,11 @@ def build_diagram(
         instead of the macro IK and the joint servos; it runs both tasks, its wires (x_ad and
         o_d in, the sensors in, tau out) are direct (the interface models its own latency; the
         partition's holds are those of the C31 units). None (default): the paper's macro.
+      macro_trajectory: a LeafSystem to run instead of the macro trajectory generator (e.g.
+        ``mm_drake.systems.macro_force.MacroForceController``), with its output ports
+        ``macro_target`` (6) and ``xdd_ad`` (3); its inputs among the generator's messages
+        and the signals of MACRO_TRAJECTORY_SIGNALS, connected by name.
+      plan: an ``EquilibriumPlan`` for the planner to sample instead of the scenario's.
 
     Raises:
       ValueError: for a bad scenario, an unreachable start pose, an infeasible partition or a
@@ -386,7 +401,7 @@ def build_diagram(
     st = station.diagram
     kinematics = MacroKinematics.from_params(scenario.robot)
     planner = builder.AddNamedSystem(
-        task("planner").system, TrajectoryPlanner(scenario, scenario.planner)
+        task("planner").system, TrajectoryPlanner(scenario, scenario.planner, plan)
     )
     q0 = initial_macro_configuration(planner.plan, kinematics)
     if micro_controller is None:
@@ -409,6 +424,9 @@ def build_diagram(
     control = scenario.macro_control
     x_a0, _ = kinematics.fk(q0)
     generator = MacroTrajectoryGenerator(x_a0, control.trajectory) if centring else _MacroHold(x_a0)
+    replaced = macro_trajectory is not None
+    if replaced:
+        centring, generator = False, macro_trajectory
     macro_trajectory = builder.AddNamedSystem(task("macro_trajectory").system, generator)
     interface = macro_ik = servos = None
     if macro_interface is None:
@@ -472,6 +490,9 @@ def build_diagram(
             if layout is not None:
                 source = _field(builder, f"{name}_of_{port}", source, layout, name)
             wire(sender, "impedance_force", source, impedance.GetInputPort(name))
+    for name, (sender, port) in MACRO_TRAJECTORY_SIGNALS.items():
+        if replaced and generator.HasInputPort(name):
+            builder.Connect(systems[sender].GetOutputPort(port), generator.GetInputPort(name))
     builder.Connect(st.GetOutputPort("spindle_command"), commands.get_input_port(2))
     builder.Connect(commands.get_output_port(), st.GetInputPort("tau_command"))
 

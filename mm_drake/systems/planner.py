@@ -30,16 +30,23 @@ class TrajectoryPlanner(LeafSystem):
       the tool [N]; phase (1) the plan's phase index (``mm_drake.plan.PHASE_NAMES``).
     Computed output ports, the fields of targets for loggers and users: x_eq, xd_eq, xdd_eq,
       Ms, Cs, Ks (3 each).
+
+    ``plan``: an ``EquilibriumPlan`` (or subclass) to sample instead of the scenario's own.
     """
 
     _STATES = (("targets", PLANNER_TARGETS.size), ("o_d", 3), ("f_desired", 3), ("phase", 1))
 
-    def __init__(self, scenario: Scenario, params: PlannerParams | None = None):
+    def __init__(
+        self,
+        scenario: Scenario,
+        params: PlannerParams | None = None,
+        plan: EquilibriumPlan | None = None,
+    ):
         super().__init__()
         validate(scenario)
         self._params = params or PlannerParams()
         validate(self._params, prefix="planner.")
-        self.plan = EquilibriumPlan(scenario)
+        self.plan = EquilibriumPlan(scenario) if plan is None else plan
         self._x_eq, self._xd_eq, self._xdd_eq, self._ms, self._cs, self._ks = (
             PLANNER_TARGETS.slice(name) for name in ("x_eq", "xd_eq", "xdd_eq", "Ms", "Cs", "Ks")
         )
