@@ -280,16 +280,17 @@ class MacroMicroDiagram:
 
     ``systems`` maps every task of the task graph (``mm_drake.compute.task_graph``) to the
     system that runs it (the station for the sensor reads, the ``tau_command`` Multiplexer for
-    the D/A writes); ``impedance`` is the force group (or the micro controller that replaced
-    it) and ``impedance_position`` the position group (None when the replacement has no
+    the D/A writes); ``impedance`` is the force group (or the micro controller that replaced it)
+    and ``impedance_position`` the position group (None when the replacement has no
     ``position_group`` input); ``macro_ik`` and ``servos`` are None when a commercial macro
-    interface (``macro_interface``) runs both tasks. ``logger`` samples, every LOG_PERIOD, one row laid out as
-    ``log_layout`` (one field per logged port: the station's state, contact_force_W,
-    force_reading and tau, the planner's targets, f_desired (as desired_force_W), phase and
-    o_d, the disturbance f_disturbance_W, the macro trajectory generator's macro_target,
-    xdd_ad and limit_active and the force group's fault as impedance_fault, those the
-    diagram has); ``log_arrays`` splits its log. ``holds`` are the partition's latency blocks
-    on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
+    interface (``macro_interface``) runs both tasks. ``logger`` samples, every LOG_PERIOD, one
+    row laid out as ``log_layout`` (one field per logged port: the station's state,
+    contact_force_W, force_reading and tau, the planner's targets, f_desired (as
+    desired_force_W), phase and o_d, the disturbance f_disturbance_W, the macro trajectory
+    generator's macro_target, xdd_ad and limit_active and the force group's fault as
+    impedance_fault, those the diagram has); ``log_arrays`` splits its log. ``holds`` are the
+    partition's latency blocks on the wires; ``meshcat`` is whatever was passed to
+    ``build_diagram``."""
 
     diagram: Diagram
     station: Station

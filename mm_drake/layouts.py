@@ -422,9 +422,7 @@ COMMERCIAL_CONSTANTS_COMMAND_TICKS = COMMERCIAL_CONSTANTS.offset("command_ticks"
 COMMERCIAL_CONSTANTS_DELAY_TICKS = COMMERCIAL_CONSTANTS.offset("delay_ticks")
 COMMERCIAL_CONSTANTS_LAG_GAIN = COMMERCIAL_CONSTANTS.offset("lag_gain")
 COMMERCIAL_CONSTANTS_LAG_RATE = COMMERCIAL_CONSTANTS.offset("lag_rate")
-MACRO_FORCE_CONSTANTS = Layout(
-    "macro_force_constants", x_a0=3, x_eq0=3, gain=1, period=1, z_max=1
-)
+MACRO_FORCE_CONSTANTS = Layout("macro_force_constants", x_a0=3, x_eq0=3, gain=1, period=1, z_max=1)
 """The macro-only force controller's constants: the macro tip and the equilibrium point at
 t = 0 [m], the integral force gain k_f [m/(N*s)], the period T [s] and the bound on the
 correction z [m]."""

@@ -14,8 +14,9 @@ Three controllers on the same plant and hardware:
   gets its fastest position loop. The integral gain is set for a phase margin of
   ``MACRO_PHASE_MARGIN_DEG`` on a model of the servoed macro (a critically damped second order
   at the servo's 8 Hz, ``SERVO_MODEL_HZ``, and ``MACRO_LOOP_DELAY_S`` of sampling and transport
-  delay): the crossover w_c solves 90 deg - 2 atan(w_c / w_n) - w_c tau = PM, and
-  k_f = w_c / k_e with k_e the planner's contact stiffness. The margin on that model and the
+  delay), L(s) = K e^(-s tau) / (s (1 + s / w_n)^2) with K = k_f k_e (k_e the planner's
+  contact stiffness): the crossover w_c solves 90 deg - 2 atan(w_c / w_n) - w_c tau = PM and
+  K = w_c (1 + (w_c / w_n)^2) puts |L(j w_c)| = 1. The margin on that model and the
   gain margin (the factor on k_f that brings the phase to -180 deg at the crossover) are
   reported.
 * **micro_passive**: the micro's drives off (zero torque), the macro servoed as in Figure 9:
@@ -59,7 +60,7 @@ MAX_WORKERS = 2
 MEAN_FORCE_N = 10.0
 AMPLITUDE_N = 2.0
 FREQUENCIES = (1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 45.0, 60.0, 80.0, 110.0, 150.0, 200.0)
-QUICK_FREQUENCIES = (2.0, 20.0, 80.0)
+QUICK_FREQUENCIES = (5.0, 20.0, 80.0)
 CYCLES = 4
 MIN_SEGMENT_S = 0.1
 PRESS_SETTLE_S = 0.5
@@ -143,11 +144,13 @@ def macro_only_design(k_contact: float) -> dict:
         lo, hi = (mid, hi) if margin(mid) > 0.0 else (lo, mid)
     w180 = 0.5 * (lo + hi)
 
+    gain = crossover * (1.0 + (crossover / omega_n) ** 2)
+
     def magnitude(w: float) -> float:
-        return crossover / w / (1.0 + (w / omega_n) ** 2)
+        return gain / w / (1.0 + (w / omega_n) ** 2)
 
     return dict(
-        gain_m_per_Ns=crossover / k_contact,
+        gain_m_per_Ns=gain / k_contact,
         crossover_rad_s=crossover,
         crossover_hz=crossover / (2.0 * math.pi),
         phase_margin_deg=math.degrees(margin(crossover)),
@@ -312,20 +315,23 @@ def disturbance_figures(log: dict, times: dict) -> dict:
 
 
 def effective_inertia(log: dict) -> dict:
-    """m = F T / dv along z_W from the push (module docstring), dv corrected for the motion
-    the tool had before the push (gravity on a passive micro): dv = (v_1 - v_0) - a_0 T, the
-    velocities v by central differences of the true tool position at the push's start (v_0),
-    its end (v_1) and one push length before it (a_0 = (v_0 - v_-1) / T)."""
+    """m = F T / dv along z_W from the push (module docstring). The velocities are one-sided
+    differences of the true tool position that keep clear of the push: v_- over the sample
+    before the push's start, v_+ over the sample after its end; dv is corrected for the
+    acceleration the tool had before the push (gravity on a passive micro), a_0 from the
+    velocity n samples earlier: dv = v_+ - v_- - a_0 (T + dt). Exact for a free mass under a
+    constant background force (tests/studies/test_studyb.py)."""
     t, z = log["t"], log["p_WTool"][:, 2]
     dt = t[1] - t[0]
     k0 = int(round(PUSH_AT_S / dt))
     n = int(round(PUSH_S / dt))
 
     def velocity(k: int) -> float:
-        return (z[k + 1] - z[k - 1]) / (2.0 * dt)
+        return (z[k] - z[k - 1]) / dt
 
-    v_before, v0, v1 = velocity(k0 - n), velocity(k0), velocity(k0 + n)
-    dv = (v1 - v0) - (v0 - v_before)
+    v_minus, v_post = velocity(k0), velocity(k0 + n + 1)
+    background = (v_minus - velocity(k0 - n)) / (n * dt)
+    dv = v_post - v_minus - background * (PUSH_S + dt)
     window = (t >= PUSH_AT_S - 0.01) & (t <= PUSH_AT_S + 0.05)
     return dict(
         push_N=PUSH_N,

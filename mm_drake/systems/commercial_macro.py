@@ -187,7 +187,8 @@ class CommercialMacroInterface(LeafSystem):
         if self.delay_ticks >= COMMERCIAL_RING_SLOTS:
             raise ValueError(
                 f"macro_interface.latency = {p.latency} s: must be below "
-                f"{COMMERCIAL_RING_SLOTS} servo periods ({COMMERCIAL_RING_SLOTS * p.servo_period} s)"
+                f"{COMMERCIAL_RING_SLOTS} servo periods "
+                f"({COMMERCIAL_RING_SLOTS * p.servo_period} s)"
             )
         omega = 2.0 * np.pi * p.bandwidth_hz
         self.constants = COMMERCIAL_CONSTANTS.pack(
@@ -209,9 +210,7 @@ class CommercialMacroInterface(LeafSystem):
         self._tau_state = self.DeclareDiscreteState(NUM_JOINTS)
         self._fault_state = self.DeclareDiscreteState(1)
         self._memory_state = self.DeclareDiscreteState(BasicVector(memory))
-        servo_memory = SERVO_MEMORY.pack(
-            setpoint=np.full(NUM_JOINTS, np.nan), setpoint_time=np.nan
-        )
+        servo_memory = SERVO_MEMORY.pack(setpoint=np.full(NUM_JOINTS, np.nan), setpoint_time=np.nan)
         self._servo_state = self.DeclareDiscreteState(BasicVector(servo_memory))
         self.DeclareStateOutputPort("tau", self._tau_state)
         self.DeclareStateOutputPort("fault", self._fault_state)

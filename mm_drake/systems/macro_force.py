@@ -20,7 +20,6 @@ from mm_drake.layouts import (
     MACRO_STATE_R_WM,
     MACRO_STATE_SIZE,
     MACRO_TARGET,
-    MACRO_TARGET_SIZE,
     MACRO_TARGET_X_AD,
     MACRO_TARGET_XD_AD,
     PLANNER_TARGETS_KS,
