@@ -59,7 +59,25 @@ BASE_SCENARIO = "approach_slide_leave"
 MAX_WORKERS = 2
 MEAN_FORCE_N = 10.0
 AMPLITUDE_N = 2.0
-FREQUENCIES = (1.0, 2.0, 3.0, 5.0, 8.0, 12.0, 20.0, 30.0, 45.0, 60.0, 80.0, 110.0, 150.0, 200.0)
+FREQUENCIES = (
+    1.0,
+    2.0,
+    3.0,
+    5.0,
+    8.0,
+    12.0,
+    20.0,
+    30.0,
+    45.0,
+    60.0,
+    80.0,
+    110.0,
+    150.0,
+    200.0,
+    250.0,
+    300.0,
+    400.0,
+)
 QUICK_FREQUENCIES = (2.0, 20.0, 80.0)
 CYCLES = 4
 MIN_SEGMENT_S = 0.1
