@@ -69,12 +69,14 @@ from mm_drake.layouts import (
     Layout,
 )
 from mm_drake.params import RobotParams, validate
+from mm_drake.params.commercial_macro import CommercialMacroParams
 from mm_drake.params.hardware import dac_gear_ratios, encoder_gear_ratios
 from mm_drake.physics.tool_force import ToolForce
 from mm_drake.physics.tool_wrench import ToolWrench
 from mm_drake.plan import EquilibriumPlan
 from mm_drake.plant import HOME_Q, RobotHandles, add_robot
 from mm_drake.scenario import Scenario, check_flags, check_scenario
+from mm_drake.systems.commercial_macro import CommercialMacroInterface
 from mm_drake.systems.impedance_force import ImpedanceForceGroup
 from mm_drake.systems.impedance_position import ImpedancePositionGroup
 from mm_drake.systems.joint_servo import JointServos
@@ -112,6 +114,14 @@ GATED_COMMANDS = {
 the monitor's port: the message goes to the monitor's input of that name (with the message's
 latency) and the monitor's output of that name to the receiver's port: the D/A commands
 (``tau_command``'s u1 micro, u0 macro) and the macro joint servos' target."""
+
+MACRO_TRAJECTORY_SIGNALS = {
+    "f_desired": ("planner", "f_desired"),
+    "o_d": ("planner", "o_d"),
+    "force_reading": ("adc_read", "force_reading"),
+}
+"""Signals a replacement of the macro trajectory generator may read besides the generator's
+messages: input port name -> (sender task, port), wired directly."""
 
 LOG_PERIOD = 1.0e-3
 """Sample period of the logger, s (1 kHz: the force metrics resolve the contact transients)."""
@@ -278,15 +288,16 @@ class MacroMicroDiagram:
     ``systems`` maps every task of the task graph (``mm_drake.compute.task_graph``) to the
     system that runs it (the station for the sensor reads, the ``tau_command`` Multiplexer for
     the D/A writes); ``impedance`` is the force group (or the micro controller that replaced
-    it), ``impedance_position`` the position group and ``safety`` the safety monitor.
-    ``logger`` samples, every LOG_PERIOD, one row laid out as ``log_layout`` (one field per
-    logged port: the station's state, contact_force_W, force_reading and tau, the planner's
-    targets, f_desired (as desired_force_W), phase and o_d, the disturbance f_disturbance_W,
-    the macro trajectory generator's macro_target, xdd_ad and limit_active, the force group's
-    fault as impedance_fault, those the diagram has, and the safety monitor's mode, reason and
-    source as safety_mode, safety_reason, safety_source); ``log_arrays`` splits its log.
-    ``holds`` are the partition's latency blocks on the wires; ``meshcat`` is whatever was
-    passed to ``build_diagram``."""
+    it), ``impedance_position`` the position group and ``safety`` the safety monitor;
+    ``macro_ik`` and ``servos`` are None when a commercial macro interface
+    (``macro_interface``) runs both tasks. ``logger`` samples, every LOG_PERIOD, one row laid
+    out as ``log_layout`` (one field per logged port: the station's state, contact_force_W,
+    force_reading and tau, the planner's targets, f_desired (as desired_force_W), phase and
+    o_d, the disturbance f_disturbance_W, the macro trajectory generator's macro_target, xdd_ad
+    and limit_active, the force group's fault as impedance_fault, those the diagram has, and
+    the safety monitor's mode, reason and source as safety_mode, safety_reason,
+    safety_source); ``log_arrays`` splits its log. ``holds`` are the partition's latency
+    blocks on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
 
     diagram: Diagram
     station: Station
@@ -295,8 +306,8 @@ class MacroMicroDiagram:
     impedance_position: ImpedancePositionGroup
     estimator: MacroStateEstimator
     macro_trajectory: LeafSystem
-    macro_ik: MacroInverseKinematics
-    servos: JointServos
+    macro_ik: MacroInverseKinematics | None
+    servos: JointServos | None
     logger: VectorLogSink
     log_layout: Layout
     q0: np.ndarray
@@ -305,6 +316,7 @@ class MacroMicroDiagram:
     holds: list
     meshcat: object = None
     safety: SafetyMonitor | None = None
+    macro_interface: CommercialMacroInterface | None = None
 
     def initialize(self, root_context) -> None:
         """Puts the plant at the start pose (macro at q0, micro centred, spindle at speed) and
@@ -344,6 +356,9 @@ def build_diagram(
     meshcat=None,
     exact_holds: bool = False,
     controller_robot: RobotParams | None = None,
+    macro_interface: CommercialMacroParams | None = None,
+    macro_trajectory: LeafSystem | None = None,
+    plan: EquilibriumPlan | None = None,
 ) -> MacroMicroDiagram:
     """The station and the Figure 9 controllers in one diagram, with a logger at LOG_PERIOD.
 
@@ -384,6 +399,16 @@ def build_diagram(
         planner's surface, tool reach and contact stiffness. The plant and the hardware keep
         ``scenario.robot``, so a different model here is a model error (the ``model-error``
         study).
+      macro_interface: run a commercial robot's position interface
+        (``mm_drake.systems.commercial_macro.CommercialMacroInterface`` with these settings)
+        instead of the macro IK and the joint servos; it runs both tasks, its wires (x_ad and
+        o_d in, the sensors in, tau out) are direct (the interface models its own latency; the
+        partition's holds are those of the C31 units). None (default): the paper's macro.
+      macro_trajectory: a LeafSystem to run instead of the macro trajectory generator (e.g.
+        ``mm_drake.systems.macro_force.MacroForceController``), with its output ports
+        ``macro_target`` (6) and ``xdd_ad`` (3); its inputs among the generator's messages
+        and the signals of MACRO_TRAJECTORY_SIGNALS, connected by name.
+      plan: an ``EquilibriumPlan`` for the planner to sample instead of the scenario's.
 
     Raises:
       ValueError: for a bad scenario or controller_robot, an unreachable start pose, an
@@ -416,7 +441,7 @@ def build_diagram(
     kinematics = MacroKinematics.from_params(model)
     planner = builder.AddNamedSystem(
         task("planner").system,
-        TrajectoryPlanner(dataclasses.replace(scenario, robot=model), scenario.planner),
+        TrajectoryPlanner(dataclasses.replace(scenario, robot=model), scenario.planner, plan),
     )
     q0 = initial_macro_configuration(planner.plan, kinematics)
     if micro_controller is None:
@@ -442,13 +467,25 @@ def build_diagram(
     control = scenario.macro_control
     x_a0, _ = kinematics.fk(q0)
     generator = MacroTrajectoryGenerator(x_a0, control.trajectory) if centring else _MacroHold(x_a0)
+    replaced = macro_trajectory is not None
+    if replaced:
+        centring, generator = False, macro_trajectory
     macro_trajectory = builder.AddNamedSystem(task("macro_trajectory").system, generator)
-    macro_ik = builder.AddNamedSystem(
-        task("macro_ik").system, MacroInverseKinematics(q0, control.ik, kinematics)
-    )
-    servos = builder.AddNamedSystem(
-        task("joint_servos").system, JointServos(control.servo, model.macro)
-    )
+    interface = macro_ik = servos = None
+    if macro_interface is None:
+        macro_ik = builder.AddNamedSystem(
+            task("macro_ik").system, MacroInverseKinematics(q0, control.ik, kinematics)
+        )
+        servos = builder.AddNamedSystem(
+            task("joint_servos").system, JointServos(control.servo, model.macro)
+        )
+    else:
+        interface = builder.AddNamedSystem(
+            "commercial_macro_interface",
+            CommercialMacroInterface(
+                q0, macro_interface, kinematics, model.macro, control.servo, control.ik
+            ),
+        )
     commands = builder.AddNamedSystem(
         task("micro_dac_write").system, Multiplexer(list(TAU_COMMAND_SIZES))
     )
@@ -462,15 +499,17 @@ def build_diagram(
         "impedance_position": position,
         "safety_monitor": safety,
         "macro_trajectory": macro_trajectory,
-        "macro_ik": macro_ik,
-        "joint_servos": servos,
+        "macro_ik": macro_ik or interface,
+        "joint_servos": servos or interface,
         "micro_dac_write": commands,
         "macro_dac_write": commands,
     }
     holds = []
 
     def wire(sender: str, receiver: str, output, input_) -> None:
-        if report is None:
+        if report is None or (
+            interface is not None and interface in (systems[sender], systems[receiver])
+        ):
             builder.Connect(output, input_)
             return
         hold = connect_with_latency(
@@ -501,6 +540,9 @@ def build_diagram(
             if layout is not None:
                 source = _field(builder, f"{name}_of_{port}", source, layout, name)
             wire(sender, "impedance_force", source, impedance.GetInputPort(name))
+    for name, (sender, port) in MACRO_TRAJECTORY_SIGNALS.items():
+        if replaced and generator.HasInputPort(name):
+            builder.Connect(systems[sender].GetOutputPort(port), generator.GetInputPort(name))
     builder.Connect(st.GetOutputPort("spindle_command"), commands.get_input_port(2))
     builder.Connect(commands.get_output_port(), st.GetInputPort("tau_command"))
 
@@ -558,6 +600,7 @@ def build_diagram(
         holds=holds,
         meshcat=meshcat,
         safety=safety,
+        macro_interface=interface,
     )
 
 

@@ -472,3 +472,44 @@ RETREAT_STATE = Layout("retreat_state", offset=1, rate=1)
 """The planner's retreat of X_0 along the surface normal: the distance [m] and its rate [m/s]."""
 RETREAT_STATE_OFFSET = RETREAT_STATE.offset("offset")
 RETREAT_STATE_RATE = RETREAT_STATE.offset("rate")
+
+# --- studyb: a commercial robot as the macro (mm_drake.systems.commercial_macro) ----------------
+
+COMMERCIAL_RING_SLOTS = 128
+"""Servo periods of command history the interface keeps: the largest latency it can model is
+COMMERCIAL_RING_SLOTS - 1 servo periods (63.5 ms at 0.5 ms)."""
+COMMERCIAL_MEMORY = Layout(
+    "commercial_memory",
+    joint_target=JOINT_TARGET.size,
+    target_time=1,
+    reference=5,
+    tick=1,
+    ring=5 * COMMERCIAL_RING_SLOTS,
+)
+"""The commercial macro interface's state between servo ticks: the client's last IK solution
+(JOINT_TARGET: q_d rad, qd_d rad/s) and the time q_d last changed [s], the lagged reference r
+[rad], the servo tick count k, and the ring of the commands c sent at the last
+COMMERCIAL_RING_SLOTS ticks [rad] (slot k mod COMMERCIAL_RING_SLOTS)."""
+COMMERCIAL_MEMORY_JOINT_TARGET = COMMERCIAL_MEMORY.offset("joint_target")
+COMMERCIAL_MEMORY_TARGET_TIME = COMMERCIAL_MEMORY.offset("target_time")
+COMMERCIAL_MEMORY_REFERENCE = COMMERCIAL_MEMORY.offset("reference")
+COMMERCIAL_MEMORY_TICK = COMMERCIAL_MEMORY.offset("tick")
+COMMERCIAL_MEMORY_RING = COMMERCIAL_MEMORY.offset("ring")
+COMMERCIAL_CONSTANTS = Layout(
+    "commercial_constants", command_ticks=1, delay_ticks=1, lag_gain=1, lag_rate=1
+)
+"""The interface's constants: servo ticks per command n_c and of latency n_L (integers as
+floats), the lag's per-tick gain a = 1 - exp(-w_b h) [-] and w_b = 2 pi f_b [1/s]."""
+COMMERCIAL_CONSTANTS_COMMAND_TICKS = COMMERCIAL_CONSTANTS.offset("command_ticks")
+COMMERCIAL_CONSTANTS_DELAY_TICKS = COMMERCIAL_CONSTANTS.offset("delay_ticks")
+COMMERCIAL_CONSTANTS_LAG_GAIN = COMMERCIAL_CONSTANTS.offset("lag_gain")
+COMMERCIAL_CONSTANTS_LAG_RATE = COMMERCIAL_CONSTANTS.offset("lag_rate")
+MACRO_FORCE_CONSTANTS = Layout("macro_force_constants", x_a0=3, x_eq0=3, gain=1, period=1, z_max=1)
+"""The macro-only force controller's constants: the macro tip and the equilibrium point at
+t = 0 [m], the integral force gain k_f [m/(N*s)], the period T [s] and the bound on the
+correction z [m]."""
+MACRO_FORCE_CONSTANTS_X_A0 = MACRO_FORCE_CONSTANTS.offset("x_a0")
+MACRO_FORCE_CONSTANTS_X_EQ0 = MACRO_FORCE_CONSTANTS.offset("x_eq0")
+MACRO_FORCE_CONSTANTS_GAIN = MACRO_FORCE_CONSTANTS.offset("gain")
+MACRO_FORCE_CONSTANTS_PERIOD = MACRO_FORCE_CONSTANTS.offset("period")
+MACRO_FORCE_CONSTANTS_Z_MAX = MACRO_FORCE_CONSTANTS.offset("z_max")

@@ -1,7 +1,8 @@
 """``mm-drake study rates [--out DIR] [--quick] [--workers N]``: force tracking against the
 force group's rate and the inter-unit latency (``mm_drake.studies.partition``);
-``mm-drake study deviation|model-error [--out DIR] [--quick]``: ``mm_drake.studies.deviation``
-and ``mm_drake.studies.model_error``."""
+``mm-drake study deviation|model-error|commercial-macro|bandwidth [--out DIR] [--quick]``:
+``mm_drake.studies.deviation``, ``mm_drake.studies.model_error``,
+``mm_drake.studies.commercial_macro`` and ``mm_drake.studies.bandwidth``."""
 
 import argparse
 from pathlib import Path
@@ -42,6 +43,14 @@ def add_study_parser(subparsers) -> None:
                 "--reuse", help="an earlier deviation.json: take its runs, recompute the bounds"
             )
         parser.set_defaults(func=run_studya)
+    for name, text in (
+        ("commercial-macro", "a commercial robot's position interface as the macro: which serve"),
+        ("bandwidth", "force bandwidth, disturbance rejection, tip inertia: macro-micro vs macro"),
+    ):
+        sub = studies.add_parser(name, help=text)
+        sub.add_argument("--out", default=f"out/study_{name.replace('-', '_')}")
+        sub.add_argument("--quick", action="store_true", help="a short form (for tests)")
+        sub.set_defaults(func=run_studyb)
 
 
 def run_partition_study(args: argparse.Namespace) -> None:
@@ -86,3 +95,14 @@ def run_studya(args: argparse.Namespace) -> None:
     config = ModelErrorConfig.quick_config() if args.quick else ModelErrorConfig()
     result = run_study(config, out)
     print(f"stable fraction {result['stable_fraction']}; wrote {out}/model_error.json")
+
+
+def run_studyb(args: argparse.Namespace) -> None:
+    """Runs ``commercial-macro`` or ``bandwidth``; writes DIR/<name>.json and its PNGs."""
+    import importlib
+
+    name = args.study.replace("-", "_")
+    module = importlib.import_module(f"mm_drake.studies.{name}")
+    result = module.run_study(Path(args.out), quick=args.quick)
+    print(module.summary_text(result))
+    print(f"wrote {args.out}/{name}.json")

@@ -46,16 +46,23 @@ class TrajectoryPlanner(LeafSystem):
     raised to at least critical damping 2 sqrt(K_s M_s) (``retreat_damping``), so a tool
     released after a pull-off returns to X_0 without overshooting into the surface
     (``retreat_update``; the retreat state, RETREAT_STATE, is a discrete state group).
+
+    ``plan``: an ``EquilibriumPlan`` (or subclass) to sample instead of the scenario's own.
     """
 
     _STATES = (("targets", PLANNER_TARGETS.size), ("o_d", 3), ("f_desired", 3), ("phase", 1))
 
-    def __init__(self, scenario: Scenario, params: PlannerParams | None = None):
+    def __init__(
+        self,
+        scenario: Scenario,
+        params: PlannerParams | None = None,
+        plan: EquilibriumPlan | None = None,
+    ):
         super().__init__()
         validate(scenario)
         self._params = params or PlannerParams()
         validate(self._params, prefix="planner.")
-        self.plan = EquilibriumPlan(scenario)
+        self.plan = EquilibriumPlan(scenario) if plan is None else plan
         self._clearance = scenario.safety.retreat_clearance
         self._reapproach_speed = scenario.safety.reapproach_speed
         self._safety_mode = self.DeclareVectorInputPort("safety_mode", SAFETY_MODE.size)
