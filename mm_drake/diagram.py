@@ -63,6 +63,7 @@ from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
 from mm_drake.kinematics.macro import MacroKinematics
 from mm_drake.layouts import (
     FORCE_READING,
+    JOINT_TARGET,
     MACRO_TARGET,
     MICRO_SENSORS,
     PLANNER_TARGETS,
@@ -356,6 +357,7 @@ def build_diagram(
     meshcat=None,
     exact_holds: bool = False,
     controller_robot: RobotParams | None = None,
+    safety_monitor: bool = True,
     macro_interface: CommercialMacroParams | None = None,
     macro_trajectory: LeafSystem | None = None,
     plan: EquilibriumPlan | None = None,
@@ -399,6 +401,11 @@ def build_diagram(
         planner's surface, tool reach and contact stiffness. The plant and the hardware keep
         ``scenario.robot``, so a different model here is a model error (the ``model-error``
         study).
+      safety_monitor: build the safety monitor and its gate (default True). False connects
+        the commands straight to the D/A and leaves the planner in run mode: for reference
+        controllers the monitor would end, such as the ``bandwidth`` study's macro-only force
+        controller (its micro locked, its first touch above the payload); the product always
+        runs with it.
       macro_interface: run a commercial robot's position interface
         (``mm_drake.systems.commercial_macro.CommercialMacroInterface`` with these settings)
         instead of the macro IK and the joint servos; it runs both tasks, its wires (x_ad and
@@ -422,6 +429,7 @@ def build_diagram(
         centring=centring,
         apply_partition=apply_partition,
         exact_holds=exact_holds,
+        safety_monitor=safety_monitor,
     )
     if micro_controller is not None and not isinstance(micro_controller, LeafSystem):
         raise TypeError(
@@ -457,9 +465,11 @@ def build_diagram(
         task("impedance_position").system,
         ImpedancePositionGroup(model, scenario.impedance),
     )
-    safety = builder.AddNamedSystem(
-        task("safety_monitor").system, SafetyMonitor.from_scenario(scenario)
-    )
+    safety = None
+    if safety_monitor:
+        safety = builder.AddNamedSystem(
+            task("safety_monitor").system, SafetyMonitor.from_scenario(scenario)
+        )
     estimator = builder.AddNamedSystem(
         task("macro_state").system,
         MacroStateEstimator(kinematics, q0, scenario.impedance.position_period),
@@ -520,9 +530,13 @@ def build_diagram(
 
     for message in MESSAGES:
         receiver = systems[message.receiver]
+        if receiver is None or systems[message.sender] is None:
+            continue  # no safety monitor
+        if receiver is systems[message.sender]:
+            continue  # inside one system: the commercial interface runs macro_ik and joint_servos
         input_port = message.input_port
         gated = GATED_COMMANDS.get((message.receiver, input_port))
-        if gated is not None:
+        if gated is not None and safety is not None:
             receiver, input_port = safety, gated
         if not receiver.HasInputPort(input_port):
             continue
@@ -533,7 +547,13 @@ def build_diagram(
             receiver.GetInputPort(input_port),
         )
     for (receiver, port), name in GATED_COMMANDS.items():
-        builder.Connect(safety.GetOutputPort(name), systems[receiver].GetInputPort(port))
+        if safety is not None and systems[receiver].HasInputPort(port):
+            builder.Connect(safety.GetOutputPort(name), systems[receiver].GetInputPort(port))
+    if interface is not None and safety is not None:
+        # A commercial controller keeps its joint target to itself: the monitor's hold target
+        # is the start pose (its gated joint_target output then reaches no servo).
+        start = builder.AddNamedSystem("start_joint_target", _constant(JOINT_TARGET.pack(q_d=q0)))
+        builder.Connect(start.get_output_port(), safety.GetInputPort("joint_target"))
     for name, (sender, port, layout) in MICRO_CONTROLLER_SIGNALS.items():
         if impedance.HasInputPort(name):
             source = systems[sender].GetOutputPort(port)
@@ -570,8 +590,9 @@ def build_diagram(
             logged[name] = macro_trajectory.GetOutputPort(name)
     if impedance.HasOutputPort("fault"):
         logged["impedance_fault"] = impedance.GetOutputPort("fault")
-    for name in ("mode", "reason", "source"):
-        logged[f"safety_{name}"] = safety.GetOutputPort(name)
+    if safety is not None:
+        for name in ("mode", "reason", "source"):
+            logged[f"safety_{name}"] = safety.GetOutputPort(name)
     log_layout = Layout("log", **{name: port.size() for name, port in logged.items()})
     rows = builder.AddNamedSystem(
         "log_rows", Multiplexer([log_layout.field_size(name) for name in log_layout.names])
@@ -644,6 +665,21 @@ class _MacroHold(LeafSystem):
         )
 
 
+def _constant(y0: np.ndarray) -> AffineSystem:
+    """y = y0 from a stateless AffineSystem without inputs, whose output Drake knows to be
+    independent of time (a ConstantVectorSource's output depends on time, so whatever reads it
+    is recomputed at every step)."""
+    n = len(y0)
+    return AffineSystem(
+        A=np.zeros((0, 0)),
+        B=np.zeros((0, 0)),
+        f0=np.zeros(0),
+        C=np.zeros((n, 0)),
+        D=np.zeros((n, 0)),
+        y0=np.asarray(y0, dtype=float),
+    )
+
+
 def _pulse_source(force_W: list[float], start: float, duration: float):
     """A force f_W for start <= t < start + duration, zero otherwise (a TrajectorySource of a
     zero-order-hold PiecewisePolynomial, so it runs in C++). No pulse: zero from a stateless
@@ -652,14 +688,7 @@ def _pulse_source(force_W: list[float], start: float, duration: float):
     ConstantVectorSource's output depends on time)."""
     force = np.asarray(force_W, dtype=float).reshape(3, 1)
     if duration <= 0.0 or not np.any(force):
-        return AffineSystem(
-            A=np.zeros((0, 0)),
-            B=np.zeros((0, 0)),
-            f0=np.zeros(0),
-            C=np.zeros((3, 0)),
-            D=np.zeros((3, 0)),
-            y0=np.zeros(3),
-        )
+        return _constant(np.zeros(3))
     times = [0.0, start, start + duration, start + duration + 1.0]
     values = np.hstack([np.zeros((3, 1)), force, np.zeros((3, 1)), np.zeros((3, 1))])
     if start == 0.0:

@@ -247,10 +247,14 @@ def build_options(controller: str, scenario, plan=None) -> dict:
     controller_system = MacroForceController(
         x_a0, plan.evaluate(0.0).x, design["gain_m_per_Ns"], MACRO_PERIOD_S
     )
+    # Without the safety monitor: the micro is locked (the monitor would see its arms stuck
+    # and stop) and the first touch of this slower loop passes the payload (the monitor would
+    # retreat), so the reference controller is measured as it is.
     return dict(
         options,
         micro_controller=MicroDrivesOff(),
         macro_trajectory=controller_system,
+        safety_monitor=False,
     )
 
 
