@@ -56,8 +56,9 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from mm_drake.animation import add_live_visualization
 from mm_drake.compute.apply import connect_with_latency, initialize_holds
+from mm_drake.compute.overrun import freeze_message, stalled_tasks
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
-from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, task
+from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, periods, task
 from mm_drake.hardware.dac_amplifier import DacAmplifier
 from mm_drake.hardware.position_velocity_unit import PositionVelocityUnit
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
@@ -341,7 +342,9 @@ def build_diagram(
     from the sender's output port to the receiver's input port of the same name, through the
     partition's latency when the two tasks are on different units
     (``mm_drake.compute.apply.connect_with_latency``); the D/A-write tasks are the
-    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive).
+    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive). A message
+    whose sender's unit overruns (``scenario.compute.overruns``) passes a
+    ``mm_drake.compute.overrun.MessageFreeze`` first.
 
     Args:
       scenario: the validated scenario.
@@ -424,8 +427,18 @@ def build_diagram(
         "macro_dac_write": commands,
     }
     holds = []
+    stalled = stalled_tasks(scenario.compute)
+    task_periods = periods(scenario)
 
     def wire(sender: str, receiver: str, output, input_) -> None:
+        if sender in stalled:
+            output = freeze_message(
+                builder,
+                f"overrun_{sender}_{receiver}_{input_.get_name()}",
+                output,
+                task_periods[sender],
+                stalled[sender],
+            )
         if report is None:
             builder.Connect(output, input_)
             return

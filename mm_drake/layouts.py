@@ -322,12 +322,14 @@ UNIT_CONSTANTS_CLOCK = UNIT_CONSTANTS.offset("clock")
 UNIT_CONSTANTS_THRESHOLD = UNIT_CONSTANTS.offset("threshold")
 UNIT_CONSTANTS_PERIOD_MAX = UNIT_CONSTANTS.offset("period_max")
 
-UNIT_FAULTS = Layout("unit_faults", dropped=8, glitch_counts=8, glitched=8)
+UNIT_FAULTS = Layout("unit_faults", dropped=8, glitch_counts=8, glitched=8, velocity_lost=8)
 """The unit's fault inputs at a read, per channel: 1.0 when the signal is lost, the glitch
-counts since the last read [count], 1.0 when a glitch fell since the last read."""
+counts since the last read [count], 1.0 when a glitch fell since the last read, 1.0 when the
+velocity reading is lost (the signal, or a dropout of the velocity unit itself)."""
 UNIT_FAULTS_DROPPED = UNIT_FAULTS.offset("dropped")
 UNIT_FAULTS_GLITCH_COUNTS = UNIT_FAULTS.offset("glitch_counts")
 UNIT_FAULTS_GLITCHED = UNIT_FAULTS.offset("glitched")
+UNIT_FAULTS_VELOCITY_LOST = UNIT_FAULTS.offset("velocity_lost")
 
 # --- Strain-gauge A/D (mm_drake.hardware.strain_gauge_adc): its constants in one array.
 

@@ -55,12 +55,14 @@ def dac_write(
 def dac_update(
     command: np.ndarray,
     stuck: np.ndarray,
+    off: np.ndarray,
     constants: np.ndarray,
     tau: np.ndarray,
     flags: np.ndarray,
 ) -> None:
     """``dac_write`` with the ``constants`` (DAC_CONSTANTS) and the ``flags`` (DAC_FLAGS) each
-    in one array, in place."""
+    in one array, in place; then the amplifiers: a channel whose amplifier is ``off`` (1.0)
+    applies tau = 0 whatever the D/A outputs, and its flags are the D/A's (nothing flags it)."""
     n = command.shape[0]
     dac_write(
         command,
@@ -72,6 +74,9 @@ def dac_update(
         flags[DAC_FLAGS_VALID : DAC_FLAGS_VALID + n],
         flags[DAC_FLAGS_SATURATED : DAC_FLAGS_SATURATED + n],
     )
+    for i in range(n):
+        if off[i] > 0.5:
+            tau[i] = 0.0
 
 
 class DacAmplifier(LeafSystem):
@@ -92,7 +97,9 @@ class DacAmplifier(LeafSystem):
     Invalid commands: a non-finite tau_command holds the channel's last output and sets
     valid = 0; a stuck channel (``DacParams.faults``) holds its output whatever the command
     and sets valid = 0. tau is always the torque physically applied. The law is the kernel
-    ``dac_write`` (a stuck channel enters it as data).
+    ``dac_write`` (a stuck channel enters it as data). An amplifier that is off
+    (``DacParams.amplifier_off``) applies tau = 0 while the D/A converts as usual: valid stays
+    1, so only the motion shows it.
 
     Input port:  tau_command (9) joint-side torque command, N*m.
     Output ports (from discrete state, no direct feedthrough):
@@ -127,7 +134,10 @@ class DacAmplifier(LeafSystem):
         self.torque_per_volt = ratio * np.asarray(p.amplifier_gain) * np.asarray(p.torque_constant)
         self.lsb = self.torque_per_volt * self.volts_per_code
         self._faults = p.faults
-        self._stuck = np.zeros(DAC_CHANNELS)  # kernel input, rewritten before every use
+        self._amplifier_off = p.amplifier_off
+        # Kernel inputs, rewritten before every use.
+        self._stuck = np.zeros(DAC_CHANNELS)
+        self._off = np.zeros(DAC_CHANNELS)
         self._tau_command = self.DeclareVectorInputPort("tau_command", DAC_CHANNELS)
         self._constants = DAC_CONSTANTS.pack(
             lsb=self.lsb, code_min=self.code_min, code_max=self.code_max
@@ -161,9 +171,16 @@ class DacAmplifier(LeafSystem):
             for fault in self._faults:
                 if fault.start <= t < fault.end:
                     self._stuck[fault.channel] = 1.0
+        if self._amplifier_off:
+            t = context.get_time()
+            self._off.fill(0.0)
+            for fault in self._amplifier_off:
+                if fault.start <= t < fault.end:
+                    self._off[fault.channel] = 1.0
         dac_update(
             self._tau_command.Eval(context),
             self._stuck,
+            self._off,
             self._constants,
             state.get_mutable_value(self._tau),
             state.get_mutable_value(self._flags),

@@ -10,6 +10,7 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 from mm_drake.hardware.quadrature_encoder import EncoderChannels, encoder_faults, encoder_update
 from mm_drake.hardware.velocity_estimator import (
     VelocityChannels,
+    velocity_faults,
     velocity_initialize,
     velocity_update,
 )
@@ -34,6 +35,7 @@ from mm_drake.layouts import (
     UNIT_FAULTS_DROPPED,
     UNIT_FAULTS_GLITCH_COUNTS,
     UNIT_FAULTS_GLITCHED,
+    UNIT_FAULTS_VELOCITY_LOST,
     UNIT_REGISTERS,
     UNIT_REGISTERS_COUNTS,
     UNIT_REGISTERS_ENCODER_INTERNAL,
@@ -82,11 +84,13 @@ def unit_sample(
 ) -> None:
     """One read of the unit at t [s], in place: ``encoder_update`` and then
     ``velocity_initialize`` (the ``first`` read) or ``velocity_update`` on the angles
-    ``theta`` [rad], with the ``constants`` (UNIT_CONSTANTS) and the ``faults`` (UNIT_FAULTS),
+    ``theta`` [rad], with the ``constants`` (UNIT_CONSTANTS) and the ``faults`` (UNIT_FAULTS:
+    the encoders see ``dropped``, the velocity law ``velocity_lost``),
     on the ``registers`` (UNIT_REGISTERS); then ``sensor_messages``."""
     n = theta.shape[0]
     kappa = constants[UNIT_CONSTANTS_KAPPA : UNIT_CONSTANTS_KAPPA + n]
     dropped = faults[UNIT_FAULTS_DROPPED : UNIT_FAULTS_DROPPED + n]
+    velocity_lost = faults[UNIT_FAULTS_VELOCITY_LOST : UNIT_FAULTS_VELOCITY_LOST + n]
     theta_measured = registers[UNIT_REGISTERS_THETA_MEASURED : UNIT_REGISTERS_THETA_MEASURED + n]
     theta_dot = registers[UNIT_REGISTERS_THETA_DOT : UNIT_REGISTERS_THETA_DOT + n]
     mode = registers[UNIT_REGISTERS_MODE : UNIT_REGISTERS_MODE + n]
@@ -109,13 +113,13 @@ def unit_sample(
     period_max = constants[UNIT_CONSTANTS_PERIOD_MAX]
     if first:
         velocity_initialize(
-            theta, dropped, period_max, theta_dot, mode, velocity_valid, velocity_internal
+            theta, velocity_lost, period_max, theta_dot, mode, velocity_valid, velocity_internal
         )
     else:
         velocity_update(
             t,
             theta,
-            dropped,
+            velocity_lost,
             faults[UNIT_FAULTS_GLITCHED : UNIT_FAULTS_GLITCHED + n],
             kappa,
             constants[UNIT_CONSTANTS_COUNT_SCALE : UNIT_CONSTANTS_COUNT_SCALE + n],
@@ -178,7 +182,8 @@ class PositionVelocityUnit(LeafSystem):
         self.period = self._encoder.period
         self.kappa = self._encoder.kappa
         encoder_params = self._encoder.params
-        self._faulty = self._encoder.faulty
+        self._faulty = self._encoder.faulty or self._velocity.faulty
+        self._velocity_params = self._velocity.params
         self._constants = UNIT_CONSTANTS.pack(
             kappa=self.kappa,
             index_angle=self._encoder.index_angle,
@@ -231,6 +236,8 @@ class PositionVelocityUnit(LeafSystem):
                 self._encoder.params, t, self.period, faults["dropped"], faults["glitch_counts"]
             )
             faults["glitched"][:] = faults["glitch_counts"] != 0.0
+            faults["velocity_lost"][:] = faults["dropped"]
+            velocity_faults(self._velocity_params, t, faults["velocity_lost"])
         if first:
             registers[UNIT_REGISTERS.slice("homed")] = self._already_homed
         unit_sample(

@@ -110,6 +110,7 @@ def adc_convert(
     noise: np.ndarray,
     row: int,
     fault: np.ndarray,
+    bias: np.ndarray,
     first: bool,
     constants: np.ndarray,
     codes: np.ndarray,
@@ -117,9 +118,10 @@ def adc_convert(
 ) -> None:
     """One conversion of the gauge channels and the controller's reading of it, in place.
 
-    Per channel: v = volts + sigma n (volts in ``codes`` (GAUGE_CODES), n the standard normals
-    ``noise[row]`` of the read), replaced by 2 V_fs for a saturated fault and NaN for an open
-    bridge (``fault`` per channel: FAULT_NONE, FAULT_STUCK, FAULT_SATURATED or FAULT_NAN);
+    Per channel: v = volts + sigma n + b (volts in ``codes`` (GAUGE_CODES), n the standard
+    normals ``noise[row]`` of the read, b the drifting ``bias`` [V] of the channel), replaced
+    by 2 V_fs for a saturated fault and NaN for an open bridge (``fault`` per channel:
+    FAULT_NONE, FAULT_STUCK, FAULT_SATURATED or FAULT_NAN);
     code = clip(floor(v / q + 1/2), code_min, code_max) (sigma, V_fs, q and the code range
     from ``constants``, GAUGE_CONSTANTS). A non-finite v keeps the previous code, and so does
     a stuck channel (except at the ``first`` conversion, which has no previous code); either
@@ -134,6 +136,7 @@ def adc_convert(
         v = codes[GAUGE_CODES_VOLTS + i]
         if noise_std > 0.0:
             v = v + noise_std * noise[row, i]
+        v = v + bias[i]
         if fault[i] == FAULT_SATURATED:
             v = 2.0 * full_scale
         elif fault[i] == FAULT_NAN:
@@ -159,6 +162,7 @@ def adc_sample(
     noise: np.ndarray,
     row: int,
     fault: np.ndarray,
+    bias: np.ndarray,
     first: bool,
     constants: np.ndarray,
     codes: np.ndarray,
@@ -171,7 +175,7 @@ def adc_sample(
         constants[GAUGE_CONSTANTS_GAUGE : GAUGE_CONSTANTS_GAUGE + GAUGE_CHANNELS * WRENCH_SIZE],
         codes[GAUGE_CODES_VOLTS : GAUGE_CODES_VOLTS + GAUGE_CHANNELS],
     )
-    adc_convert(noise, row, fault, first, constants, codes, reading)
+    adc_convert(noise, row, fault, bias, first, constants, codes, reading)
 
 
 class StrainGaugeADC(LeafSystem):
@@ -211,6 +215,10 @@ class StrainGaugeADC(LeafSystem):
         at t_k converts the samples.
     The initialization event converts every channel at t = 0 (age 0 for that first reading).
 
+    Drift (``StrainGaugeParams.drifts``): the bridge voltages carry the bias
+    b = G[:, SENSED_ROWS] d(t), d_j = rate (t - start) on the drifting axis j, so the calibrated
+    reading moves by d(t) (to the converter's resolution) and the channel stays valid.
+
     Invalid readings: a code at either rail (clipped), a non-finite v (the converter's code is
     then held) or an injected fault sets channel_valid = 0; a stuck channel repeats its code.
     valid[j] = 0 when any channel with a non-zero calibration weight in row j is invalid, and
@@ -239,7 +247,8 @@ class StrainGaugeADC(LeafSystem):
         self.code_min = -(2.0 ** (p.adc_bits - 1))
         self.code_max = 2.0 ** (p.adc_bits - 1) - 1.0
         self.gauge = gauge_matrix(p)
-        self.calibration = np.linalg.inv(self.gauge[:, SENSED_ROWS])
+        self._gauge_sensed = self.gauge[:, SENSED_ROWS].copy()
+        self.calibration = np.linalg.inv(self._gauge_sensed)
         self.scan_order = list(p.scan_order)
         self._constants = GAUGE_CONSTANTS.pack(
             noise_std=p.noise_std,
@@ -252,8 +261,11 @@ class StrainGaugeADC(LeafSystem):
         )
         self._noise_block: tuple[int | None, np.ndarray | None] = (None, None)
         self._faults = p.faults
+        self._drifts = p.drifts
         # Kernel inputs rewritten before every use (no state).
         self._fault = np.zeros(n)
+        self._bias = np.zeros(n)
+        self._drift = np.zeros(n)
         self._no_noise = np.zeros((1, n))
         self._volts = np.zeros(n)
         self._wrench = self.DeclareVectorInputPort("wrench", WRENCH_SIZE)
@@ -343,6 +355,12 @@ class StrainGaugeADC(LeafSystem):
             for fault in self._faults:
                 if fault.start <= t < fault.end:
                     self._fault[fault.channel] = FAULT_CODES[fault.kind]
+        if self._drifts:
+            self._drift.fill(0.0)
+            for drift in self._drifts:
+                if t > drift.start:
+                    self._drift[drift.channel] += drift.rate * (t - drift.start)
+            np.dot(self._gauge_sensed, self._drift, out=self._bias)
         codes = state.get_mutable_value(self._codes)
         reading = state.get_mutable_value(self._reading)
         if sample:
@@ -351,10 +369,11 @@ class StrainGaugeADC(LeafSystem):
                 noise,
                 row,
                 self._fault,
+                self._bias,
                 first,
                 self._constants,
                 codes,
                 reading,
             )
         else:
-            adc_convert(noise, row, self._fault, first, self._constants, codes, reading)
+            adc_convert(noise, row, self._fault, self._bias, first, self._constants, codes, reading)

@@ -172,6 +172,14 @@ def velocity_initialize(
         internal[VELOCITY_INTERNAL_HAVE_EDGE + i] = 0.0
 
 
+def velocity_faults(params: VelocityParams, t: float, lost: np.ndarray) -> None:
+    """Marks in ``lost`` (1.0) every channel whose velocity reading ``params.dropouts`` lose at
+    a read at ``t``; the other entries are left as they are (the encoder's ``dropped``)."""
+    for dropout in params.dropouts:
+        if dropout.start <= t < dropout.end:
+            lost[dropout.channel] = 1.0
+
+
 class VelocityChannels:
     """The dual-mode velocity law's constants and fault inputs for the N channels, shared by
     the systems that read the velocity unit (``VelocityEstimator``, ``PositionVelocityUnit``);
@@ -194,7 +202,7 @@ class VelocityChannels:
         self.threshold = self.params.threshold
         self.period_max = float(2**self.params.velocity_bits - 1)
         self.count_scale = self.kappa * self.period
-        self.faulty = bool(self.encoder.glitches or self.encoder.dropouts)
+        self.faulty = bool(self.encoder.glitches or self.encoder.dropouts or self.params.dropouts)
         # Fault inputs of the kernels (rewritten before every use).
         self.dropped = np.zeros(ENCODER_CHANNELS)
         self.glitch_counts = np.zeros(ENCODER_CHANNELS)
@@ -204,6 +212,7 @@ class VelocityChannels:
         if self.faulty:
             encoder_faults(self.encoder, t, self.period, self.dropped, self.glitch_counts)
             self.glitched[:] = self.glitch_counts != 0.0
+            velocity_faults(self.params, t, self.dropped)
 
     def initialize(
         self,
@@ -279,7 +288,8 @@ class VelocityEstimator(LeafSystem):
 
     Faults: the encoder's dropouts and glitches (``EncoderParams``) apply to the same signal: a
     sample without signal, a glitch, or a non-finite theta sets valid = 0 and holds the last
-    theta_dot; timing restarts after it.
+    theta_dot; timing restarts after it. A dropout of the velocity unit itself
+    (``VelocityParams.dropouts``) does the same to the velocity only (``velocity_faults``).
 
     Input port:  theta (N) true joint angle, rad.
     Output ports (sampled, from discrete state, no direct feedthrough):

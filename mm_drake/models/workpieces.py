@@ -11,6 +11,11 @@ frame at the centre of the top surface, workpiece.position in W, and z up:
     burr_plate      the flat plate plus a raised edge: a bar burr_width wide and burr_height high
                     along the plate's +x edge (parallel to y_W)
 
+Fault inputs (``WorkpieceParams.hole``, ``.step``; off by default, and the files in urdf/ are the
+default's): a square pocket in the flat plate, or a step down of its surface. Either is built as
+the plate cut into boxes that leave the pocket (or the lower part) free, so the tool loses
+contact because the surface is not there.
+
 Every collision geometry carries Drake point-contact properties (contact_stiffness,
 contact_dissipation, friction).
 """
@@ -42,6 +47,45 @@ def _solid(link, piece: WorkpieceParams, name, shape, xyz, rgba, rpy=(0, 0, 0), 
     )
 
 
+Box = tuple[float, float, float, float, float, float]
+"""(x0, x1, y0, y1, z0, z1): an axis-aligned box in the work piece frame, m."""
+
+
+def plate_boxes(piece: WorkpieceParams) -> list[Box]:
+    """The flat plate as boxes: one, or the plate cut around ``piece.hole``'s pocket (four
+    boxes around it and its floor, unless it goes through) or at ``piece.step`` (the part at
+    u >= step.u ``step.height`` lower)."""
+    (size_x, size_y), thickness = piece.plate_size, piece.plate_thickness
+    x0, x1, y0, y1 = -size_x / 2, size_x / 2, -size_y / 2, size_y / 2
+    hole, step = piece.hole, piece.step
+    if hole.half_width > 0.0:
+        hu0, hu1 = hole.u - hole.half_width, hole.u + hole.half_width
+        hv0, hv1 = hole.v - hole.half_width, hole.v + hole.half_width
+        boxes = [
+            (x0, hu0, y0, y1, -thickness, 0.0),
+            (hu1, x1, y0, y1, -thickness, 0.0),
+            (hu0, hu1, y0, hv0, -thickness, 0.0),
+            (hu0, hu1, hv1, y1, -thickness, 0.0),
+        ]
+        if hole.depth < thickness:
+            boxes.append((hu0, hu1, hv0, hv1, -thickness, -hole.depth))
+        return boxes
+    if step.height > 0.0:
+        return [
+            (x0, step.u, y0, y1, -thickness, 0.0),
+            (step.u, x1, y0, y1, -thickness, -step.height),
+        ]
+    return [(x0, x1, y0, y1, -thickness, 0.0)]
+
+
+def _plate(link, piece: WorkpieceParams) -> None:
+    boxes = plate_boxes(piece)
+    for k, (bx0, bx1, by0, by1, bz0, bz1) in enumerate(boxes):
+        name = "plate" if len(boxes) == 1 else f"plate_{k}"
+        xyz = ((bx0 + bx1) / 2, (by0 + by1) / 2, (bz0 + bz1) / 2)
+        _solid(link, piece, name, "box", xyz, _RGBA, size=(bx1 - bx0, by1 - by0, bz1 - bz0))
+
+
 def workpiece_urdf(piece: WorkpieceParams, kind: str | None = None) -> str:
     """The work piece ``kind`` (default piece.kind) as URDF text, welded to the world."""
     kind = piece.kind if kind is None else kind
@@ -51,7 +95,9 @@ def workpiece_urdf(piece: WorkpieceParams, kind: str | None = None) -> str:
     link = _xml.ET.SubElement(root, "link", {"name": BODY})
     (size_x, size_y), thickness = piece.plate_size, piece.plate_thickness
     plate = (size_x, size_y, thickness)
-    if kind in ("flat_plate", "burr_plate"):
+    if kind == "flat_plate":
+        _plate(link, piece)
+    if kind == "burr_plate":
         _solid(link, piece, "plate", "box", (0, 0, -thickness / 2), _RGBA, size=plate)
     if kind == "burr_plate":
         burr = (piece.burr_width, size_y, piece.burr_height)

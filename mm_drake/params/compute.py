@@ -52,6 +52,25 @@ class TaskAssignment:
 
 
 @dataclasses.dataclass
+class UnitOverrun:
+    """One compute unit overrunning on [start, end): a task stuck in a loop, a bus lock-up or a
+    missed interrupt, so none of the unit's tasks completes and none of its outgoing messages
+    (mailbox posts, D/A writes) changes meanwhile: every receiver, on this unit or another,
+    keeps reading the last value the unit posted before ``start`` (the D/A channels it writes
+    hold their last command). The unit's tasks are the ones ``assignment`` places on it."""
+
+    unit: str = "unit2"
+    start: float = param(
+        0.5, unit="s", check=NONNEGATIVE, source="scenario input (fault injection): unit stalls at"
+    )
+    end: float = param(
+        1.0e9,
+        unit="s",
+        source="scenario input (fault injection): unit runs again at (default: never)",
+    )
+
+
+@dataclasses.dataclass
 class FlopWeights:
     """Cost of the operations the C31 has no single-cycle instruction for, in flop-equivalents
     (one add or multiply = 1). Compares count 1."""
@@ -155,6 +174,7 @@ class ComputeConfig:
         "partition that loads a unit beyond this is refused, naming the unit",
     )
     flop_weights: FlopWeights = dataclasses.field(default_factory=FlopWeights)
+    overruns: list[UnitOverrun] = dataclasses.field(default_factory=list)
 
     def _validate_extra(self, prefix: str) -> None:
         names = [unit.name for unit in self.units]
@@ -168,4 +188,13 @@ class ComputeConfig:
             if entry.unit not in names:
                 raise ValueError(
                     f"{prefix}assignment[{k}].unit = {entry.unit!r}: not one of the units {names}"
+                )
+        for k, overrun in enumerate(self.overruns):
+            where = f"{prefix}overruns[{k}]."
+            validate(overrun, prefix=where)
+            if overrun.unit not in names:
+                raise ValueError(f"{where}unit = {overrun.unit!r}: not one of the units {names}")
+            if not overrun.end > overrun.start:
+                raise ValueError(
+                    f"{where}end = {overrun.end} s must be > start = {overrun.start} s"
                 )

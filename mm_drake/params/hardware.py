@@ -144,6 +144,18 @@ class EncoderParams:
 
 
 @dataclasses.dataclass
+class VelocityDropout:
+    """Loss of one channel of the velocity unit on [start, end): its period latch and count
+    difference stop (a failed timer or latch), while the encoder's position register still
+    counts. The channel's theta_dot holds its last value and ``velocity_valid`` is 0 meanwhile;
+    the edge timing restarts when it returns."""
+
+    channel: int = param(0, unit="-", check=NONNEGATIVE, source=_FAULT + "velocity channel")
+    start: float = param(0.5, unit="s", check=NONNEGATIVE, source=_FAULT + "reading lost at")
+    end: float = param(_NEVER, unit="s", source=_FAULT + "reading back at (default: never)")
+
+
+@dataclasses.dataclass
 class VelocityParams:
     """Dual-mode velocity measurement of the position/velocity unit (paper §2.0).
 
@@ -175,9 +187,15 @@ class VelocityParams:
     sample_period: float = param(
         5.0e-4, unit="s", source=_ASSUMED + "velocity read with the position, at 2 kHz"
     )
+    dropouts: list[VelocityDropout] = dataclasses.field(default_factory=list)
 
     def _validate_extra(self, prefix: str) -> None:
         _check_bits(prefix, "velocity_bits", self.velocity_bits)
+        for k, dropout in enumerate(self.dropouts):
+            where = f"{prefix}dropouts[{k}]."
+            validate(dropout, where)
+            _check_channel(where, dropout.channel, ENCODER_CHANNELS)
+            _check_window(where, dropout.start, dropout.end)
         top = 2**self.velocity_bits - 1
         if self.threshold > top:
             raise ValueError(
@@ -195,6 +213,25 @@ class GaugeFault:
     kind: str = dataclasses.field(default="stuck")
     start: float = param(0.5, unit="s", check=NONNEGATIVE, source=_FAULT + "fault begins at")
     end: float = param(_NEVER, unit="s", source=_FAULT + "fault clears at (default: never)")
+
+
+@dataclasses.dataclass
+class GaugeDrift:
+    """A bias drifting into one strain-gauge channel from ``start`` on (a bridge warming up, a
+    gauge creeping off its bond): the reading of axis ``channel`` ([f_x, f_y, f_z, m_x, m_y])
+    grows by ``rate`` (t - start), as if that much force (N) or moment (N*m) were added on the
+    axis: the bridge voltages are offset by G (rate (t - start) e_channel). The converter sees
+    an ordinary voltage, so the channel stays valid: a drift is not visible to the channel
+    check, only to a comparison with something else (a model, another sensor)."""
+
+    channel: int = param(2, unit="-", check=NONNEGATIVE, source=_FAULT + "gauge channel")
+    rate: float = param(
+        1.0,
+        unit="N/s or N*m/s",
+        check=FINITE,
+        source=_FAULT + "drift of the reading per second (N/s on f_x..f_z, N*m/s on m_x, m_y)",
+    )
+    start: float = param(0.5, unit="s", check=NONNEGATIVE, source=_FAULT + "drift begins at")
 
 
 @dataclasses.dataclass
@@ -272,9 +309,14 @@ class StrainGaugeParams:
         "sampled at its own instant (exact for any input, one more event per channel)",
     )
     faults: list[GaugeFault] = dataclasses.field(default_factory=list)
+    drifts: list[GaugeDrift] = dataclasses.field(default_factory=list)
 
     def _validate_extra(self, prefix: str) -> None:
         _check_bits(prefix, "adc_bits", self.adc_bits)
+        for k, drift in enumerate(self.drifts):
+            where = f"{prefix}drifts[{k}]."
+            validate(drift, where)
+            _check_channel(where, drift.channel, GAUGE_CHANNELS)
         order = self.scan_order
         if sorted(order) != list(range(GAUGE_CHANNELS)) or not all(
             isinstance(c, int) for c in order
@@ -319,6 +361,18 @@ class DacFault:
 
 
 @dataclasses.dataclass
+class AmplifierOff:
+    """One servo amplifier not driving its motor on [start, end) (its enable line dropped, a
+    tripped fuse, a broken motor lead): the torque reaching the joint is zero whatever the
+    command. The D/A itself still converts the command, so nothing flags it (``valid`` stays
+    1): it can only be told from motion that does not follow the command."""
+
+    channel: int = param(0, unit="-", check=NONNEGATIVE, source=_FAULT + "D/A channel")
+    start: float = param(0.5, unit="s", check=NONNEGATIVE, source=_FAULT + "amplifier off at")
+    end: float = param(_NEVER, unit="s", source=_FAULT + "amplifier back at (default: never)")
+
+
+@dataclasses.dataclass
 class DacParams:
     """The 9 D/A outputs of the A-to-D D-to-A unit and the servo amplifiers (paper §2.0).
 
@@ -350,9 +404,15 @@ class DacParams:
         "micro MicroParams.torque_limit (5 N*m), spindle ToolParams.torque_limit (0.2 N*m)",
     )
     faults: list[DacFault] = dataclasses.field(default_factory=list)
+    amplifier_off: list[AmplifierOff] = dataclasses.field(default_factory=list)
 
     def _validate_extra(self, prefix: str) -> None:
         _check_bits(prefix, "bits", self.bits)
+        for k, fault in enumerate(self.amplifier_off):
+            where = f"{prefix}amplifier_off[{k}]."
+            validate(fault, where)
+            _check_channel(where, fault.channel, DAC_CHANNELS)
+            _check_window(where, fault.start, fault.end)
         for k, fault in enumerate(self.faults):
             where = f"{prefix}faults[{k}]."
             validate(fault, where)

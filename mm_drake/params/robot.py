@@ -321,9 +321,41 @@ class MacroParams:
                 )
 
 
+_DEFECT = "scenario input (fault injection: contact lost because the surface is not there): "
+
+
+@dataclasses.dataclass
+class WorkpieceHole:
+    """A square pocket in the flat plate's top surface (a machined recess, a missing insert),
+    centred at surface coordinates (u, v) (u along x_W, v along y_W from the plate's centre),
+    2 ``half_width`` wide and ``depth`` deep (a through hole when depth >= the plate's
+    thickness). The planner does not know of it: the tool slides over it as if the surface
+    were there. ``half_width`` 0 (the default) is no hole."""
+
+    u: float = param(0.0, unit="m", check=FINITE, source=_DEFECT + "centre, along x_W")
+    v: float = param(0.0, unit="m", check=FINITE, source=_DEFECT + "centre, along y_W")
+    half_width: float = param(
+        0.0, unit="m", check=NONNEGATIVE, source=_DEFECT + "half the pocket's side; 0 = no hole"
+    )
+    depth: float = param(0.005, unit="m", source=_DEFECT + "depth below the top surface")
+
+
+@dataclasses.dataclass
+class WorkpieceStep:
+    """A step down in the flat plate's top surface: for u >= ``u`` (u along x_W from the
+    plate's centre) the surface lies ``height`` lower (two plates of different thickness butted
+    together). The planner does not know of it. ``height`` 0 (the default) is no step."""
+
+    u: float = param(0.0, unit="m", check=FINITE, source=_DEFECT + "where the step is, along x_W")
+    height: float = param(
+        0.0, unit="m", check=NONNEGATIVE, source=_DEFECT + "drop of the surface; 0 = no step"
+    )
+
+
 @dataclasses.dataclass
 class WorkpieceParams:
-    """The surfaces the tool works on."""
+    """The surfaces the tool works on (with, as fault inputs, a hole or a step in the flat
+    plate that the planner does not know of)."""
 
     kind: str = "flat_plate"
     position: list[float] = param(
@@ -385,11 +417,39 @@ class WorkpieceParams:
         "pose (plant.HOME_Q)",
     )
 
+    hole: WorkpieceHole = dataclasses.field(default_factory=WorkpieceHole)
+    step: WorkpieceStep = dataclasses.field(default_factory=WorkpieceStep)
+
     KINDS = ("flat_plate", "inclined_plate", "curved_surface", "burr_plate")
 
     def _validate_extra(self, prefix: str) -> None:
         if self.kind not in self.KINDS:
             raise ValueError(f"{prefix}kind = {self.kind!r}: must be one of {self.KINDS}")
+        half_x, half_y = self.plate_size[0] / 2.0, self.plate_size[1] / 2.0
+        hole, step = self.hole, self.step
+        if hole.half_width > 0.0:
+            if self.kind != "flat_plate":
+                raise ValueError(f"{prefix}hole: only on a flat_plate, got kind {self.kind!r}")
+            if abs(hole.u) + hole.half_width >= half_x or abs(hole.v) + hole.half_width >= half_y:
+                raise ValueError(
+                    f"{prefix}hole: the pocket (u = {hole.u}, v = {hole.v}, half_width = "
+                    f"{hole.half_width}) m must lie inside the plate (|u|, |v| + half_width < "
+                    f"{half_x}, {half_y} m)"
+                )
+        if step.height > 0.0:
+            if self.kind != "flat_plate":
+                raise ValueError(f"{prefix}step: only on a flat_plate, got kind {self.kind!r}")
+            if not abs(step.u) < half_x:
+                raise ValueError(
+                    f"{prefix}step.u = {step.u} m: must lie on the plate, |u| < {half_x}"
+                )
+            if not step.height < self.plate_thickness:
+                raise ValueError(
+                    f"{prefix}step.height = {step.height} m: must be < plate_thickness = "
+                    f"{self.plate_thickness} m"
+                )
+            if hole.half_width > 0.0:
+                raise ValueError(f"{prefix}step: a hole and a step together are not supported")
 
 
 @dataclasses.dataclass
