@@ -17,6 +17,7 @@ from pathlib import Path
 
 from mm_drake import __version__
 from mm_drake.compute.cli import add_partition_parser
+from mm_drake.faults import add_faults_parser
 from mm_drake.studies.cli import add_study_parser
 
 logger = logging.getLogger("mm_drake")
@@ -34,6 +35,7 @@ examples:
   mm-drake schema > scenario.schema.json              JSON Schema of a scenario file
   mm-drake params                                     every parameter, unit, provenance
   mm-drake study rates --quick                        force tracking vs rate and latency
+  mm-drake faults --out out/faults                    the fault table (faults mid-slide)
 """
 
 
@@ -274,6 +276,7 @@ def build_parser() -> argparse.ArgumentParser:
     fig10.set_defaults(func=_fig10)
     add_partition_parser(sub)
     add_study_parser(sub)
+    add_faults_parser(sub)
     _describe(
         sub.choices["partition"],
         "Loads, response times and latencies of the four-processor compute partition "
