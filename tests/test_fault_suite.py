@@ -1,0 +1,119 @@
+"""The fault suite: every row of ``mm_drake.faults.FAULTS`` injected mid-slide on
+approach_slide_leave, the short table in ``make test``, the full one in ``make test-slow``.
+
+After each fault's onset: the contact force stays within the micro's 29.4 N capacity (plus a
+push the fault itself presses into the surface, by its own size), nothing is NaN, the safety
+monitor reports the fault within the row's stated time (``FaultCase.detect_within_s``; a fault
+the hardware cannot show is expected to stay unreported), the run's outcome is the row's
+expected one, and the fault did change the run (its force trace leaves the reference's)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mm_drake.cli import main
+from mm_drake.faults import FAULTS, case, fault_names, run_fault
+
+KNOWN_FAILURES: dict[str, str] = {}
+"""Rows that do not meet the acceptance yet, with the measured figure (xfail, strict)."""
+
+
+def _params(slow: bool):
+    marks = [pytest.mark.slow] if slow else []
+    return [
+        pytest.param(
+            name,
+            marks=marks
+            + (
+                [pytest.mark.xfail(reason=KNOWN_FAILURES[name], strict=True)]
+                if name in KNOWN_FAILURES
+                else []
+            ),
+        )
+        for name in fault_names()
+    ]
+
+
+@pytest.fixture(scope="module")
+def quick_reference(tmp_path_factory):
+    return run_fault(None, tmp_path_factory.mktemp("faults") / "reference", quick=True)
+
+
+@pytest.fixture(scope="module")
+def full_reference(tmp_path_factory):
+    return run_fault(None, tmp_path_factory.mktemp("faults") / "reference", quick=False)
+
+
+def check(entry: dict, log: dict, reference: tuple[dict, dict]) -> None:
+    ref_entry, ref_log = reference
+    assert ref_entry["within_limit"] and ref_entry["finite"], ref_entry
+    assert entry["finite"], entry
+    assert entry["within_limit"], (
+        f"{entry['name']}: peak {entry['peak_force_N']:.2f} N > {entry['limit_N']} N"
+    )
+    bound = entry["detect_within_s"]
+    if bound is None:
+        assert entry["detection_s"] is None, entry
+    else:
+        assert entry["detection_s"] is not None and entry["detection_s"] <= bound, entry
+    assert entry["outcome"] == entry["expected"], entry
+    # The fault changed the run: after the onset the force differs from the reference's.
+    after = log["t"] >= entry["onset_s"]
+    force = np.linalg.norm(log["contact_force_W"], axis=1)
+    ref_force = np.linalg.norm(ref_log["contact_force_W"], axis=1)
+    assert not np.array_equal(force[after], ref_force[after]), entry["name"]
+
+
+@pytest.mark.parametrize("name", _params(slow=False))
+def test_fault_quick(name, quick_reference, tmp_path):
+    entry, log = run_fault(case(name), tmp_path / name, quick=True)
+    check(entry, log, quick_reference)
+
+
+@pytest.mark.parametrize("name", _params(slow=True))
+def test_fault_full(name, full_reference, tmp_path):
+    entry, log = run_fault(case(name), tmp_path / name, quick=False)
+    check(entry, log, full_reference)
+
+
+def test_the_table_covers_the_faults():
+    assert len(FAULTS) >= 14
+    fields = " ".join(" ".join(row.overrides(_timing())) for row in FAULTS)
+    for field in (
+        "hardware.encoder.dropouts",
+        "hardware.encoder.glitches",
+        "hardware.velocity.dropouts",
+        "hardware.gauges.faults",
+        "hardware.gauges.drifts",
+        "hardware.dac.faults",
+        "hardware.dac.amplifier_off",
+        "compute.overruns",
+        "disturbance.force_W",
+        "robot.workpiece.hole",
+        "robot.workpiece.step",
+    ):
+        assert field in fields, field
+    assert "unit: unit2" in fields and "unit: unit3" in fields  # the force loop's, the macro's
+
+
+def _timing():
+    from mm_drake.faults import Timing
+
+    return Timing(onset=1.0, u_onset=0.0, speed=0.05)
+
+
+def test_faults_command_writes_the_table(tmp_path, capsys):
+    out = tmp_path / "table"
+    main(["faults", "--out", str(out), "--quick", "--only", "gauge_fx_nan"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("reference") and lines[1].startswith("gauge_fx_nan")
+    data = json.loads((out / "faults.json").read_text())
+    assert [e["name"] for e in data["faults"]] == ["reference", "gauge_fx_nan"]
+    row = data["faults"][1]
+    assert row["fields"] == ["hardware.gauges.faults=[{channel: 0, kind: nan, start: 1.45}]"]
+    for key in ("onset_s", "peak_force_N", "within_limit", "detection_s", "outcome", "expected"):
+        assert key in row
+    assert (out / "faults.png").stat().st_size > 10_000
