@@ -25,6 +25,8 @@ from mm_drake.scenario import load_scenario
 
 RASTER = [[-0.06, -0.03], [0.06, -0.03], [0.06, 0.0], [-0.06, 0.0], [-0.06, 0.03], [0.06, 0.03]]
 """polish_plate's raster; the soak runs it forth and back again and again."""
+PASS_S = 8.0
+"""A lower bound on one pass over the raster, s (0.42 m at 60 mm/s and the legs' ramps: 8.5 s)."""
 CHUNK_S = 5.0
 """Simulated time between readings of the log (which is then cleared), s."""
 FORCE_RMS_TOLERANCE = 0.10
@@ -50,7 +52,7 @@ def resident_bytes() -> int:
 
 
 def soak_scenario(duration: float):
-    passes = int(np.ceil(duration / 15.0)) + 1
+    passes = int(np.ceil(duration / PASS_S)) + 1  # the slide lasts the whole run
     path = []
     for k in range(passes):
         path += RASTER if k % 2 == 0 else RASTER[::-1]
