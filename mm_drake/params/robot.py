@@ -321,7 +321,10 @@ class MacroParams:
                 )
 
 
-_DEFECT = "scenario input (fault injection: contact lost because the surface is not there): "
+_DEFECT = (
+    _ASSUMED + "the plate has no defect unless a scenario injects one (a fault input: contact "
+    "lost because the surface is not there): "
+)
 
 
 @dataclasses.dataclass
