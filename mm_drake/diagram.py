@@ -44,8 +44,7 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
-    Adder,
-    ConstantVectorSource,
+    AffineSystem,
     MatrixGain,
     Multiplexer,
     Saturation,
@@ -65,7 +64,6 @@ from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
 from mm_drake.kinematics.macro import MacroKinematics
 from mm_drake.layouts import (
     FORCE_READING,
-    MACRO_SENSORS,
     MACRO_TARGET,
     MICRO_SENSORS,
     PLANNER_TARGETS,
@@ -85,6 +83,7 @@ from mm_drake.systems.macro_ik import MacroInverseKinematics
 from mm_drake.systems.macro_state_estimator import MacroStateEstimator
 from mm_drake.systems.macro_trajectory import MacroTrajectoryGenerator
 from mm_drake.systems.planner import TrajectoryPlanner
+from mm_drake.systems.safety_monitor import SafetyMonitor
 
 MICRO_CONTROLLER_SIGNALS: dict[str, tuple[str, str, Layout | None]] = {
     **{name: ("planner", "targets", PLANNER_TARGETS) for name in PLANNER_TARGETS.names},
@@ -104,6 +103,16 @@ MICRO_CONTROLLER_INPUTS = tuple(
     )
 )
 """Every input port name a micro controller may have (connected by name)."""
+
+GATED_COMMANDS = {
+    ("micro_dac_write", "u1"): "micro_tau",
+    ("macro_dac_write", "u0"): "macro_tau",
+    ("joint_servos", "joint_target"): "joint_target",
+}
+"""The messages that pass through the safety monitor's gate, (receiver task, input port) ->
+the monitor's port: the message goes to the monitor's input of that name (with the message's
+latency) and the monitor's output of that name to the receiver's port: the D/A commands
+(``tau_command``'s u1 micro, u0 macro) and the macro joint servos' target."""
 
 LOG_PERIOD = 1.0e-3
 """Sample period of the logger, s (1 kHz: the force metrics resolve the contact transients)."""
@@ -155,23 +164,19 @@ class Station:
 
 def _export_joint_messages(builder: DiagramBuilder, unit: PositionVelocityUnit) -> None:
     """Exports the position/velocity unit's messages ``macro_sensors`` and ``micro_sensors``
-    (its state output ports) and, for loggers and users, the per-quantity ports q, q_dot,
-    theta, theta_dot (Drake's C++ MatrixGain selections of the messages) and the flags."""
-    for message, layout, fields in (
-        ("macro_sensors", MACRO_SENSORS, ("q", "q_dot")),
-        ("micro_sensors", MICRO_SENSORS, ("theta", "theta_dot")),
+    (its state output ports), for loggers and users the per-quantity ports q, q_dot, theta,
+    theta_dot (the unit's slices of the messages, computed only when read) and the flags."""
+    for message in ("macro_sensors", "micro_sensors"):
+        builder.ExportOutput(unit.GetOutputPort(message), message)
+    for port, name in (
+        ("macro_q", "q"),
+        ("macro_q_dot", "q_dot"),
+        ("micro_theta", "theta"),
+        ("micro_theta_dot", "theta_dot"),
+        ("encoder_valid", "encoder_valid"),
+        ("velocity_valid", "velocity_valid"),
     ):
-        port = unit.GetOutputPort(message)
-        builder.ExportOutput(port, message)
-        for field in fields:
-            rows = list(range(layout.size))[layout.slice(field)]
-            pick = builder.AddNamedSystem(
-                f"{field}_channels", MatrixGain(_selector(rows, layout.size))
-            )
-            builder.Connect(port, pick.get_input_port())
-            builder.ExportOutput(pick.get_output_port(), field)
-    builder.ExportOutput(unit.GetOutputPort("encoder_valid"), "encoder_valid")
-    builder.ExportOutput(unit.GetOutputPort("velocity_valid"), "velocity_valid")
+        builder.ExportOutput(unit.GetOutputPort(port), name)
 
 
 def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None) -> Station:
@@ -218,15 +223,9 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     builder.ConnectInput("f_disturbance_W", wrench.GetInputPort("f_disturbance_W"))
     gauges = builder.AddNamedSystem("strain_gauge_adc", StrainGaugeADC(hardware.gauges))
     builder.Connect(wrench.GetOutputPort("wrench"), gauges.GetInputPort("wrench"))
-    reading = gauges.GetOutputPort("force_reading")
-    builder.ExportOutput(reading, "force_reading")
-    for name, field in (("f", "f"), ("f_valid", "f_valid")):
-        rows = list(range(FORCE_READING.size))[FORCE_READING.slice(field)]
-        pick = builder.AddNamedSystem(
-            f"{name}_channels", MatrixGain(_selector(rows, FORCE_READING.size))
-        )
-        builder.Connect(reading, pick.get_input_port())
-        builder.ExportOutput(pick.get_output_port(), name)
+    builder.ExportOutput(gauges.GetOutputPort("force_reading"), "force_reading")
+    builder.ExportOutput(gauges.GetOutputPort("f"), "f")
+    builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
 
     dac = builder.AddNamedSystem(
         "dac", DacAmplifier(hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))
@@ -237,20 +236,24 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
 
     tool = scenario.robot.tool
     spindle_v = nq + micro.spindle_joint.velocity_start()
-    speed_error = builder.AddNamedSystem(
-        "spindle_tachometer", MatrixGain(-tool.speed_gain * _selector([spindle_v], nx))
+    # The drive's request k (w* - w) from the plant's state, one C++ AffineSystem without
+    # state: y = D x + y0, D = -k e_w^T, y0 = k w*.
+    drive = builder.AddNamedSystem(
+        "spindle_drive",
+        AffineSystem(
+            A=np.zeros((0, 0)),
+            B=np.zeros((0, nx)),
+            f0=np.zeros(0),
+            C=np.zeros((1, 0)),
+            D=-tool.speed_gain * _selector([spindle_v], nx),
+            y0=[tool.speed_gain * tool.speed],
+        ),
     )
-    builder.Connect(plant.get_state_output_port(), speed_error.get_input_port())
-    setpoint = builder.AddNamedSystem(
-        "spindle_setpoint", ConstantVectorSource([tool.speed_gain * tool.speed])
-    )
-    spindle_sum = builder.AddNamedSystem("spindle_drive", Adder(2, 1))
-    builder.Connect(setpoint.get_output_port(), spindle_sum.get_input_port(0))
-    builder.Connect(speed_error.get_output_port(), spindle_sum.get_input_port(1))
+    builder.Connect(plant.get_state_output_port(), drive.get_input_port())
     limit = builder.AddNamedSystem(
         "spindle_limit", Saturation([-tool.torque_limit], [tool.torque_limit])
     )
-    builder.Connect(spindle_sum.get_output_port(), limit.get_input_port())
+    builder.Connect(drive.get_output_port(), limit.get_input_port())
     builder.ExportOutput(limit.get_output_port(), "spindle_command")
 
     builder.ExportOutput(plant.get_state_output_port(), "state")
@@ -272,20 +275,21 @@ class MacroMicroDiagram:
     ``systems`` maps every task of the task graph (``mm_drake.compute.task_graph``) to the
     system that runs it (the station for the sensor reads, the ``tau_command`` Multiplexer for
     the D/A writes); ``impedance`` is the force group (or the micro controller that replaced
-    it) and ``impedance_position`` the position group (None when the replacement has no
-    ``position_group`` input). ``logger`` samples, every LOG_PERIOD, one row laid out as
-    ``log_layout`` (one field per logged port: the station's state, contact_force_W,
-    force_reading and tau, the planner's targets, f_desired (as desired_force_W), phase and
-    o_d, the disturbance f_disturbance_W, the macro trajectory generator's macro_target,
-    xdd_ad and limit_active and the force group's fault as impedance_fault, those the
-    diagram has); ``log_arrays`` splits its log. ``holds`` are the partition's latency blocks
-    on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
+    it), ``impedance_position`` the position group and ``safety`` the safety monitor.
+    ``logger`` samples, every LOG_PERIOD, one row laid out as ``log_layout`` (one field per
+    logged port: the station's state, contact_force_W, force_reading and tau, the planner's
+    targets, f_desired (as desired_force_W), phase and o_d, the disturbance f_disturbance_W,
+    the macro trajectory generator's macro_target, xdd_ad and limit_active, the force group's
+    fault as impedance_fault, those the diagram has, and the safety monitor's mode, reason and
+    source as safety_mode, safety_reason, safety_source); ``log_arrays`` splits its log.
+    ``holds`` are the partition's latency blocks on the wires; ``meshcat`` is whatever was
+    passed to ``build_diagram``."""
 
     diagram: Diagram
     station: Station
     planner: TrajectoryPlanner
     impedance: LeafSystem
-    impedance_position: ImpedancePositionGroup | None
+    impedance_position: ImpedancePositionGroup
     estimator: MacroStateEstimator
     macro_trajectory: LeafSystem
     macro_ik: MacroInverseKinematics
@@ -297,6 +301,7 @@ class MacroMicroDiagram:
     systems: dict[str, object]
     holds: list
     meshcat: object = None
+    safety: SafetyMonitor | None = None
 
     def initialize(self, root_context) -> None:
         """Puts the plant at the start pose (macro at q0, micro centred, spindle at speed) and
@@ -342,9 +347,13 @@ def build_diagram(
     from the sender's output port to the receiver's input port of the same name, through the
     partition's latency when the two tasks are on different units
     (``mm_drake.compute.apply.connect_with_latency``); the D/A-write tasks are the
-    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive). A message
-    whose sender's unit overruns (``scenario.compute.overruns``) passes a
-    ``mm_drake.compute.overrun.MessageFreeze`` first.
+    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive), the
+    macro and micro ones through the safety monitor's gate, as the joint servos' target
+    (GATED_COMMANDS): they arrive at the monitor's inputs with the latencies of their messages
+    and its gated outputs feed the receivers directly. The planner reads the monitor's mode
+    (its retreat). A message whose sender's unit overruns (``scenario.compute.overruns``)
+    passes a ``mm_drake.compute.overrun.MessageFreeze`` first, and so does a gated output when
+    the monitor's unit or its receiver's unit overruns.
 
     Args:
       scenario: the validated scenario.
@@ -389,12 +398,15 @@ def build_diagram(
     else:
         _check_micro_controller(micro_controller)
     impedance = builder.AddNamedSystem(task("impedance_force").system, micro_controller)
-    position = None
-    if impedance.HasInputPort("position_group"):
-        position = builder.AddNamedSystem(
-            task("impedance_position").system,
-            ImpedancePositionGroup(scenario.robot, scenario.impedance),
-        )
+    # The position group is built for the safety monitor even when a micro controller
+    # without a position_group input replaces the force group.
+    position = builder.AddNamedSystem(
+        task("impedance_position").system,
+        ImpedancePositionGroup(scenario.robot, scenario.impedance),
+    )
+    safety = builder.AddNamedSystem(
+        task("safety_monitor").system, SafetyMonitor.from_scenario(scenario)
+    )
     estimator = builder.AddNamedSystem(
         task("macro_state").system,
         MacroStateEstimator(kinematics, q0, scenario.impedance.position_period),
@@ -420,6 +432,7 @@ def build_diagram(
         "macro_state": estimator,
         "impedance_force": impedance,
         "impedance_position": position,
+        "safety_monitor": safety,
         "macro_trajectory": macro_trajectory,
         "macro_ik": macro_ik,
         "joint_servos": servos,
@@ -450,14 +463,32 @@ def build_diagram(
 
     for message in MESSAGES:
         receiver = systems[message.receiver]
-        if receiver is None or not receiver.HasInputPort(message.input_port):
+        input_port = message.input_port
+        gated = GATED_COMMANDS.get((message.receiver, input_port))
+        if gated is not None:
+            receiver, input_port = safety, gated
+        if not receiver.HasInputPort(input_port):
             continue
         wire(
             message.sender,
             message.receiver,
             systems[message.sender].GetOutputPort(message.port),
-            receiver.GetInputPort(message.input_port),
+            receiver.GetInputPort(input_port),
         )
+    for (receiver, port), name in GATED_COMMANDS.items():
+        source = safety.GetOutputPort(name)
+        # The gated command is computed by the monitor and written by the receiver's task:
+        # it freezes when either unit stalls.
+        windows = stalled.get(receiver, []) + stalled.get("safety_monitor", [])
+        if windows:
+            source = freeze_message(
+                builder,
+                f"overrun_safety_monitor_{receiver}_{port}",
+                source,
+                task_periods[receiver],
+                windows,
+            )
+        builder.Connect(source, systems[receiver].GetInputPort(port))
     for name, (sender, port, layout) in MICRO_CONTROLLER_SIGNALS.items():
         if impedance.HasInputPort(name):
             source = systems[sender].GetOutputPort(port)
@@ -491,6 +522,8 @@ def build_diagram(
             logged[name] = macro_trajectory.GetOutputPort(name)
     if impedance.HasOutputPort("fault"):
         logged["impedance_fault"] = impedance.GetOutputPort("fault")
+    for name in ("mode", "reason", "source"):
+        logged[f"safety_{name}"] = safety.GetOutputPort(name)
     log_layout = Layout("log", **{name: port.size() for name, port in logged.items()})
     rows = builder.AddNamedSystem(
         "log_rows", Multiplexer([log_layout.field_size(name) for name in log_layout.names])
@@ -518,6 +551,7 @@ def build_diagram(
         systems=systems,
         holds=holds,
         meshcat=meshcat,
+        safety=safety,
     )
 
 
@@ -563,10 +597,20 @@ class _MacroHold(LeafSystem):
 
 def _pulse_source(force_W: list[float], start: float, duration: float):
     """A force f_W for start <= t < start + duration, zero otherwise (a TrajectorySource of a
-    zero-order-hold PiecewisePolynomial, so it runs in C++)."""
+    zero-order-hold PiecewisePolynomial, so it runs in C++). No pulse: zero from a stateless
+    AffineSystem without inputs (y = y0), whose output Drake knows to be independent of time,
+    so the tool force and wrench built from it are not recomputed at every step (a
+    ConstantVectorSource's output depends on time)."""
     force = np.asarray(force_W, dtype=float).reshape(3, 1)
     if duration <= 0.0 or not np.any(force):
-        return ConstantVectorSource(np.zeros(3))
+        return AffineSystem(
+            A=np.zeros((0, 0)),
+            B=np.zeros((0, 0)),
+            f0=np.zeros(0),
+            C=np.zeros((3, 0)),
+            D=np.zeros((3, 0)),
+            y0=np.zeros(3),
+        )
     times = [0.0, start, start + duration, start + duration + 1.0]
     values = np.hstack([np.zeros((3, 1)), force, np.zeros((3, 1)), np.zeros((3, 1))])
     if start == 0.0:

@@ -356,17 +356,25 @@ def evaluate(
     return entry
 
 
-def run_fault(row: FaultCase | None, out_dir: Path, *, quick: bool) -> tuple[dict, dict]:
-    """Runs one row (None: the reference) into ``out_dir`` (a run folder); returns (entry,
-    log) with the entry's fault fields."""
-    from mm_drake.run import load_log, run_scenario
+def run_fault(
+    row: FaultCase | None, out_dir: Path | None = None, *, quick: bool
+) -> tuple[dict, dict]:
+    """Runs one row (None: the reference); returns (entry, log) with the entry's fault
+    fields. With ``out_dir`` the run is also written there as a run folder
+    (``run.run_scenario``: scenario, log, summary, plots); without, it is only simulated and
+    its safety block taken from the log (``run.safety_summary``)."""
+    from mm_drake.run import load_log, run_scenario, safety_summary, simulate
 
     scenario, fields, onset = fault_scenario(row, quick)
-    summary = run_scenario(scenario, out_dir, html=False, progress=False)
-    log, _ = load_log(out_dir)
+    if out_dir is None:
+        log, _ = simulate(scenario, progress=False)
+        summary = dict(safety=safety_summary(log))
+    else:
+        summary = run_scenario(scenario, out_dir, html=False, progress=False)
+        log, _ = load_log(out_dir)
     entry = evaluate(row, scenario, log, summary, onset)
     entry["fields"] = fields
-    entry["run"] = str(out_dir)
+    entry["run"] = None if out_dir is None else str(out_dir)
     return entry, log
 
 

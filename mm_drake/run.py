@@ -25,6 +25,9 @@ The log (``log.npz``, SI units, W frame unless the name says otherwise, one row 
     x_ad, xd_ad, xdd_ad (N,3)  the macro trajectory generator's desired macro tip, m, m/s, m/s^2
     limit_active (N,2)     its [acceleration, velocity] limit flags
     impedance_fault (N,4)  the impedance law's fault flags
+    safety_mode (N,)       the safety monitor's mode code (dynamics.safety_law.MODE_NAMES)
+    safety_reason (N,)     its reason code (dynamics.safety_law.REASON_NAMES)
+    safety_source (N,)     the channel the reason concerns (-1: none)
 
 A run folder holds scenario.yaml (the resolved scenario, after ``--set``), log.npz (compressed,
 with its metadata under ``_meta``), summary.json (the figures, the units of the log keys, the
@@ -52,10 +55,31 @@ from tqdm import tqdm
 
 from mm_drake import PACKAGE_DIR, __version__
 from mm_drake.diagram import MacroMicroDiagram, build_diagram
+from mm_drake.dynamics.safety_law import (
+    MACRO_CHANNELS,
+    MODE_NAMES,
+    MODE_RUN,
+    REASON_CONTACT_LOST,
+    REASON_FORCE_LIMIT,
+    REASON_FORCE_RELATIVE,
+    REASON_GAUGE_DEGRADED,
+    REASON_GAUGE_NEEDED,
+    REASON_MACRO_ENCODER,
+    REASON_MACRO_VELOCITY,
+    REASON_MICRO_ENCODER,
+    REASON_MICRO_STUCK,
+    REASON_MICRO_VELOCITY,
+    REASON_NAMES,
+    REASON_NONE,
+)
 from mm_drake.layouts import ACTUATION, FORCE_READING, GAUGE_READING, MACRO_TARGET, PLANNER_TARGETS
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
 from mm_drake.scenario import Scenario, dump_scenario, load_scenario, scenario_from_dict
 
+SAFETY_LOG_KEYS = ("safety_mode", "safety_reason", "safety_source")
+"""The safety monitor's log keys (one code per sample)."""
+GAUGE_CHANNEL_NAMES = ("f_x", "f_y", "f_z", "m_x", "m_y")
+"""The strain-gauge channels by index."""
 SETTLE_S = 0.2
 """Time after the slide starts before the force-tracking figures are taken, s."""
 PROGRESS_STEP_S = 0.05
@@ -130,6 +154,7 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
             else {}
         ),
         **{name: data[name] for name in ("limit_active", "impedance_fault") if name in data},
+        **{name: data[name][:, 0] for name in SAFETY_LOG_KEYS if name in data},
     )
 
 
@@ -223,6 +248,55 @@ def task_figures(scenario: Scenario, log: dict[str, np.ndarray]) -> dict:
     return figures
 
 
+def _source_name(reason: int, source: int) -> str:
+    """What a reason's channel is: "gauge f_z", "encoder 1 (macro joint 2)", "micro arm 1"."""
+    if source < 0:
+        return (
+            "force"
+            if reason in (REASON_FORCE_LIMIT, REASON_FORCE_RELATIVE, REASON_CONTACT_LOST)
+            else "none"
+        )
+    if reason in (REASON_GAUGE_NEEDED, REASON_GAUGE_DEGRADED):
+        return f"gauge {GAUGE_CHANNEL_NAMES[source]}"
+    kind = {
+        REASON_MACRO_ENCODER: "encoder",
+        REASON_MICRO_ENCODER: "encoder",
+        REASON_MACRO_VELOCITY: "velocity",
+        REASON_MICRO_VELOCITY: "velocity",
+        REASON_MICRO_STUCK: "dac",
+    }.get(reason, "channel")
+    joint = (
+        f"macro joint {source + 1}"
+        if source < MACRO_CHANNELS
+        else f"micro arm {source - MACRO_CHANNELS + 1}"
+    )
+    return f"{kind} {source} ({joint})"
+
+
+def safety_summary(log: dict[str, np.ndarray]) -> dict:
+    """The summary's ``safety`` block from the log's safety keys: every change of the monitor's
+    (mode, reason, source) as an event {"t": s, "kind": the reason's name ("cleared" when the
+    fault is gone), "source": the channel, "reaction": the new mode's name, or
+    "degraded_axis" for a gauge channel the task does without}, and the mode at the end."""
+    if "safety_mode" not in log or not len(log["t"]):
+        return dict(events=[], final_mode=MODE_NAMES[MODE_RUN])
+    t = log["t"]
+    codes = np.stack(
+        [log["safety_mode"], log["safety_reason"], log["safety_source"]], axis=1
+    ).astype(int)
+    previous = np.array([MODE_RUN, REASON_NONE, -1])
+    events = []
+    for row in np.flatnonzero(np.any(np.diff(codes, axis=0, prepend=[previous]) != 0, axis=1)):
+        mode, reason, source = (int(x) for x in codes[row])
+        if reason == REASON_NONE:
+            kind, origin = "cleared", "none"
+        else:
+            kind, origin = REASON_NAMES[reason], _source_name(reason, source)
+        reaction = "degraded_axis" if reason == REASON_GAUGE_DEGRADED else MODE_NAMES[mode]
+        events.append(dict(t=float(t[row]), kind=kind, source=origin, reaction=reaction))
+    return dict(events=events, final_mode=MODE_NAMES[int(codes[-1, 0])])
+
+
 LOG_UNITS = {
     "t": "s",
     "contact_force_W": "N",
@@ -249,6 +323,9 @@ LOG_UNITS = {
     "xdd_ad": "m/s^2",
     "limit_active": "1 (flag)",
     "impedance_fault": "1 (flag)",
+    "safety_mode": "code (run 0, hold 1, retreat 2, stop 3)",
+    "safety_reason": "code (see docs/safety.md)",
+    "safety_source": "channel index (-1: none)",
 }
 """The unit of every log key (written into summary.json and log.npz)."""
 SCHEMA_VERSION = 2
@@ -421,6 +498,7 @@ def run_scenario(
         phases=list(PHASE_NAMES),
         log_units=units,
         figures=task_figures(scenario, log),
+        safety=safety_summary(log),
     )
     meta = dict(schema_version=SCHEMA_VERSION, provenance=origin, units=units)
 

@@ -38,13 +38,13 @@ def _params(slow: bool):
 
 
 @pytest.fixture(scope="module")
-def quick_reference(tmp_path_factory):
-    return run_fault(None, tmp_path_factory.mktemp("faults") / "reference", quick=True)
+def quick_reference():
+    return run_fault(None, quick=True)
 
 
 @pytest.fixture(scope="module")
-def full_reference(tmp_path_factory):
-    return run_fault(None, tmp_path_factory.mktemp("faults") / "reference", quick=False)
+def full_reference():
+    return run_fault(None, quick=False)
 
 
 def check(entry: dict, log: dict, reference: tuple[dict, dict]) -> None:
@@ -68,14 +68,14 @@ def check(entry: dict, log: dict, reference: tuple[dict, dict]) -> None:
 
 
 @pytest.mark.parametrize("name", _params(slow=False))
-def test_fault_quick(name, quick_reference, tmp_path):
-    entry, log = run_fault(case(name), tmp_path / name, quick=True)
+def test_fault_quick(name, quick_reference):
+    entry, log = run_fault(case(name), quick=True)
     check(entry, log, quick_reference)
 
 
 @pytest.mark.parametrize("name", _params(slow=True))
-def test_fault_full(name, full_reference, tmp_path):
-    entry, log = run_fault(case(name), tmp_path / name, quick=False)
+def test_fault_full(name, full_reference):
+    entry, log = run_fault(case(name), quick=False)
     check(entry, log, full_reference)
 
 
