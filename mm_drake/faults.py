@@ -109,14 +109,14 @@ FAULTS: tuple[FaultCase, ...] = (
         "micro_encoder_dropout",
         "micro arm 1 encoder (channel 5) loses its signal for good",
         lambda t: [f"hardware.encoder.dropouts=[{{channel: 5, start: {t.onset}}}]"],
-        RETREATED,
+        STOPPED,
         SENSOR_DETECTION_S,
     ),
     FaultCase(
         "micro_encoder_glitch",
         "5 spurious counts on micro arm 1's encoder (channel 5)",
         lambda t: [f"hardware.encoder.glitches=[{{channel: 5, time: {t.onset}, counts: 5}}]"],
-        RETREATED,
+        STOPPED,
         SENSOR_DETECTION_S,
     ),
     FaultCase(
@@ -130,7 +130,7 @@ FAULTS: tuple[FaultCase, ...] = (
         "micro_velocity_dropout",
         "the velocity unit's micro arm 1 channel (5) stops reading for good",
         lambda t: [f"hardware.velocity.dropouts=[{{channel: 5, start: {t.onset}}}]"],
-        RETREATED,
+        STOPPED,
         SENSOR_DETECTION_S,
     ),
     FaultCase(
@@ -204,7 +204,7 @@ FAULTS: tuple[FaultCase, ...] = (
             f"disturbance.start_s={t.onset}",
             "disturbance.duration_s=0.05",
         ],
-        CARRIED_ON,
+        RETREATED,
         CONTACT_DETECTION_S,
     ),
     FaultCase(
@@ -215,7 +215,7 @@ FAULTS: tuple[FaultCase, ...] = (
             f"robot.workpiece.hole={{u: {t.u_onset + HOLE_HALF_WIDTH_M}, v: 0.0, "
             f"half_width: {HOLE_HALF_WIDTH_M}, depth: 0.012}}"
         ],
-        CARRIED_ON,
+        RETREATED,
         CONTACT_DETECTION_S,
         edge_u=lambda t: t.u_onset,
     ),
@@ -223,7 +223,7 @@ FAULTS: tuple[FaultCase, ...] = (
         "surface_step",
         "the surface steps down 15 mm across the path (contact lost; the planner does not know)",
         lambda t: [f"robot.workpiece.step={{u: {t.u_onset}, height: 0.015}}"],
-        CARRIED_ON,
+        RETREATED,
         CONTACT_DETECTION_S,
         edge_u=lambda t: t.u_onset,
     ),
