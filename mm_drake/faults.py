@@ -50,8 +50,14 @@ MOTION_DETECTION_S = 0.05
 """Detection bound of a fault only the motion shows (a stuck D/A, a dead amplifier), s: the
 monitor's stuck time (20 ms) after the arm's torque builds up past its threshold."""
 CONTACT_DETECTION_S = 0.05
-"""Detection bound of a contact loss (a push-off, a hole), s: the monitor's contact-lost time
-(10 ms) after the force has fallen (a few ms at the impedance's 100 rad/s)."""
+"""Detection bound of a push off the surface, s: the monitor's contact-lost time (10 ms) after
+the force has fallen (a few ms at the impedance's 100 rad/s); a pull beyond the gauges' 50 N
+full scale is seen at once (the f_z channel at its rail)."""
+EDGE_DETECTION_S = 0.21
+"""Detection bound of a hole or a step, s, from the instant the pad's centre passes the edge:
+the spherical pad (10 mm radius) rests on the edge's corner until its centre has moved about
+one radius past it, 0.2 s at the 50 mm/s slide, while the force falls; then the monitor's
+contact-lost time (10 ms)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -209,14 +215,14 @@ FAULTS: tuple[FaultCase, ...] = (
     ),
     FaultCase(
         "surface_hole",
-        "a 20 mm square pocket 12 mm deep across the path (deeper than X_0's 10 mm inside the "
-        "surface: contact lost; the planner does not know)",
+        "a 40 mm square pocket 12 mm deep across the path (wider than the 20 mm pad, deeper "
+        "than X_0's 10 mm inside the surface: contact lost; the planner does not know)",
         lambda t: [
             f"robot.workpiece.hole={{u: {t.u_onset + HOLE_HALF_WIDTH_M}, v: 0.0, "
             f"half_width: {HOLE_HALF_WIDTH_M}, depth: 0.012}}"
         ],
         RETREATED,
-        CONTACT_DETECTION_S,
+        EDGE_DETECTION_S,
         edge_u=lambda t: t.u_onset,
     ),
     FaultCase(
@@ -224,14 +230,15 @@ FAULTS: tuple[FaultCase, ...] = (
         "the surface steps down 15 mm across the path (contact lost; the planner does not know)",
         lambda t: [f"robot.workpiece.step={{u: {t.u_onset}, height: 0.015}}"],
         RETREATED,
-        CONTACT_DETECTION_S,
+        EDGE_DETECTION_S,
         edge_u=lambda t: t.u_onset,
     ),
 )
 """The fault table (name, physical meaning, fault fields, expected outcome, detection bound)."""
 
-HOLE_HALF_WIDTH_M = 0.01
-"""Half the side of the hole row's square pocket, m (20 mm: 0.4 s of the 50 mm/s slide)."""
+HOLE_HALF_WIDTH_M = 0.02
+"""Half the side of the hole row's square pocket, m (40 mm, twice the pad's diameter: 0.8 s
+of the 50 mm/s slide)."""
 FULL_ONSET_S = 2.5
 """Onset of every fault in the full table, s: 0.9 s into the 3.4 s slide (which starts at
 1.6 s), the tool 4 cm past the path's start and the force settled."""

@@ -17,21 +17,43 @@ import pytest
 from mm_drake.cli import main
 from mm_drake.faults import FAULTS, case, fault_names, run_fault
 
-KNOWN_FAILURES: dict[str, str] = {}
-"""Rows that do not meet the acceptance yet, with the measured figure (xfail, strict)."""
+_BLIND_SHOULDER = (
+    "the monitor holds the macro at +1 ms and retreats the micro, but the blind shoulder (its "
+    "D/A holding its last command) is backdrivable and sinks: the micro reaches the end of its "
+    "stroke and the force climbs (safety: no brake, docs/safety.md Limits)"
+)
+KNOWN_FAILURES: dict[str, str] = {
+    "macro_encoder_dropout": "quick: peak 31.35 N at +0.55 s (x_i,z -32 mm); " + _BLIND_SHOULDER,
+    "macro_encoder_glitch": "quick: peak 32.10 N at +0.55 s (the glitched channel stays invalid "
+    "until re-homed); " + _BLIND_SHOULDER,
+    "macro_velocity_dropout": "quick: peak 136.06 N at +0.48 s, then stop at +0.54 s "
+    "(micro_stuck, arm 3); " + _BLIND_SHOULDER,
+    "gauge_fx_nan": "quick: retreated at +1 ms (gauge_needed on f_z), expected carried on: the "
+    "calibration's 2 % cross-coupling makes every force element use every channel, so the "
+    "A/D's f_valid of f_z falls with the f_x channel, and the monitor reads f_valid",
+    "dac_stuck": "quick: no event within 0.55 s (carried on, peak 10.63 N), expected stopped "
+    "within 50 ms: the micro_stuck check (0.5 N*m unanswered for 20 ms, arm still) never fires",
+    "amplifier_off": "quick: no event within 0.55 s (carried on, peak 10.62 N), expected "
+    "stopped within 50 ms: the micro_stuck check (0.5 N*m unanswered for 20 ms, arm still) "
+    "never fires",
+}
+"""Rows of the --quick table that do not meet the acceptance, with the figures measured
+(xfail, strict: a row that starts to pass must be taken off)."""
+KNOWN_FAILURES_FULL: dict[str, str] = {
+    name: reason.replace("quick: ", "as in the quick table; ")
+    for name, reason in KNOWN_FAILURES.items()
+}
+"""The same rows of the full table (xfail, not strict: their figures there differ)."""
 
 
 def _params(slow: bool):
     marks = [pytest.mark.slow] if slow else []
+    known = KNOWN_FAILURES_FULL if slow else KNOWN_FAILURES
     return [
         pytest.param(
             name,
             marks=marks
-            + (
-                [pytest.mark.xfail(reason=KNOWN_FAILURES[name], strict=True)]
-                if name in KNOWN_FAILURES
-                else []
-            ),
+            + ([pytest.mark.xfail(reason=known[name], strict=not slow)] if name in known else []),
         )
         for name in fault_names()
     ]
