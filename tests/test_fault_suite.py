@@ -40,10 +40,23 @@ KNOWN_FAILURES: dict[str, str] = {
 """Rows of the --quick table that do not meet the acceptance, with the figures measured
 (xfail, strict: a row that starts to pass must be taken off)."""
 KNOWN_FAILURES_FULL: dict[str, str] = {
-    name: reason.replace("quick: ", "as in the quick table; ")
-    for name, reason in KNOWN_FAILURES.items()
+    "macro_encoder_dropout": "full: peak 50.39 N; held at +1 ms, stop at +1.24 s (micro_stuck, "
+    "arm 1); " + _BLIND_SHOULDER,
+    "macro_encoder_glitch": "full: peak 37.70 N; held at +1 ms, stop at +0.72 s (micro_stuck, "
+    "arm 3); " + _BLIND_SHOULDER,
+    "macro_velocity_dropout": "full: peak 127.30 N; held at +1 ms, stop at +0.45 s "
+    "(micro_stuck, arm 1); " + _BLIND_SHOULDER,
+    "gauge_fx_nan": KNOWN_FAILURES["gauge_fx_nan"].replace("quick", "full"),
+    "gauge_fz_drift": "full: stopped at +1.28 s by micro_stuck on arm 3 (the true force 5 N "
+    "below the reading makes the arm's torque balance J^T F look unanswered), expected no "
+    "event: the drift is caught, under another name",
+    "dac_stuck": "full: first event at +2.49 s (micro_stuck, arm 1, when the leave phase "
+    "changes the torque the arm needs), expected within 50 ms; peak 10.70 N",
+    "amplifier_off": "full: no event to the end of the run (carried on, peak 10.72 N), "
+    "expected stopped within 50 ms",
 }
-"""The same rows of the full table (xfail, not strict: their figures there differ)."""
+"""Rows of the full table that do not meet the acceptance, with the figures measured (xfail,
+strict)."""
 
 
 def _params(slow: bool):
