@@ -245,8 +245,9 @@ def test_force_unit_overrun_freezes_the_micro_commands_in_the_diagram():
     robot = build_diagram(faulty)
     names = {s.get_name() for s in robot.diagram.GetSystems()}
     frozen = sorted(n for n in names if n.startswith("overrun_"))
-    assert frozen and all(n.split("_")[1] in ("impedance", "adc", "micro") for n in frozen), frozen
-    assert "overrun_impedance_force_micro_dac_write_u1" in frozen
+    unit2 = {a.task for a in faulty.compute.assignment if a.unit == "unit2"}
+    assert frozen and all(any(n.startswith(f"overrun_{t}_") for t in unit2) for n in frozen)
+    assert "overrun_safety_monitor_micro_dac_write_u1" in frozen  # the D/A write itself
     assert not any(
         n.startswith("overrun_")
         for n in (s.get_name() for s in build_diagram(scenario).diagram.GetSystems())
