@@ -20,6 +20,7 @@ from pathlib import Path
 
 from mm_drake import __version__
 from mm_drake.compute.cli import add_partition_parser
+from mm_drake.faults import add_faults_parser
 from mm_drake.studies.cli import add_study_parser
 
 logger = logging.getLogger("mm_drake")
@@ -38,6 +39,7 @@ examples:
   mm-drake params                                     every parameter, unit, provenance
   mm-drake study rates --quick                        force tracking vs rate and latency
   mm-drake sweep approach_slide_leave --grid 'task.desired_force_N=[6.0, 12.0]' --out out/sw
+  mm-drake faults --out out/faults                    the fault table (faults mid-slide)
 
 exit status:
   0  ran, and every limit held (summary.json "limits")
@@ -371,6 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
     fig10.set_defaults(func=_fig10)
     add_partition_parser(sub)
     add_study_parser(sub)
+    add_faults_parser(sub)
     _describe(
         sub.choices["partition"],
         "Loads, response times and latencies of the four-processor compute partition "

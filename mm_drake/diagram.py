@@ -55,8 +55,9 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from mm_drake.animation import add_live_visualization
 from mm_drake.compute.apply import connect_with_latency, initialize_holds
+from mm_drake.compute.overrun import freeze_message, stalled_tasks
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
-from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, task
+from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, periods, task
 from mm_drake.hardware.dac_amplifier import DacAmplifier
 from mm_drake.hardware.position_velocity_unit import PositionVelocityUnit
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
@@ -372,7 +373,9 @@ def build_diagram(
     macro and micro ones through the safety monitor's gate, as the joint servos' target
     (GATED_COMMANDS): they arrive at the monitor's inputs with the latencies of their messages
     and its gated outputs feed the receivers directly. The planner reads the monitor's mode
-    (its retreat).
+    (its retreat). A message whose sender's unit overruns (``scenario.compute.overruns``)
+    passes a ``mm_drake.compute.overrun.MessageFreeze`` first, and so does a gated output when
+    the monitor's unit or its receiver's unit overruns.
 
     Args:
       scenario: the validated scenario.
@@ -515,8 +518,18 @@ def build_diagram(
         "macro_dac_write": commands,
     }
     holds = []
+    stalled = stalled_tasks(scenario.compute)
+    task_periods = periods(scenario)
 
     def wire(sender: str, receiver: str, output, input_) -> None:
+        if sender in stalled:
+            output = freeze_message(
+                builder,
+                f"overrun_{sender}_{receiver}_{input_.get_name()}",
+                output,
+                task_periods[sender],
+                stalled[sender],
+            )
         if report is None or (
             interface is not None and interface in (systems[sender], systems[receiver])
         ):
@@ -547,8 +560,21 @@ def build_diagram(
             receiver.GetInputPort(input_port),
         )
     for (receiver, port), name in GATED_COMMANDS.items():
-        if safety is not None and systems[receiver].HasInputPort(port):
-            builder.Connect(safety.GetOutputPort(name), systems[receiver].GetInputPort(port))
+        if safety is None or not systems[receiver].HasInputPort(port):
+            continue
+        source = safety.GetOutputPort(name)
+        # The gated command is computed by the monitor and written by the receiver's task:
+        # it freezes when either unit stalls.
+        windows = stalled.get(receiver, []) + stalled.get("safety_monitor", [])
+        if windows:
+            source = freeze_message(
+                builder,
+                f"overrun_safety_monitor_{receiver}_{port}",
+                source,
+                task_periods[receiver],
+                windows,
+            )
+        builder.Connect(source, systems[receiver].GetInputPort(port))
     if interface is not None and safety is not None:
         # A commercial controller keeps its joint target to itself: the monitor's hold target
         # is the start pose (its gated joint_target output then reaches no servo).
