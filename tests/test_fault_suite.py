@@ -28,9 +28,6 @@ KNOWN_FAILURES: dict[str, str] = {
     "until re-homed); " + _BLIND_SHOULDER,
     "macro_velocity_dropout": "quick: peak 136.06 N at +0.48 s, then stop at +0.54 s "
     "(micro_stuck, arm 3); " + _BLIND_SHOULDER,
-    "gauge_fx_nan": "quick: retreated at +1 ms (gauge_needed on f_z), expected carried on: the "
-    "calibration's 2 % cross-coupling makes every force element use every channel, so the "
-    "A/D's f_valid of f_z falls with the f_x channel, and the monitor reads f_valid",
     "dac_stuck": "quick: no event within 0.55 s (carried on, peak 10.63 N), expected stopped "
     "within 50 ms: the micro_stuck check (0.5 N*m unanswered for 20 ms, arm still) never fires",
     "amplifier_off": "quick: no event within 0.55 s (carried on, peak 10.62 N), expected "
@@ -46,7 +43,6 @@ KNOWN_FAILURES_FULL: dict[str, str] = {
     "arm 3); " + _BLIND_SHOULDER,
     "macro_velocity_dropout": "full: peak 127.30 N; held at +1 ms, stop at +0.45 s "
     "(micro_stuck, arm 1); " + _BLIND_SHOULDER,
-    "gauge_fx_nan": KNOWN_FAILURES["gauge_fx_nan"].replace("quick", "full"),
     "gauge_fz_drift": "full: stopped at +1.28 s by micro_stuck on arm 3 (the true force 5 N "
     "below the reading makes the arm's torque balance J^T F look unanswered), expected no "
     "event: the drift is caught, under another name",
