@@ -71,9 +71,13 @@ class ImpedanceParams:
         "never makes the torque jump (§3.0: the gains 'can continuously change during a "
         "trajectory'); 10 ms is faster than the 100 ms impedance time scale at 10 Hz",
     )
-    kinematics: str = "approx"
-    """Kinematics the law uses: "approx" (paper §1.1's approximate solution, the default, as on
-    the robot) or "exact" (the three-sphere solution)."""
+    kinematics: str = "exact"
+    """Kinematics the law uses: "exact" (the three-sphere solution, the default) or "approx"
+    (paper §1.1's approximate solution, as on the robot, refined by
+    ``micro_approx.APPROXIMATION_PASSES`` passes). The default follows ``mm-drake fig10``'s
+    study (docs/studies.md): the exact solution has no kinematic error and is also the cheaper
+    on the C31 (902 against 3090 kflop-eq/s for the four passes that meet the paper's 2 % /
+    1 deg bound over the whole workspace; the paper's one pass meets it only near the x axis)."""
     refuse_unstable_gains: bool = dataclasses.field(
         default=True,
         metadata=dict(

@@ -241,7 +241,9 @@ def test_the_default_is_the_cheapest_method_that_meets_the_bound():
         approx_4_pass=dict(controller_kflop_eq_per_s=3000.0),
         exact=dict(controller_kflop_eq_per_s=900.0),
     )
-    assert choose_default(comparison, costs)["recommended_default"] == "approx_1_pass"
+    choice = choose_default(comparison, costs)
+    assert choice["recommended_default"] == "approx_1_pass" and choice["change_recommended"]
     comparison["methods"]["approx_1_pass"] = method(False)
     choice = choose_default(comparison, costs)
-    assert choice["recommended_default"] == "exact" and choice["change_recommended"]
+    assert choice["recommended_default"] == "exact" and not choice["change_recommended"]
+    assert choice["current_default"] == "exact"  # the default follows the study

@@ -92,8 +92,10 @@ def messages(inputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     )
 
 
-def position_terms(inputs, kinematics="approx", held=None) -> np.ndarray:
-    """One position-group update (its periodic event) at the inputs."""
+def position_terms(inputs, kinematics=None, held=None) -> np.ndarray:
+    """One position-group update (its periodic event) at the inputs (default kinematics:
+    ImpedanceParams')."""
+    kinematics = ImpedanceParams().kinematics if kinematics is None else kinematics
     dut = ImpedancePositionGroup(ROBOT, ImpedanceParams(kinematics=kinematics))
     context = dut.CreateDefaultContext()
     if held is not None:
@@ -188,10 +190,10 @@ def test_ports_state_groups_and_rates():
     assert force_timing.period_sec() == pytest.approx(1.0 / params.force_rate)
     assert position_timing.period_sec() == pytest.approx(1.0 / params.position_rate)
     assert force_timing.offset_sec() == position_timing.offset_sec() == 0.0
-    assert dut.kinematics == position.kinematics == "approx"
-    assert dut.passes == position.passes == micro_approx.APPROXIMATION_PASSES
-    exact = ImpedanceForceGroup(ROBOT, ImpedanceParams(kinematics="exact"))
-    assert exact.kinematics == "exact"
+    assert dut.kinematics == position.kinematics == "exact"
+    approx = ImpedanceForceGroup(ROBOT, ImpedanceParams(kinematics="approx"))
+    assert approx.kinematics == "approx"
+    assert approx.passes == micro_approx.APPROXIMATION_PASSES
 
 
 @pytest.mark.parametrize(
@@ -434,7 +436,9 @@ def test_groups_update_at_their_own_rates():
         context, MICRO_SENSORS.pack(theta=theta_b, theta_dot=np.zeros(3))
     )
     simulator.AdvanceTo(h_p - 0.4 * h_f)
-    x_i_b = micro_approx.forward_kinematics(GEOMETRY, theta_b)
+    x_i_b = {"exact": micro_exact, "approx": micro_approx}[force.kinematics].forward_kinematics(
+        GEOMETRY, theta_b
+    )
     np.testing.assert_allclose(diagram.GetOutputPort("x_i").Eval(context), x_i_b)
     sampled = diagram.GetOutputPort("position_group").Eval(context)[L.slice("theta")]
     np.testing.assert_array_equal(sampled, np.zeros(3))
