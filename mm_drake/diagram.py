@@ -113,6 +113,11 @@ the monitor's port: the message goes to the monitor's input of that name (with t
 latency) and the monitor's output of that name to the receiver's port: the D/A commands
 (``tau_command``'s u1 micro, u0 macro) and the macro joint servos' target."""
 
+STATION_COMMANDS = {("macro_dac_write", "brake"): "brake"}
+"""The messages a D/A-write task delivers to a station input of its own, (receiver task,
+port) -> the station's input: the brake command, which the macro's D/A write sets on the
+holding brakes' coil drivers beside the torques."""
+
 LOG_PERIOD = 1.0e-3
 """Sample period of the logger, s (1 kHz: the force metrics resolve the contact transients)."""
 
@@ -231,11 +236,23 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
 
     dac = builder.AddNamedSystem(
-        "dac", DacAmplifier(hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))
+        "dac",
+        DacAmplifier(
+            hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio), hardware.brakes
+        ),
     )
     builder.ExportInput(dac.GetInputPort("tau_command"), "tau_command")
-    builder.Connect(dac.GetOutputPort("tau"), plant.get_actuation_input_port())
+    builder.ExportInput(dac.GetInputPort("brake"), "brake")
+    macro_v = nq + np.array([joint.velocity_start() for joint in robot.macro_joints])
+    shafts = builder.AddNamedSystem(
+        "brake_shafts", MatrixGain(_selector(np.concatenate([robot.macro_q, macro_v]), nx))
+    )
+    builder.Connect(plant.get_state_output_port(), shafts.get_input_port())
+    builder.Connect(shafts.get_output_port(), dac.GetInputPort("shaft_state"))
+    builder.Connect(dac.GetOutputPort("actuation"), plant.get_actuation_input_port())
     builder.ExportOutput(dac.GetOutputPort("tau"), "tau")
+    builder.ExportOutput(dac.GetOutputPort("brake_engaged"), "brake_engaged")
+    builder.ExportOutput(dac.GetOutputPort("tau_brake"), "tau_brake")
 
     tool = scenario.robot.tool
     spindle_v = nq + micro.spindle_joint.velocity_start()
@@ -485,6 +502,9 @@ def build_diagram(
         gated = GATED_COMMANDS.get((message.receiver, input_port))
         if gated is not None:
             receiver, input_port = safety, gated
+        direct = STATION_COMMANDS.get((message.receiver, input_port))
+        if direct is not None:
+            receiver, input_port = st, direct
         if not receiver.HasInputPort(input_port):
             continue
         wire(
@@ -530,6 +550,8 @@ def build_diagram(
         logged["impedance_fault"] = impedance.GetOutputPort("fault")
     for name in ("mode", "reason", "source"):
         logged[f"safety_{name}"] = safety.GetOutputPort(name)
+    for name in ("brake_engaged", "tau_brake"):
+        logged[name] = st.GetOutputPort(name)
     log_layout = Layout("log", **{name: port.size() for name, port in logged.items()})
     rows = builder.AddNamedSystem(
         "log_rows", Multiplexer([log_layout.field_size(name) for name in log_layout.names])

@@ -446,6 +446,7 @@ SAFETY_MEMORY = Layout(
     macro_blind=5,
     q_d=5,
     micro_safe_tau=3,
+    brake=5,
 )
 """The safety monitor's state: the mode and reason codes (``safety_law`` MODE_*, REASON_*),
 the channel the reason concerns (-1: none), 1.0 while this tick's force is above the limit
@@ -453,8 +454,9 @@ the channel the reason concerns (-1: none), 1.0 while this tick's force is above
 once the task's force was reached in run mode, the time the force has been lost [s], the time
 each micro arm's torque has been unanswered [s], the last macro D/A command of run or retreat
 [N*m], 1.0 for each macro channel whose encoder or velocity was invalid in this hold or stop,
-the last macro joint target q_d of run or retreat [rad] and the micro's safe torque
-K_F theta - J^T M_T R^T g [N*m]."""
+the last macro joint target q_d of run or retreat [rad], the micro's safe torque
+K_F theta - J^T M_T R^T g [N*m] and the brake command to the macro's holding brakes (1.0 =
+brake, BRAKE_COMMAND)."""
 SAFETY_MEMORY_MODE = SAFETY_MEMORY.offset("mode")
 SAFETY_MEMORY_REASON = SAFETY_MEMORY.offset("reason")
 SAFETY_MEMORY_SOURCE = SAFETY_MEMORY.offset("source")
@@ -467,8 +469,46 @@ SAFETY_MEMORY_MACRO_TAU = SAFETY_MEMORY.offset("macro_tau")
 SAFETY_MEMORY_MACRO_BLIND = SAFETY_MEMORY.offset("macro_blind")
 SAFETY_MEMORY_Q_D = SAFETY_MEMORY.offset("q_d")
 SAFETY_MEMORY_MICRO_SAFE_TAU = SAFETY_MEMORY.offset("micro_safe_tau")
+SAFETY_MEMORY_BRAKE = SAFETY_MEMORY.offset("brake")
 SAFETY_MEMORY_SIZE = SAFETY_MEMORY.size
 RETREAT_STATE = Layout("retreat_state", offset=1, rate=1)
 """The planner's retreat of X_0 along the surface normal: the distance [m] and its rate [m/s]."""
 RETREAT_STATE_OFFSET = RETREAT_STATE.offset("offset")
 RETREAT_STATE_RATE = RETREAT_STATE.offset("rate")
+
+# --- brake (the macro's holding brakes: mm_drake.hardware.dac_amplifier.brake_update, the
+# safety monitor's brake command).
+BRAKE_COMMAND = Layout("brake_command", brake=5)
+"""The safety monitor's brake command to the macro's holding brakes, one flag per macro joint
+(1.0 = brake: the coil is switched off and the springs apply the brake)."""
+SHAFT_STATE = Layout("shaft_state", q=5, v=5)
+"""The macro's true joint angles [rad] and rates [rad/s], the shafts the brakes act on (the
+plant's state: the brakes are physics, not a controller)."""
+SHAFT_STATE_Q = SHAFT_STATE.offset("q")
+SHAFT_STATE_V = SHAFT_STATE.offset("v")
+BRAKE_CONFIG = Layout(
+    "brake_config",
+    holding_torque=5,
+    stiffness=5,
+    damping=5,
+    engage_time=1,
+    release_time=1,
+    period=1,
+)
+"""The constants of ``brake_update``: per joint the holding torque [N*m], the stiffness
+[N*m/rad] and damping [N*m*s/rad] of an engaged brake (joint side), the engage and release
+times [s] and the update period [s]."""
+BRAKE_CONFIG_HOLDING_TORQUE = BRAKE_CONFIG.offset("holding_torque")
+BRAKE_CONFIG_STIFFNESS = BRAKE_CONFIG.offset("stiffness")
+BRAKE_CONFIG_DAMPING = BRAKE_CONFIG.offset("damping")
+BRAKE_CONFIG_ENGAGE_TIME = BRAKE_CONFIG.offset("engage_time")
+BRAKE_CONFIG_RELEASE_TIME = BRAKE_CONFIG.offset("release_time")
+BRAKE_CONFIG_PERIOD = BRAKE_CONFIG.offset("period")
+BRAKE_STATE = Layout("brake_state", engaged=5, timer=5, q_lock=5, torque=5)
+"""The holding brakes' state, per macro joint: 1.0 while engaged, the time the command has
+differed from the engaged state [s], the anchor angle q_lock of the engaged brake [rad] and the
+brake torque applied to the joint [N*m]."""
+BRAKE_STATE_ENGAGED = BRAKE_STATE.offset("engaged")
+BRAKE_STATE_TIMER = BRAKE_STATE.offset("timer")
+BRAKE_STATE_Q_LOCK = BRAKE_STATE.offset("q_lock")
+BRAKE_STATE_TORQUE = BRAKE_STATE.offset("torque")

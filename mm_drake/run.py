@@ -28,6 +28,9 @@ The log (``log.npz``, SI units, W frame unless the name says otherwise, one row 
     safety_mode (N,)       the safety monitor's mode code (dynamics.safety_law.MODE_NAMES)
     safety_reason (N,)     its reason code (dynamics.safety_law.REASON_NAMES)
     safety_source (N,)     the channel the reason concerns (-1: none)
+    brake (N,5)            1 while a macro joint's holding brake is engaged (the safety
+                           monitor commands it; docs/safety.md)
+    tau_brake (N,5)        the torque of the holding brakes on the macro joints, N*m
 
 A run folder holds scenario.yaml (the resolved scenario, after ``--set``), log.npz (compressed,
 with its metadata under ``_meta``), summary.json (the figures, the units of the log keys, the
@@ -166,6 +169,8 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         ),
         **{name: data[name] for name in ("limit_active", "impedance_fault") if name in data},
         **{name: data[name][:, 0] for name in SAFETY_LOG_KEYS if name in data},
+        brake=data["brake_engaged"],
+        tau_brake=data["tau_brake"],
     )
 
 
@@ -337,6 +342,8 @@ LOG_UNITS = {
     "safety_mode": "code (run 0, hold 1, retreat 2, stop 3)",
     "safety_reason": "code (see docs/safety.md)",
     "safety_source": "channel index (-1: none)",
+    "brake": "1 (flag)",
+    "tau_brake": "N*m",
 }
 """The unit of every log key (written into summary.json and log.npz)."""
 SCHEMA_VERSION = 2

@@ -37,6 +37,7 @@ from mm_drake.params.base import (
     param,
 )
 from mm_drake.params.compute import ComputeConfig
+from mm_drake.params.hardware import check_brake_stability
 from mm_drake.params.planner import PlannerParams
 from mm_drake.params.safety import SafetyParams
 
@@ -184,6 +185,13 @@ class Scenario:
         check_windows(self, prefix)
         check_path_on_workpiece(self, prefix)
         check_disturbance(self, prefix)
+        check_brake_stability(
+            self.hardware.brakes,
+            self.robot.macro.gear_ratio,
+            self.robot.macro.rotor_inertia,
+            self.time_step,
+            prefix=f"{prefix}hardware.brakes.",
+        )
         gains = [(f"{prefix}impedance", self.impedance)]
         gains += [
             (f"{prefix}impedance_schedule[{i}]", phase)

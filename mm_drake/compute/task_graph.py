@@ -16,7 +16,7 @@ Tasks (in data-flow order, which breaks rate-monotonic priority ties):
     planner              planner          targets, o_d
     macro_state          macro_state_estimator     macro_state
     impedance_force      micro_controller          tau, x_i
-    safety_monitor       safety_monitor   mode (to the planner)
+    safety_monitor       safety_monitor   mode (to the planner), brake (to the macro D/A write)
     impedance_position   impedance_position_group  position_group
     macro_trajectory     macro_trajectory_generator  macro_target, xdd_ad
     macro_ik             macro_ik         joint_target
@@ -29,6 +29,8 @@ the D/A commands and the servos' target (``mm_drake.diagram.GATED_COMMANDS``) is
 computed outputs of its system, on the messages' own wires: the mode reaches the gate with no
 mailbox delay, which on the macro's unit is shorter than one D/A period and so unobservable
 there (``mm_drake.compute.apply``: L < gcd of the periods); it is not a message of its own.
+Its brake command is one: the macro's D/A write sets the holding brakes' coil drivers with
+the torques (``mm_drake.diagram.STATION_COMMANDS``: the station's ``brake`` input).
 
 ``macro_state`` (the macro's forward kinematics and the motion of the micro frame from the
 measured joints, which the impedance law and the macro trajectory generator both need) is not
@@ -141,6 +143,9 @@ MESSAGES: tuple[Message, ...] = (
     Message("planner", "safety_monitor", "f_desired", layouts.FORCE_DESIRED),
     Message("impedance_position", "safety_monitor", "position_group", layouts.POSITION_GROUP),
     Message("safety_monitor", "planner", "mode", layouts.SAFETY_MODE, "safety_mode"),
+    # Its brake command to the macro's holding brakes, whose coil drivers the macro's D/A
+    # write sets with the torques (the station's ``brake`` input).
+    Message("safety_monitor", "macro_dac_write", "brake", layouts.BRAKE_COMMAND),
 )
 """Every message between two tasks (one port each)."""
 

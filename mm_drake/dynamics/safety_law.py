@@ -12,6 +12,10 @@ Modes (the monitor's ``mode`` output), each with what the diagram does:
     MODE_STOP     3  the micro's D/A channels are zero (amplifiers off: the flex bearings hold
                      the arms), the macro holds as in hold; latched to the end
 
+The brake command (memory ``brake``, the monitor's ``brake`` output) to the macro's holding
+brakes: in hold, on each macro joint whose channel is blind; in stop, on all five (kept to
+the end, as stop is latched); off otherwise, so a hold that clears releases them.
+
 Severity (for combining faults): run < retreat < hold < stop. A mode other than stop returns
 to run once every fault has been absent ``clear_time``; the planner then brings X_0 back into
 the surface at ``reapproach_speed`` (``retreat_update``), so force control resumes through a
@@ -70,6 +74,7 @@ from mm_drake.layouts import (
     SAFETY_CONFIG_STUCK_SPEED,
     SAFETY_CONFIG_STUCK_TIME,
     SAFETY_CONFIG_STUCK_TORQUE,
+    SAFETY_MEMORY_BRAKE,
     SAFETY_MEMORY_CLEAR_TIMER,
     SAFETY_MEMORY_CONTACT_MADE,
     SAFETY_MEMORY_LIMP,
@@ -276,6 +281,9 @@ def safety_update(
         for k in range(MACRO_CHANNELS):
             if encoder_valid[k] < 0.5 or velocity_valid[k] < 0.5:
                 memory[SAFETY_MEMORY_MACRO_BLIND + k] = 1.0
+    for k in range(MACRO_CHANNELS):
+        blind = mode == MODE_HOLD and memory[SAFETY_MEMORY_MACRO_BLIND + k] > 0.5
+        memory[SAFETY_MEMORY_BRAKE + k] = 1.0 if blind or mode == MODE_STOP else 0.0
     memory[SAFETY_MEMORY_MODE] = mode
     memory[SAFETY_MEMORY_LIMP] = limp if mode != MODE_STOP else 0.0
     return mode

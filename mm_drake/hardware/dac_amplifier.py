@@ -1,4 +1,5 @@
-"""D/A outputs and servo amplifiers of the A-to-D D-to-A unit (paper §2.0)."""
+"""D/A outputs and servo amplifiers of the A-to-D D-to-A unit (paper §2.0), and the holding
+brakes on the macro's motors (beyond the paper)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,19 @@ from pydrake.systems.framework import BasicVector, Context, DiscreteValues, Leaf
 
 from mm_drake.jit import kernel
 from mm_drake.layouts import (
+    BRAKE_COMMAND,
+    BRAKE_CONFIG,
+    BRAKE_CONFIG_DAMPING,
+    BRAKE_CONFIG_ENGAGE_TIME,
+    BRAKE_CONFIG_HOLDING_TORQUE,
+    BRAKE_CONFIG_PERIOD,
+    BRAKE_CONFIG_RELEASE_TIME,
+    BRAKE_CONFIG_STIFFNESS,
+    BRAKE_STATE,
+    BRAKE_STATE_ENGAGED,
+    BRAKE_STATE_Q_LOCK,
+    BRAKE_STATE_TIMER,
+    BRAKE_STATE_TORQUE,
     DAC_CONSTANTS,
     DAC_CONSTANTS_CODE_MAX,
     DAC_CONSTANTS_CODE_MIN,
@@ -17,9 +31,18 @@ from mm_drake.layouts import (
     DAC_FLAGS,
     DAC_FLAGS_SATURATED,
     DAC_FLAGS_VALID,
+    SHAFT_STATE,
+    SHAFT_STATE_Q,
+    SHAFT_STATE_V,
 )
 from mm_drake.params.base import validate
-from mm_drake.params.hardware import DAC_CHANNELS, DacParams, dac_gear_ratios
+from mm_drake.params.hardware import (
+    DAC_CHANNELS,
+    MACRO_JOINTS,
+    BrakeParams,
+    DacParams,
+    dac_gear_ratios,
+)
 from mm_drake.params.robot import MacroParams
 
 
@@ -74,6 +97,62 @@ def dac_update(
     )
 
 
+@kernel
+def brake_update(config, command, shaft, state, tau, actuation) -> None:
+    """One step of the macro's holding brakes and the torque the plant receives, in place.
+
+    Per joint i (of the 5 in ``command``, BRAKE_COMMAND; ``shaft`` SHAFT_STATE, the true
+    q [rad], q' [rad/s]; ``state`` BRAKE_STATE; ``config`` BRAKE_CONFIG):
+
+    * the brake follows its command after a delay: while the command differs from the
+      engaged flag the timer counts; at engage_time (command on) the brake engages with its
+      anchor q_lock = q, at release_time (command off) it releases;
+    * engaged, it is a spring-damper to its anchor saturated at the holding torque T:
+      tau_b = -sat(k (q - q_lock) + b q', T) [N*m]; when |k (q - q_lock)| > T the disc slips
+      and the anchor follows the shaft, q_lock = q - sign(q - q_lock) T / k, so a load beyond
+      T turns the joint against T and a load within T leaves it at the static deflection
+      q - q_lock = tau_load / k (tau_load the joint's other torque);
+    * released, tau_b = 0.
+
+    ``actuation`` (9) = ``tau`` (9, the amplifiers' joint-side torque) with tau_b added on the
+    engaged macro joints (exactly ``tau`` on every other channel)."""
+    h = config[BRAKE_CONFIG_PERIOD]
+    for k in range(tau.shape[0]):
+        actuation[k] = tau[k]
+    for i in range(command.shape[0]):
+        on = 1.0 if command[i] > 0.5 else 0.0
+        engaged = state[BRAKE_STATE_ENGAGED + i]
+        q = shaft[SHAFT_STATE_Q + i]
+        if on != engaged:
+            state[BRAKE_STATE_TIMER + i] += h
+            delay = (
+                config[BRAKE_CONFIG_ENGAGE_TIME] if on > 0.5 else config[BRAKE_CONFIG_RELEASE_TIME]
+            )
+            if state[BRAKE_STATE_TIMER + i] >= delay * (1.0 - 1e-9):
+                engaged = on
+                state[BRAKE_STATE_ENGAGED + i] = on
+                state[BRAKE_STATE_TIMER + i] = 0.0
+                state[BRAKE_STATE_Q_LOCK + i] = q
+        else:
+            state[BRAKE_STATE_TIMER + i] = 0.0
+        if engaged < 0.5:
+            state[BRAKE_STATE_TORQUE + i] = 0.0
+            continue
+        hold = config[BRAKE_CONFIG_HOLDING_TORQUE + i]
+        stiffness = config[BRAKE_CONFIG_STIFFNESS + i]
+        spring = stiffness * (q - state[BRAKE_STATE_Q_LOCK + i])
+        if spring > hold:
+            state[BRAKE_STATE_Q_LOCK + i] = q - hold / stiffness
+            spring = hold
+        elif spring < -hold:
+            state[BRAKE_STATE_Q_LOCK + i] = q + hold / stiffness
+            spring = -hold
+        torque = -(spring + config[BRAKE_CONFIG_DAMPING + i] * shaft[SHAFT_STATE_V + i])
+        torque = min(max(torque, -hold), hold)
+        state[BRAKE_STATE_TORQUE + i] = torque
+        actuation[i] = tau[i] + torque
+
+
 class DacAmplifier(LeafSystem):
     """Nine 12-bit D/A channels driving current amplifiers and motors, held between writes.
 
@@ -100,14 +179,28 @@ class DacAmplifier(LeafSystem):
       saturated (9) 1 at a rail (slices of the flags).
     Discrete state groups: tau (9), flags (``mm_drake.layouts.DAC_FLAGS``: valid, saturated);
     initially zero torque, valid. One write is one call of the kernel ``dac_update``.
+
+    With ``brakes`` (BrakeParams), the macro motors' holding brakes, which act on the shafts
+    (the true joint state: they are physics, like the plant), stepped at the same write by
+    the kernel ``brake_update``; the plant then reads ``actuation`` = tau plus the brake
+    torque on the engaged joints (tau itself while no brake is engaged). Extra ports:
+      inputs  brake (5) the brake command (BRAKE_COMMAND, 1 = brake; unconnected: released),
+              shaft_state (10) the true macro q [rad], q' [rad/s] (SHAFT_STATE);
+      outputs actuation (9) N*m (state), brake_engaged (5) 1 while engaged, tau_brake (5)
+              the brake torque on each macro joint, N*m (slices of the BRAKE_STATE group).
+    The brake torque enters at the next plant step: it acts on the state of one step before.
     """
 
     def __init__(
-        self, params: DacParams | None = None, gear_ratio: Sequence[float] | None = None
+        self,
+        params: DacParams | None = None,
+        gear_ratio: Sequence[float] | None = None,
+        brakes: BrakeParams | None = None,
     ) -> None:
         """Args:
         params: DAC and amplifier parameters (default ``DacParams()``).
         gear_ratio: per channel (9); default ``MacroParams().gear_ratio`` then 1, 1, 1, 1.
+        brakes: the macro's holding brakes (default none: no brake ports).
         """
         super().__init__()
         self._params = copy.deepcopy(params if params is not None else DacParams())
@@ -142,15 +235,54 @@ class DacAmplifier(LeafSystem):
                 self._flag(DAC_FLAGS.slice(name)),
                 prerequisites_of_calc={self.discrete_state_ticket(self._flags)},
             )
+        self._brakes = None
+        if brakes is not None:
+            self._declare_brakes(brakes)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+
+    def _declare_brakes(self, brakes: BrakeParams) -> None:
+        self._brakes = copy.deepcopy(brakes)
+        validate(self._brakes, prefix="hardware.brakes.")
+        b = self._brakes
+        self.brake_config = BRAKE_CONFIG.pack(
+            holding_torque=b.holding_torque,
+            stiffness=b.stiffness,
+            damping=b.damping,
+            engage_time=b.engage_time,
+            release_time=b.release_time,
+            period=self.period,
+        )
+        self.brake_config.flags.writeable = False
+        self._released = np.zeros(MACRO_JOINTS)
+        self._brake_command = self.DeclareVectorInputPort("brake", BRAKE_COMMAND.size)
+        self._shaft_state = self.DeclareVectorInputPort("shaft_state", SHAFT_STATE.size)
+        self._actuation = self.DeclareDiscreteState(DAC_CHANNELS)
+        self._brake_state = self.DeclareDiscreteState(BRAKE_STATE.size)
+        self.DeclareStateOutputPort("actuation", self._actuation)
+        for name, field in (("brake_engaged", "engaged"), ("tau_brake", "torque")):
+            self.DeclareVectorOutputPort(
+                name,
+                MACRO_JOINTS,
+                self._slice(self._brake_state, BRAKE_STATE.slice(field)),
+                prerequisites_of_calc={self.discrete_state_ticket(self._brake_state)},
+            )
+
+    @property
+    def brakes(self) -> BrakeParams | None:
+        """The holding brakes' parameters, or None without brakes."""
+        return self._brakes
 
     def torque_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """(lowest, highest) joint-side torque each channel can output, N*m."""
         return self.lsb * self.code_min, self.lsb * self.code_max
 
     def _flag(self, rows: slice):
+        return self._slice(self._flags, rows)
+
+    @staticmethod
+    def _slice(group, rows: slice):
         def calc(context: Context, output: BasicVector) -> None:
-            output.SetFromVector(context.get_discrete_state(self._flags).value()[rows])
+            output.SetFromVector(context.get_discrete_state(group).value()[rows])
 
         return calc
 
@@ -167,4 +299,15 @@ class DacAmplifier(LeafSystem):
             self._constants,
             state.get_mutable_value(self._tau),
             state.get_mutable_value(self._flags),
+        )
+        if self._brakes is None:
+            return
+        command = self._brake_command
+        brake_update(
+            self.brake_config,
+            command.Eval(context) if command.HasValue(context) else self._released,
+            self._shaft_state.Eval(context),
+            state.get_mutable_value(self._brake_state),
+            state.get_value(self._tau),
+            state.get_mutable_value(self._actuation),
         )

@@ -2,6 +2,7 @@
 
 from mm_drake.params.base import provenance, validate
 from mm_drake.params.hardware import (
+    BrakeParams,
     DacFault,
     DacParams,
     EncoderDropout,
@@ -28,6 +29,7 @@ from mm_drake.params.robot import (
 )
 
 __all__ = [
+    "BrakeParams",
     "DacFault",
     "DacParams",
     "EncoderDropout",

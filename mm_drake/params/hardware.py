@@ -14,6 +14,8 @@ Faults are scenario inputs: every fault list is empty by default (no fault injec
 import dataclasses
 import math
 
+import numpy as np
+
 from mm_drake.params.base import FINITE, NONNEGATIVE, param, validate
 
 _ASSUMED = "assumption: "
@@ -360,14 +362,122 @@ class DacParams:
             _check_window(where, fault.start, fault.end)
 
 
+MACRO_JOINTS = 5
+BRAKE_STABILITY_MARGIN = 1.0 - 1.0e-6
+"""The largest spectral radius ``check_brake_stability`` accepts for one brake's explicit
+update (below 1: every mode decays)."""
+
+
+@dataclasses.dataclass
+class BrakeParams:
+    """Spring-applied (fail-safe) electromagnetic holding brakes on the macro's five motors
+    (beyond the paper, which does not describe brakes; industrial arms of the PUMA class carry
+    them). Per joint, joint side (through the gear train): once engaged, the brake is a stiff
+    torsional spring-damper to the angle it engaged at, saturated at its holding torque,
+    beyond which it slips (``mm_drake.hardware.dac_amplifier.brake_update``)."""
+
+    holding_torque: list[float] = param(
+        [300.0, 450.0, 210.0, 65.0, 65.0],
+        unit="N*m",
+        size=MACRO_JOINTS,
+        source=_ASSUMED + "each joint's brake holds its effort limit (MacroParams.effort_limit, "
+        "the static gravity torque at 2 g plus 20 %) at the joint: a holding brake is sized to "
+        "hold the arm with the payload in every pose, so it holds the worst-case 1 g gravity "
+        "torque (372 N*m on the shoulder) with margin",
+    )
+    engage_time: float = param(
+        0.02,
+        unit="s",
+        source=_ASSUMED + "20 ms from the coil's switch-off to the armature clamping the "
+        "friction disc: spring-applied servo-motor brakes engage in 10-30 ms",
+    )
+    release_time: float = param(
+        0.04,
+        unit="s",
+        source=_ASSUMED + "40 ms from the coil's switch-on to the disc running free: the coil "
+        "must pull the armature in against the springs, typically twice the engage time",
+    )
+    stiffness: list[float] = param(
+        [1.0e5, 1.0e5, 1.0e5, 2.0e4, 2.0e4],
+        unit="N*m/rad",
+        size=MACRO_JOINTS,
+        source=_ASSUMED + "a brake on the motor shaft holds the joint through the gear train, "
+        "so its joint-side stiffness is the harmonic drive's torsional stiffness, 1e4-1e5 "
+        "N*m/rad for drives of this size (the brake disc itself is much stiffer); within the "
+        "explicit-update limit of the 0.5 ms plant step (check_brake_stability, docs/safety.md)",
+    )
+    damping: list[float] = param(
+        [1000.0, 1000.0, 1000.0, 100.0, 100.0],
+        unit="N*m*s/rad",
+        size=MACRO_JOINTS,
+        source=_ASSUMED + "damping ratio about 0.6 (joints 1-3) and 0.65 (4-5) on the reflected "
+        "rotor inertia N^2 I_r alone, b = 2 zeta sqrt(k N^2 I_r): the gear train's hysteresis "
+        "losses; within the explicit-update limit (check_brake_stability)",
+    )
+
+
+def brake_spectral_radius(inertia: float, stiffness: float, damping: float, step: float) -> float:
+    """Spectral radius of one braked joint's explicit update [-]: a rigid joint of inertia J
+    [kg*m^2] stepped by the plant's semi-implicit Euler with step h [s] under the brake torque
+    -k (q - q_lock) - b q' of the state one step old (the D/A reads the shaft at the step
+    before the plant applies it):
+
+        (J/h^2) (q[n+1] - 2 q[n] + q[n-1]) = -k q[n-1] - (b/h) (q[n-1] - q[n-2])
+
+    whose characteristic polynomial is z^3 - 2 z^2 + (1 + a + c) z - c with a = k h^2 / J
+    and c = b h / J (docs/safety.md); stable below 1."""
+    a = stiffness * step * step / inertia
+    c = damping * step / inertia
+    return float(max(abs(np.roots([1.0, -2.0, 1.0 + a + c, -c]))))
+
+
+def check_brake_stability(
+    brakes: BrakeParams,
+    gear_ratio: list[float],
+    rotor_inertia: list[float],
+    step: float,
+    prefix: str = "hardware.brakes.",
+) -> None:
+    """Refuses a brake whose explicit update is unstable on the plant's step: per joint the
+    spectral radius of ``brake_spectral_radius`` on the reflected rotor inertia J = N^2 I_r
+    (the joint's inertia is at least that: the links only add to the mass matrix) and on
+    2^j J (j = 1..7, up to 128 J: the links add at most a few times N^2 I_r) must stay below
+    BRAKE_STABILITY_MARGIN.
+
+    Raises:
+      ValueError: naming ``stiffness[i]`` (or ``damping[i]`` when the stiffness alone is
+        stable with the damping at its critical value on J).
+    """
+    for i in range(MACRO_JOINTS):
+        inertia = float(gear_ratio[i]) ** 2 * float(rotor_inertia[i])
+        k, b = brakes.stiffness[i], brakes.damping[i]
+        worst = max(brake_spectral_radius(inertia * 2.0**j, k, b, step) for j in range(8))
+        if worst >= BRAKE_STABILITY_MARGIN:
+            critical = 2.0 * math.sqrt(k * inertia)
+            name = (
+                "damping"
+                if brake_spectral_radius(inertia, k, critical, step) < 1.0
+                else "stiffness"
+            )
+            value = b if name == "damping" else k
+            raise ValueError(
+                f"{prefix}{name}[{i}] = {value}: the brake's explicit update on the "
+                f"{step} s plant step is unstable on the joint's reflected inertia "
+                f"{inertia:.3g} kg*m^2 (spectral radius {worst:.6f}, must be < "
+                f"{BRAKE_STABILITY_MARGIN}); lower the stiffness or bring the damping near "
+                f"2 sqrt(k J) = {critical:.3g} N*m*s/rad"
+            )
+
+
 @dataclasses.dataclass
 class HardwareParams:
-    """All sensor and actuator hardware of §2.0."""
+    """All sensor and actuator hardware of §2.0, and the macro's holding brakes."""
 
     encoder: EncoderParams = dataclasses.field(default_factory=EncoderParams)
     velocity: VelocityParams = dataclasses.field(default_factory=VelocityParams)
     gauges: StrainGaugeParams = dataclasses.field(default_factory=StrainGaugeParams)
     dac: DacParams = dataclasses.field(default_factory=DacParams)
+    brakes: BrakeParams = dataclasses.field(default_factory=BrakeParams)
 
 
 def encoder_gear_ratios(macro_gear_ratio: list[float]) -> list[float]:

@@ -19,6 +19,7 @@ from mm_drake.dynamics.safety_law import (
     servo_gate,
 )
 from mm_drake.layouts import (
+    BRAKE_COMMAND,
     FORCE_READING,
     JOINT_TARGET,
     MACRO_TORQUE,
@@ -56,6 +57,12 @@ class SafetyMonitor(LeafSystem):
 
     Any mode but stop returns to run once every fault has been absent ``clear_time``.
 
+    The brake command to the macro's holding brakes (``brake``, one flag per macro joint, 1 =
+    brake): in hold on each joint whose encoder or velocity channel is blind (the servos hold
+    the others; the blind joint's D/A keeps its last command, the brake takes what gravity
+    and the contact change), in stop on all five, kept to the end; off in run and retreat,
+    so a hold that clears releases the brakes while the servos hold again.
+
     The gate (computed outputs, direct feedthrough from the command inputs, so a run that
     never leaves run sends the D/A exactly what it would without the monitor):
       micro_tau = 0 in stop, the safe torque K_F theta - J^T M_T R^T g while the force is above
@@ -71,8 +78,8 @@ class SafetyMonitor(LeafSystem):
     group's command, N*m); macro_tau (5, the joint servos' command, N*m); joint_target (10,
     JOINT_TARGET, the macro IK's target).
     Output ports: mode, reason, source (1 each, state: the mode and reason codes of
-    ``safety_law`` and the channel, -1 for none); micro_tau (3), macro_tau (5) the gated
-    commands, N*m; joint_target (10) the gated joint target.
+    ``safety_law`` and the channel, -1 for none); brake (5, state, BRAKE_COMMAND); micro_tau
+    (3), macro_tau (5) the gated commands, N*m; joint_target (10) the gated joint target.
     """
 
     def __init__(
@@ -132,6 +139,8 @@ class SafetyMonitor(LeafSystem):
         self.DeclareStateOutputPort("mode", self._mode)
         self.DeclareStateOutputPort("reason", self._reason)
         self.DeclareStateOutputPort("source", self._source)
+        self._brake = self.DeclareDiscreteState(BRAKE_COMMAND.size)
+        self.DeclareStateOutputPort("brake", self._brake)
         memory_ticket = {self.discrete_state_ticket(self._memory)}
         self.DeclareVectorOutputPort(
             "micro_tau",
@@ -151,9 +160,15 @@ class SafetyMonitor(LeafSystem):
             self._calc_joint_target,
             memory_ticket | {self.input_port_ticket(self._joint_target.get_index())},
         )
-        self._memory_index, self._mode_index, self._reason_index, self._source_index = (
-            int(index) for index in (self._memory, self._mode, self._reason, self._source)
-        )
+        indices = (self._memory, self._mode, self._reason, self._source, self._brake)
+        (
+            self._memory_index,
+            self._mode_index,
+            self._reason_index,
+            self._source_index,
+            self._brake_index,
+        ) = (int(index) for index in indices)
+        self._brake_rows = SAFETY_MEMORY.slice("brake")
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     @classmethod
@@ -195,6 +210,7 @@ class SafetyMonitor(LeafSystem):
         discrete_state.get_mutable_value(self._mode_index)[0] = memory[SAFETY_MEMORY_MODE]
         discrete_state.get_mutable_value(self._reason_index)[0] = memory[SAFETY_MEMORY_REASON]
         discrete_state.get_mutable_value(self._source_index)[0] = memory[SAFETY_MEMORY_SOURCE]
+        discrete_state.get_mutable_value(self._brake_index)[:] = memory[self._brake_rows]
 
     def _calc_micro(self, context: Context, output: BasicVector) -> None:
         micro_gate(
