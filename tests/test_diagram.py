@@ -15,6 +15,7 @@ from mm_drake.compute.task_graph import MESSAGES
 from mm_drake.diagram import (
     GATED_COMMANDS,
     MICRO_CONTROLLER_INPUTS,
+    STATION_COMMANDS,
     MakeMacroMicroStation,
     build_diagram,
 )
@@ -22,7 +23,7 @@ from mm_drake.layouts import PLANNER_TARGETS
 from mm_drake.run import collect_log
 from mm_drake.scenario import load_scenario
 
-STATION_INPUTS = {"tau_command": 9, "f_disturbance_W": 3}
+STATION_INPUTS = {"tau_command": 9, "f_disturbance_W": 3, "brake": 5}
 STATION_OUTPUTS = {
     "q": 5,
     "q_dot": 5,
@@ -38,7 +39,15 @@ STATION_OUTPUTS = {
     "tau": 9,
     "spindle_command": 1,
 }
-TRUTH = {"state", "contact_force_W", "contact_results", "body_poses", "query_object"}
+TRUTH = {
+    "state",
+    "contact_force_W",
+    "contact_results",
+    "body_poses",
+    "query_object",
+    "brake_engaged",
+    "tau_brake",
+}
 START = 0.5
 """Inside the approach: the planner's targets and the robot move every sample, s."""
 WINDOW = 0.05
@@ -112,6 +121,9 @@ def _receiving_port(robot, message):
     gated = GATED_COMMANDS.get((message.receiver, message.input_port))
     if gated is not None:
         return robot.safety, gated
+    direct = STATION_COMMANDS.get((message.receiver, message.input_port))
+    if direct is not None:
+        return robot.station.diagram, direct
     return robot.systems[message.receiver], message.input_port
 
 

@@ -104,9 +104,9 @@ def brake_update(config, command, shaft, state, tau, actuation) -> None:
     Per joint i (of the 5 in ``command``, BRAKE_COMMAND; ``shaft`` SHAFT_STATE, the true
     q [rad], q' [rad/s]; ``state`` BRAKE_STATE; ``config`` BRAKE_CONFIG):
 
-    * the brake follows its command after a delay: while the command differs from the
-      engaged flag the timer counts; at engage_time (command on) the brake engages with its
-      anchor q_lock = q, at release_time (command off) it releases;
+    * the brake follows its command after a delay: the timer is the time since the command
+      first differed from the engaged flag; at engage_time (command on) the brake engages
+      with its anchor q_lock = q, at release_time (command off) it releases;
     * engaged, it is a spring-damper to its anchor saturated at the holding torque T:
       tau_b = -sat(k (q - q_lock) + b q', T) [N*m]; when |k (q - q_lock)| > T the disc slips
       and the anchor follows the shaft, q_lock = q - sign(q - q_lock) T / k, so a load beyond
@@ -124,7 +124,6 @@ def brake_update(config, command, shaft, state, tau, actuation) -> None:
         engaged = state[BRAKE_STATE_ENGAGED + i]
         q = shaft[SHAFT_STATE_Q + i]
         if on != engaged:
-            state[BRAKE_STATE_TIMER + i] += h
             delay = (
                 config[BRAKE_CONFIG_ENGAGE_TIME] if on > 0.5 else config[BRAKE_CONFIG_RELEASE_TIME]
             )
@@ -133,6 +132,8 @@ def brake_update(config, command, shaft, state, tau, actuation) -> None:
                 state[BRAKE_STATE_ENGAGED + i] = on
                 state[BRAKE_STATE_TIMER + i] = 0.0
                 state[BRAKE_STATE_Q_LOCK + i] = q
+            else:
+                state[BRAKE_STATE_TIMER + i] += h
         else:
             state[BRAKE_STATE_TIMER + i] = 0.0
         if engaged < 0.5:
@@ -271,6 +272,11 @@ class DacAmplifier(LeafSystem):
     def brakes(self) -> BrakeParams | None:
         """The holding brakes' parameters, or None without brakes."""
         return self._brakes
+
+    @property
+    def brake_state_index(self):
+        """Index of the discrete state group holding BRAKE_STATE (with brakes only)."""
+        return self._brake_state
 
     def torque_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """(lowest, highest) joint-side torque each channel can output, N*m."""

@@ -115,7 +115,9 @@ def test_ports():
     )
     outputs = {dut.get_output_port(i).get_name(): dut.get_output_port(i).size()
                for i in range(dut.num_output_ports())}  # fmt: skip
-    assert outputs == dict(mode=1, reason=1, source=1, micro_tau=3, macro_tau=5, joint_target=10)
+    assert outputs == dict(
+        mode=1, reason=1, source=1, brake=5, micro_tau=3, macro_tau=5, joint_target=10
+    )
 
 
 def test_nominal_contact_runs_and_the_gate_passes_the_commands_exactly():
@@ -181,6 +183,27 @@ def test_a_macro_channel_invalid_holds_the_macro(flag, reason):
     np.testing.assert_array_equal(target[JOINT_TARGET.slice("qd_d")], np.zeros(5))
     np.testing.assert_array_equal(bench.out("macro_tau"), [9.0, 2.0, 9.0, 9.0, 9.0])
     np.testing.assert_array_equal(bench.out("micro_tau"), held["micro_tau"])
+    # The blind joint's holding brake, only that one.
+    np.testing.assert_array_equal(bench.out("brake"), [0.0, 1.0, 0.0, 0.0, 0.0])
+
+
+def test_a_hold_that_clears_releases_the_brake_and_the_servos_take_the_moved_target():
+    bench = Bench()
+    np.testing.assert_array_equal(bench.out("brake"), np.zeros(5))
+    flags = np.ones(8)
+    flags[2] = 0.0
+    bench.set(encoder_valid=flags)
+    bench.step()
+    np.testing.assert_array_equal(bench.out("brake"), [0.0, 0.0, 1.0, 0.0, 0.0])
+    bench.set(encoder_valid=np.ones(8))
+    clear_ticks = round(SafetyParams().clear_time / PERIOD)
+    bench.step(clear_ticks - 1)
+    assert bench.mode == MODE_HOLD
+    np.testing.assert_array_equal(bench.out("brake"), [0.0, 0.0, 1.0, 0.0, 0.0])
+    bench.step()
+    assert bench.mode == MODE_RUN
+    np.testing.assert_array_equal(bench.out("brake"), np.zeros(5))
+    np.testing.assert_array_equal(bench.out("macro_tau"), nominal_inputs()["macro_tau"])
 
 
 @pytest.mark.parametrize(
@@ -195,9 +218,11 @@ def test_a_micro_channel_invalid_stops_and_stays_stopped(flag, reason):
     bench.step()
     assert (bench.mode, bench.reason, bench.source) == (MODE_STOP, reason, 6)
     np.testing.assert_array_equal(bench.out("micro_tau"), np.zeros(3))
+    np.testing.assert_array_equal(bench.out("brake"), np.ones(5))  # every macro brake
     bench.set(**{flag: np.ones(8)})
     bench.step(1000)
     assert bench.mode == MODE_STOP
+    np.testing.assert_array_equal(bench.out("brake"), np.ones(5))
 
 
 def test_the_normal_force_gauge_invalid_retreats_another_degrades_its_axis():
