@@ -2,7 +2,8 @@
 force far above the micro's 29.4 N payload (paper §1) now keep it below, on a shortened
 approach_slide_leave (0.3 s approach, 0.2 s press, a 30 mm slide) with the fault in the slide
 at 0.6 s. Without the monitor these runs reach 289 N (encoder), 59 N (gauge re-strike) and
-249 N (pull-off return) within 0.6 s of the onset."""
+249 N (pull-off return) within 0.6 s of the onset; the encoder case is held on the
+shoulder's holding brake to 3 s after the onset."""
 
 import numpy as np
 
@@ -14,6 +15,7 @@ from mm_drake.dynamics.safety_law import (
     REASON_GAUGE_NEEDED,
     REASON_MACRO_ENCODER,
 )
+from mm_drake.params import BrakeParams
 from mm_drake.run import safety_summary, simulate
 from mm_drake.scenario import load_scenario
 
@@ -47,12 +49,24 @@ def first_change(log, t):
     return t[changed[0]], int(log["safety_mode"][changed[0]]), int(log["safety_reason"][changed[0]])
 
 
-def test_shoulder_encoder_dropout_holds_the_macro_and_retreats():
-    log, t, peak = run("hardware.encoder.dropouts=[{channel: 1, start: 0.6}]", duration=1.2)
+def test_shoulder_encoder_dropout_holds_the_macro_on_its_brake_and_retreats():
+    """3 s after the onset. Without the brake the blind shoulder slowly falls (its D/A holds
+    its last torque, the gears are back-drivable): the macro's tip dropped 33 mm and the tool
+    struck the plate again, 54.6 N at 1.48 s. With it, the force after the onset never
+    exceeds the 10.7 N before it and the macro's tip drops 0.46 mm."""
+    log, t, peak = run("hardware.encoder.dropouts=[{channel: 1, start: 0.6}]", duration=ONSET + 3.0)
     when, mode, reason = first_change(log, t)
     assert (mode, reason) == (MODE_HOLD, REASON_MACRO_ENCODER)
     assert when - ONSET <= 2e-3
-    assert peak < PAYLOAD
+    assert t[-1] >= ONSET + 3.0 - 1e-9
+    assert peak < PAYLOAD  # to the end of the run
+    # The shoulder's brake only, engaged engage_time after the hold (plus the wire's latency).
+    braked = np.flatnonzero(log["brake"].any(axis=1))
+    assert np.all(log["brake"][braked[0] :] == [0.0, 1.0, 0.0, 0.0, 0.0])
+    assert t[braked[0]] - when <= BrakeParams().engage_time + 2e-3
+    onset = np.searchsorted(t, ONSET)
+    drop = log["x_a_W"][onset, 2] - log["x_a_W"][onset:, 2].min()
+    assert drop < 1.0e-3  # 0.46 mm measured
     summary = safety_summary(log)
     assert summary["events"][0]["kind"] == "macro_encoder"
     assert summary["events"][0]["source"] == "encoder 1 (macro joint 2)"
