@@ -5,11 +5,13 @@ Two layers, in the style of Drake's hardware station:
 * ``MakeMacroMicroStation(scenario)`` -> a ``Diagram`` holding the MultibodyPlant and SceneGraph,
   the sensors and actuators of §2.0 (quadrature encoders, dual-mode velocity estimators, the
   strain gauges behind the multiplexed A/D converter, the D/A converter and amplifiers) and the
-  spindle's own speed-mode drive. Its exported ports are what the paper's controllers touch:
+  spindle's own speed-mode drive, and the macro motors' holding brakes (in the D/A's
+  model, acting on the true shafts). Its exported ports are what the paper's controllers touch:
 
     inputs   tau_command (9)   joint-side torque commands to the D/A unit: macro 1-5, micro 1-3,
                                spindle (the spindle channel is driven by the station's own
                                spindle drive when left unconnected: see ``spindle_command``)
+             brake (5)         the macro's holding brakes, 1 = brake (unconnected: released)
              f_disturbance_W (3)  an external force pushed onto the pad, N (truth, for tests)
     outputs  q, q_dot (5)      macro joints as the encoders / velocity unit read them
              theta, theta_dot (3)  micro arm joints, likewise
@@ -24,6 +26,8 @@ Two layers, in the style of Drake's hardware station:
              tau (9)           the torque the D/A and amplifiers apply, N*m
              spindle_command (1)  the spindle drive's torque request (wire it to tau_command[8])
              state (24)        plant state (ground truth: log it, never feed it back)
+             brake_engaged (5), tau_brake (5)   the holding brakes' state and torque, N*m
+                               (ground truth, likewise)
              contact_force_W (3)  the work piece's force on the tool (ground truth)
              query_object, contact_results, body_poses   for visualisers and loggers
 
@@ -300,8 +304,9 @@ class MacroMicroDiagram:
     logged port: the station's state, contact_force_W, force_reading and tau, the planner's
     targets, f_desired (as desired_force_W), phase and o_d, the disturbance f_disturbance_W,
     the macro trajectory generator's macro_target, xdd_ad and limit_active, the force group's
-    fault as impedance_fault, those the diagram has, and the safety monitor's mode, reason and
-    source as safety_mode, safety_reason, safety_source); ``log_arrays`` splits its log.
+    fault as impedance_fault, those the diagram has, the safety monitor's mode, reason and
+    source as safety_mode, safety_reason, safety_source, and the station's brake_engaged and
+    tau_brake); ``log_arrays`` splits its log.
     ``holds`` are the partition's latency blocks on the wires; ``meshcat`` is whatever was
     passed to ``build_diagram``."""
 

@@ -230,9 +230,10 @@ def test_every_cross_unit_message_is_seen_exactly_its_latency_late(extra_latency
             )
             > 1
         )
-    # Constant on the plate: o_d (planner -> macro_ik), f_desired (planner -> safety_monitor)
-    # and the safety mode (safety_monitor -> planner, run throughout).
-    assert moving >= len(crossing) - 3
+    # Constant on the plate: o_d (planner -> macro_ik), f_desired (planner -> safety_monitor),
+    # the safety mode (safety_monitor -> planner, run throughout) and its brake command
+    # (safety_monitor -> macro_dac_write, released throughout).
+    assert moving >= len(crossing) - 4
 
 
 def test_holds_the_receivers_cannot_see_change_nothing_in_the_log():

@@ -32,6 +32,7 @@ def test_every_message_is_one_port_with_the_words_of_its_layout():
         "velocity_valid": 8,
         "f_desired": 3,
         "mode": 1,
+        "brake": 5,
     }
     for message in task_graph.MESSAGES:
         if message.port == "tau":
