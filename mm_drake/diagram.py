@@ -26,8 +26,8 @@ Two layers, in the style of Drake's hardware station:
              tau (9)           the torque the D/A and amplifiers apply, N*m
              spindle_command (1)  the spindle drive's torque request (wire it to tau_command[8])
              state (24)        plant state (ground truth: log it, never feed it back)
-             brake_engaged (5), tau_brake (5)   the holding brakes' state and torque, N*m
-                               (ground truth, likewise)
+             brake_state (20)  the holding brakes' state (layout BRAKE_STATE: engaged flags,
+                               timers, anchors, torques; ground truth, likewise)
              contact_force_W (3)  the work piece's force on the tool (ground truth)
              query_object, contact_results, body_poses   for visualisers and loggers
 
@@ -255,8 +255,7 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     builder.Connect(shafts.get_output_port(), dac.GetInputPort("shaft_state"))
     builder.Connect(dac.GetOutputPort("actuation"), plant.get_actuation_input_port())
     builder.ExportOutput(dac.GetOutputPort("tau"), "tau")
-    builder.ExportOutput(dac.GetOutputPort("brake_engaged"), "brake_engaged")
-    builder.ExportOutput(dac.GetOutputPort("tau_brake"), "tau_brake")
+    builder.ExportOutput(dac.GetOutputPort("brake_state"), "brake_state")
 
     tool = scenario.robot.tool
     spindle_v = nq + micro.spindle_joint.velocity_start()
@@ -305,8 +304,8 @@ class MacroMicroDiagram:
     targets, f_desired (as desired_force_W), phase and o_d, the disturbance f_disturbance_W,
     the macro trajectory generator's macro_target, xdd_ad and limit_active, the force group's
     fault as impedance_fault, those the diagram has, the safety monitor's mode, reason and
-    source as safety_mode, safety_reason, safety_source, and the station's brake_engaged and
-    tau_brake); ``log_arrays`` splits its log.
+    source as safety_mode, safety_reason, safety_source, and the station's brake_state);
+    ``log_arrays`` splits its log.
     ``holds`` are the partition's latency blocks on the wires; ``meshcat`` is whatever was
     passed to ``build_diagram``."""
 
@@ -555,8 +554,7 @@ def build_diagram(
         logged["impedance_fault"] = impedance.GetOutputPort("fault")
     for name in ("mode", "reason", "source"):
         logged[f"safety_{name}"] = safety.GetOutputPort(name)
-    for name in ("brake_engaged", "tau_brake"):
-        logged[name] = st.GetOutputPort(name)
+    logged["brake_state"] = st.GetOutputPort("brake_state")
     log_layout = Layout("log", **{name: port.size() for name, port in logged.items()})
     rows = builder.AddNamedSystem(
         "log_rows", Multiplexer([log_layout.field_size(name) for name in log_layout.names])

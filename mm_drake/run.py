@@ -78,7 +78,14 @@ from mm_drake.dynamics.safety_law import (
     REASON_NONE,
 )
 from mm_drake.folders import check_output_folder
-from mm_drake.layouts import ACTUATION, FORCE_READING, GAUGE_READING, MACRO_TARGET, PLANNER_TARGETS
+from mm_drake.layouts import (
+    ACTUATION,
+    BRAKE_STATE,
+    FORCE_READING,
+    GAUGE_READING,
+    MACRO_TARGET,
+    PLANNER_TARGETS,
+)
 from mm_drake.limits import run_limits
 from mm_drake.plan import APPROACH, PHASE_NAMES, SLIDE
 from mm_drake.scenario import (
@@ -169,8 +176,8 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         ),
         **{name: data[name] for name in ("limit_active", "impedance_fault") if name in data},
         **{name: data[name][:, 0] for name in SAFETY_LOG_KEYS if name in data},
-        brake=data["brake_engaged"],
-        tau_brake=data["tau_brake"],
+        brake=data["brake_state"][:, BRAKE_STATE.slice("engaged")],
+        tau_brake=data["brake_state"][:, BRAKE_STATE.slice("torque")],
     )
 
 

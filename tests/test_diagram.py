@@ -45,8 +45,7 @@ TRUTH = {
     "contact_results",
     "body_poses",
     "query_object",
-    "brake_engaged",
-    "tau_brake",
+    "brake_state",
 }
 START = 0.5
 """Inside the approach: the planner's targets and the robot move every sample, s."""

@@ -187,8 +187,9 @@ class DacAmplifier(LeafSystem):
     torque on the engaged joints (tau itself while no brake is engaged). Extra ports:
       inputs  brake (5) the brake command (BRAKE_COMMAND, 1 = brake; unconnected: released),
               shaft_state (10) the true macro q [rad], q' [rad/s] (SHAFT_STATE);
-      outputs actuation (9) N*m (state), brake_engaged (5) 1 while engaged, tau_brake (5)
-              the brake torque on each macro joint, N*m (slices of the BRAKE_STATE group).
+      outputs actuation (9) N*m (state), brake_state (20, BRAKE_STATE, state: engaged
+              flags, timers, anchors, torques), and its slices brake_engaged (5) 1 while
+              engaged and tau_brake (5) the brake torque on each macro joint, N*m.
     The brake torque enters at the next plant step: it acts on the state of one step before.
     """
 
@@ -260,6 +261,7 @@ class DacAmplifier(LeafSystem):
         self._actuation = self.DeclareDiscreteState(DAC_CHANNELS)
         self._brake_state = self.DeclareDiscreteState(BRAKE_STATE.size)
         self.DeclareStateOutputPort("actuation", self._actuation)
+        self.DeclareStateOutputPort("brake_state", self._brake_state)
         for name, field in (("brake_engaged", "engaged"), ("tau_brake", "torque")):
             self.DeclareVectorOutputPort(
                 name,
