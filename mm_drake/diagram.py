@@ -5,11 +5,13 @@ Two layers, in the style of Drake's hardware station:
 * ``MakeMacroMicroStation(scenario)`` -> a ``Diagram`` holding the MultibodyPlant and SceneGraph,
   the sensors and actuators of §2.0 (quadrature encoders, dual-mode velocity estimators, the
   strain gauges behind the multiplexed A/D converter, the D/A converter and amplifiers) and the
-  spindle's own speed-mode drive. Its exported ports are what the paper's controllers touch:
+  spindle's own speed-mode drive, and the macro motors' holding brakes (in the D/A's
+  model, acting on the true shafts). Its exported ports are what the paper's controllers touch:
 
     inputs   tau_command (9)   joint-side torque commands to the D/A unit: macro 1-5, micro 1-3,
                                spindle (the spindle channel is driven by the station's own
                                spindle drive when left unconnected: see ``spindle_command``)
+             brake (5)         the macro's holding brakes, 1 = brake (unconnected: released)
              f_disturbance_W (3)  an external force pushed onto the pad, N (truth, for tests)
     outputs  q, q_dot (5)      macro joints as the encoders / velocity unit read them
              theta, theta_dot (3)  micro arm joints, likewise
@@ -24,6 +26,8 @@ Two layers, in the style of Drake's hardware station:
              tau (9)           the torque the D/A and amplifiers apply, N*m
              spindle_command (1)  the spindle drive's torque request (wire it to tau_command[8])
              state (24)        plant state (ground truth: log it, never feed it back)
+             brake_state (20)  the holding brakes' state (layout BRAKE_STATE: engaged flags,
+                               timers, anchors, torques; ground truth, likewise)
              contact_force_W (3)  the work piece's force on the tool (ground truth)
              query_object, contact_results, body_poses   for visualisers and loggers
 
@@ -124,6 +128,11 @@ MACRO_TRAJECTORY_SIGNALS = {
 }
 """Signals a replacement of the macro trajectory generator may read besides the generator's
 messages: input port name -> (sender task, port), wired directly."""
+
+STATION_COMMANDS = {("macro_dac_write", "brake"): "brake"}
+"""The messages a D/A-write task delivers to a station input of its own, (receiver task,
+port) -> the station's input: the brake command, which the macro's D/A write sets on the
+holding brakes' coil drivers beside the torques."""
 
 LOG_PERIOD = 1.0e-3
 """Sample period of the logger, s (1 kHz: the force metrics resolve the contact transients)."""
@@ -243,11 +252,22 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
 
     dac = builder.AddNamedSystem(
-        "dac", DacAmplifier(hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))
+        "dac",
+        DacAmplifier(
+            hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio), hardware.brakes
+        ),
     )
     builder.ExportInput(dac.GetInputPort("tau_command"), "tau_command")
-    builder.Connect(dac.GetOutputPort("tau"), plant.get_actuation_input_port())
+    builder.ExportInput(dac.GetInputPort("brake"), "brake")
+    macro_v = nq + np.array([joint.velocity_start() for joint in robot.macro_joints])
+    shafts = builder.AddNamedSystem(
+        "brake_shafts", MatrixGain(_selector(np.concatenate([robot.macro_q, macro_v]), nx))
+    )
+    builder.Connect(plant.get_state_output_port(), shafts.get_input_port())
+    builder.Connect(shafts.get_output_port(), dac.GetInputPort("shaft_state"))
+    builder.Connect(dac.GetOutputPort("actuation"), plant.get_actuation_input_port())
     builder.ExportOutput(dac.GetOutputPort("tau"), "tau")
+    builder.ExportOutput(dac.GetOutputPort("brake_state"), "brake_state")
 
     tool = scenario.robot.tool
     spindle_v = nq + micro.spindle_joint.velocity_start()
@@ -296,10 +316,10 @@ class MacroMicroDiagram:
     out as ``log_layout`` (one field per logged port: the station's state, contact_force_W,
     force_reading and tau, the planner's targets, f_desired (as desired_force_W), phase and
     o_d, the disturbance f_disturbance_W, the macro trajectory generator's macro_target, xdd_ad
-    and limit_active, the force group's fault as impedance_fault, those the diagram has, and
-    the safety monitor's mode, reason and source as safety_mode, safety_reason,
-    safety_source); ``log_arrays`` splits its log. ``holds`` are the partition's latency
-    blocks on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
+    and limit_active, the force group's fault as impedance_fault, those the diagram has, the
+    safety monitor's mode, reason and source as safety_mode, safety_reason, safety_source, and
+    the station's brake_state); ``log_arrays`` splits its log. ``holds`` are the partition's
+    latency blocks on the wires; ``meshcat`` is whatever was passed to ``build_diagram``."""
 
     diagram: Diagram
     station: Station
@@ -551,6 +571,9 @@ def build_diagram(
         gated = GATED_COMMANDS.get((message.receiver, input_port))
         if gated is not None and safety is not None:
             receiver, input_port = safety, gated
+        direct = STATION_COMMANDS.get((message.receiver, input_port))
+        if direct is not None:
+            receiver, input_port = st, direct
         if not receiver.HasInputPort(input_port):
             continue
         wire(
@@ -619,6 +642,7 @@ def build_diagram(
     if safety is not None:
         for name in ("mode", "reason", "source"):
             logged[f"safety_{name}"] = safety.GetOutputPort(name)
+    logged["brake_state"] = st.GetOutputPort("brake_state")
     log_layout = Layout("log", **{name: port.size() for name, port in logged.items()})
     rows = builder.AddNamedSystem(
         "log_rows", Multiplexer([log_layout.field_size(name) for name in log_layout.names])
