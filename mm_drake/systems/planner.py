@@ -46,6 +46,11 @@ class TrajectoryPlanner(LeafSystem):
     raised to at least critical damping 2 sqrt(K_s M_s) (``retreat_damping``), so a tool
     released after a pull-off returns to X_0 without overshooting into the surface
     (``retreat_update``; the retreat state, RETREAT_STATE, is a discrete state group).
+    Outside run the task also pauses: the plan is sampled at the plan time tau = t - t_paused,
+    where t_paused (a discrete state, s) grows by one period at every tick outside run, so X_0
+    stops along the path (X_0' = X_0'' = 0 but for the retreat) and the task resumes where it
+    paused; a held macro then does not drag the micro to the end of its stroke. Without a fault
+    t_paused stays 0 and tau = t.
 
     ``plan``: an ``EquilibriumPlan`` (or subclass) to sample instead of the scenario's own.
     """
@@ -77,6 +82,7 @@ class TrajectoryPlanner(LeafSystem):
             self.DeclareStateOutputPort(name, index)
         self._indices = tuple(self._state_index.values())
         self._retreat = int(self.DeclareDiscreteState(RETREAT_STATE.size))
+        self._paused = int(self.DeclareDiscreteState(1))
         targets = self._state_index["targets"]
         for field in PLANNER_TARGETS.names:
             self.DeclareVectorOutputPort(
@@ -112,15 +118,20 @@ class TrajectoryPlanner(LeafSystem):
         phase[0] = float(plan.phase)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        t = context.get_time()
-        plan, impedance = self.plan.evaluate(t), self.plan.impedance(t)
+        mode = MODE_RUN
+        if self._safety_mode.HasValue(context):
+            mode = int(self._safety_mode.Eval(context)[0])
+        paused = discrete_state.get_mutable_value(self._paused)
+        tau = context.get_time() - paused[0]
+        plan, impedance = self.plan.evaluate(tau), self.plan.impedance(tau)
         targets, o_d, f_desired, phase = (
             discrete_state.get_mutable_value(index) for index in self._indices
         )
         self._write(plan, impedance, targets, o_d, f_desired, phase)
-        mode = MODE_RUN
-        if self._safety_mode.HasValue(context):
-            mode = int(self._safety_mode.Eval(context)[0])
+        if mode != MODE_RUN:
+            paused[0] += self._params.period
+            targets[self._xd_eq] = 0.0
+            targets[self._xdd_eq] = 0.0
         retreat = discrete_state.get_mutable_value(self._retreat)
         if mode == MODE_RUN and retreat[RETREAT_STATE_OFFSET] == 0.0:
             return

@@ -182,3 +182,39 @@ def test_min_jerk_boundary_values():
     s, ds, dds = min_jerk(1.0)
     assert (s, ds, dds) == pytest.approx((1.0, 0.0, 0.0))
     assert min_jerk(0.5)[1] == pytest.approx(1.875)
+
+
+def test_outside_run_the_task_pauses_and_resumes_where_it_paused(scenario):
+    """Hold from mid-slide for 0.2 s: X_0 stops along the path (only the retreat along the
+    normal moves it), X_0' along the path is zero, and after the hold the plan continues from
+    the plan time it paused at: the sample at t is the plan's at t - 0.2 s (plus the retreat's
+    return along the normal, which the comparison removes)."""
+    from mm_drake.dynamics.safety_law import MODE_HOLD, MODE_RUN
+
+    dut = TrajectoryPlanner(scenario)
+    period = PlannerParams().period
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    mode = dut.GetInputPort("safety_mode")
+    start = 2.0
+    mode.FixValue(context, [MODE_RUN])
+    simulator.AdvanceTo(start - 0.5 * period)
+    assert dut.plan.evaluate(start).phase == SLIDE
+    mode.FixValue(context, [MODE_HOLD])
+    o_d = dut.GetOutputPort("o_d").Eval(context)
+
+    def along_path(x):
+        return x - np.dot(x, o_d) * o_d
+
+    x_paused = along_path(dut.plan.evaluate(start).x)
+    for k in range(1, 100):
+        simulator.AdvanceTo(start + k * period + 0.5 * period)
+        np.testing.assert_allclose(along_path(dut.GetOutputPort("x_eq").Eval(context)), x_paused)
+        np.testing.assert_allclose(along_path(dut.GetOutputPort("xd_eq").Eval(context)), 0.0)
+    mode.FixValue(context, [MODE_RUN])
+    resume = start + 100 * period
+    simulator.AdvanceTo(resume + 50 * period + 0.5 * period)
+    expected = dut.plan.evaluate(resume + 50 * period - 100 * period).x
+    np.testing.assert_allclose(
+        along_path(dut.GetOutputPort("x_eq").Eval(context)), along_path(expected), atol=1e-12
+    )
