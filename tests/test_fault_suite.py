@@ -17,17 +17,7 @@ import pytest
 from mm_drake.cli import main
 from mm_drake.faults import FAULTS, case, fault_names, run_fault
 
-_BLIND_SHOULDER = (
-    "the monitor holds the macro at +1 ms and retreats the micro, but the blind shoulder (its "
-    "D/A holding its last command) is backdrivable and sinks: the micro reaches the end of its "
-    "stroke and the force climbs (safety: no brake, docs/safety.md Limits)"
-)
 KNOWN_FAILURES: dict[str, str] = {
-    "macro_encoder_dropout": "quick: peak 31.35 N at +0.55 s (x_i,z -32 mm); " + _BLIND_SHOULDER,
-    "macro_encoder_glitch": "quick: peak 32.10 N at +0.55 s (the glitched channel stays invalid "
-    "until re-homed); " + _BLIND_SHOULDER,
-    "macro_velocity_dropout": "quick: peak 136.06 N at +0.48 s, then stop at +0.54 s "
-    "(micro_stuck, arm 3); " + _BLIND_SHOULDER,
     "dac_stuck": "quick: no event within 0.55 s (carried on, peak 10.63 N), expected stopped "
     "within 50 ms: the micro_stuck check (0.5 N*m unanswered for 20 ms, arm still) never fires",
     "amplifier_off": "quick: no event within 0.55 s (carried on, peak 10.62 N), expected "
@@ -37,12 +27,6 @@ KNOWN_FAILURES: dict[str, str] = {
 """Rows of the --quick table that do not meet the acceptance, with the figures measured
 (xfail, strict: a row that starts to pass must be taken off)."""
 KNOWN_FAILURES_FULL: dict[str, str] = {
-    "macro_encoder_dropout": "full: peak 50.39 N; held at +1 ms, stop at +1.24 s (micro_stuck, "
-    "arm 1); " + _BLIND_SHOULDER,
-    "macro_encoder_glitch": "full: peak 37.70 N; held at +1 ms, stop at +0.72 s (micro_stuck, "
-    "arm 3); " + _BLIND_SHOULDER,
-    "macro_velocity_dropout": "full: peak 127.30 N; held at +1 ms, stop at +0.45 s "
-    "(micro_stuck, arm 1); " + _BLIND_SHOULDER,
     "gauge_fz_drift": "full: stopped at +1.28 s by micro_stuck on arm 3 (the true force 5 N "
     "below the reading makes the arm's torque balance J^T F look unanswered), expected no "
     "event: the drift is caught, under another name",
