@@ -48,7 +48,12 @@ s: the flag is set at the next read (0.5 ms) and the monitor sees it at its next
 (0.5 ms) plus a latency hold; 2 ms is four force ticks."""
 MOTION_DETECTION_S = 0.05
 """Detection bound of a fault only the motion shows (a stuck D/A, a dead amplifier), s: the
-monitor's stuck time (20 ms) after the arm's torque builds up past its threshold."""
+monitor's stuck time (15 ms) after the arm's momentum residual builds up past its threshold."""
+RESIDUAL_DETECTION_S = 0.15
+"""Detection bound of a drifting gauge on the normal-force axis, s: the momentum residual is
+J^T times the drift, on the f_z channel's arm (0.1 m * 4 N/s = 0.4 N*m/s at the row's rate),
+past the 0.025 N*m threshold in about 75 ms, plus the 15 ms hold; named a force residual (the
+f_z reading or that arm's actuator), not a stuck arm."""
 CONTACT_DETECTION_S = 0.05
 """Detection bound of a push off the surface, s: the monitor's contact-lost time (10 ms) after
 the force has fallen (a few ms at the impedance's 100 rad/s); a pull beyond the gauges' 50 N
@@ -171,8 +176,8 @@ FAULTS: tuple[FaultCase, ...] = (
         "gauge_fz_drift",
         "the f_z reading drifts up by 4 N/s (the true force falls as the law tracks F_d)",
         lambda t: [f"hardware.gauges.drifts=[{{channel: 2, rate: 4.0, start: {t.onset}}}]"],
-        CARRIED_ON,
-        None,
+        STOPPED,
+        RESIDUAL_DETECTION_S,
     ),
     FaultCase(
         "dac_stuck",

@@ -414,14 +414,16 @@ SAFETY_CONFIG = Layout(
     contact_lost_time=1,
     needed=3,
     stuck_torque=1,
-    stuck_speed=1,
     stuck_time=1,
+    observer_gain=1,
+    damping=3,
 )
 """The constants of ``safety_law.safety_update``: the monitor's period [s], the payload limit
 [N], the relative limit force_ratio |F_des| (inf when the task asks for no force) [N], |F_des|
 the task's nominal force [N], the clear time [s], the contact-lost fraction [-] and time [s],
-1.0 for each force channel the task's normal force needs, the stuck torque [N*m], speed
-[rad/s] and time [s]."""
+1.0 for each force channel the task's normal force needs, the stuck torque (the momentum
+observer's threshold on a micro arm's unexplained torque) [N*m] and time [s], the observer's
+gain K_o [1/s] and the flex bearings' damping D_F [N*m*s/rad]."""
 SAFETY_CONFIG_PERIOD = SAFETY_CONFIG.offset("period")
 SAFETY_CONFIG_FORCE_LIMIT = SAFETY_CONFIG.offset("force_limit")
 SAFETY_CONFIG_FORCE_RELATIVE = SAFETY_CONFIG.offset("force_relative")
@@ -431,8 +433,9 @@ SAFETY_CONFIG_LOST_FRACTION = SAFETY_CONFIG.offset("contact_lost_fraction")
 SAFETY_CONFIG_LOST_TIME = SAFETY_CONFIG.offset("contact_lost_time")
 SAFETY_CONFIG_NEEDED = SAFETY_CONFIG.offset("needed")
 SAFETY_CONFIG_STUCK_TORQUE = SAFETY_CONFIG.offset("stuck_torque")
-SAFETY_CONFIG_STUCK_SPEED = SAFETY_CONFIG.offset("stuck_speed")
 SAFETY_CONFIG_STUCK_TIME = SAFETY_CONFIG.offset("stuck_time")
+SAFETY_CONFIG_OBSERVER_GAIN = SAFETY_CONFIG.offset("observer_gain")
+SAFETY_CONFIG_DAMPING = SAFETY_CONFIG.offset("damping")
 SAFETY_CONFIG_SIZE = SAFETY_CONFIG.size
 SAFETY_MEMORY = Layout(
     "safety_memory",
@@ -448,6 +451,10 @@ SAFETY_MEMORY = Layout(
     macro_blind=5,
     q_d=5,
     micro_safe_tau=3,
+    observer_time=1,
+    momentum_integral=3,
+    residual=3,
+    observer_tau=3,
 )
 """The safety monitor's state: the mode and reason codes (``safety_law`` MODE_*, REASON_*),
 the channel the reason concerns (-1: none), 1.0 while this tick's force is above the limit
@@ -455,8 +462,11 @@ the channel the reason concerns (-1: none), 1.0 while this tick's force is above
 once the task's force was reached in run mode, the time the force has been lost [s], the time
 each micro arm's torque has been unanswered [s], the last macro D/A command of run or retreat
 [N*m], 1.0 for each macro channel whose encoder or velocity was invalid in this hold or stop,
-the last macro joint target q_d of run or retreat [rad] and the micro's safe torque
-K_F theta - J^T M_T R^T g [N*m]."""
+the last macro joint target q_d of run or retreat [rad], the micro's safe torque
+K_F theta - J^T M_T R^T g [N*m], and the micro's momentum observer
+(``safety_law.momentum_observer``): the time since it (re)started [s], the integral
+p_0 + int (tau + J^T F - D_F theta' - tau_static + r) dt [N*m*s], the residual r (each arm's
+unexplained torque) [N*m] and the torque sent to the micro's D/A on the last tick [N*m]."""
 SAFETY_MEMORY_MODE = SAFETY_MEMORY.offset("mode")
 SAFETY_MEMORY_REASON = SAFETY_MEMORY.offset("reason")
 SAFETY_MEMORY_SOURCE = SAFETY_MEMORY.offset("source")
@@ -469,6 +479,10 @@ SAFETY_MEMORY_MACRO_TAU = SAFETY_MEMORY.offset("macro_tau")
 SAFETY_MEMORY_MACRO_BLIND = SAFETY_MEMORY.offset("macro_blind")
 SAFETY_MEMORY_Q_D = SAFETY_MEMORY.offset("q_d")
 SAFETY_MEMORY_MICRO_SAFE_TAU = SAFETY_MEMORY.offset("micro_safe_tau")
+SAFETY_MEMORY_OBSERVER_TIME = SAFETY_MEMORY.offset("observer_time")
+SAFETY_MEMORY_MOMENTUM_INTEGRAL = SAFETY_MEMORY.offset("momentum_integral")
+SAFETY_MEMORY_RESIDUAL = SAFETY_MEMORY.offset("residual")
+SAFETY_MEMORY_OBSERVER_TAU = SAFETY_MEMORY.offset("observer_tau")
 SAFETY_MEMORY_SIZE = SAFETY_MEMORY.size
 RETREAT_STATE = Layout("retreat_state", offset=1, rate=1)
 """The planner's retreat of X_0 along the surface normal: the distance [m] and its rate [m/s]."""

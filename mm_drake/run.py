@@ -64,6 +64,7 @@ from mm_drake.dynamics.safety_law import (
     REASON_CONTACT_LOST,
     REASON_FORCE_LIMIT,
     REASON_FORCE_RELATIVE,
+    REASON_FORCE_RESIDUAL,
     REASON_GAUGE_DEGRADED,
     REASON_GAUGE_NEEDED,
     REASON_MACRO_ENCODER,
@@ -267,7 +268,7 @@ def _source_name(reason: int, source: int) -> str:
             if reason in (REASON_FORCE_LIMIT, REASON_FORCE_RELATIVE, REASON_CONTACT_LOST)
             else "none"
         )
-    if reason in (REASON_GAUGE_NEEDED, REASON_GAUGE_DEGRADED):
+    if reason in (REASON_GAUGE_NEEDED, REASON_GAUGE_DEGRADED, REASON_FORCE_RESIDUAL):
         return f"gauge {GAUGE_CHANNEL_NAMES[source]}"
     kind = {
         REASON_MACRO_ENCODER: "encoder",

@@ -180,7 +180,8 @@ def safety_monitor_cost(monitor) -> TaskCost:
     """One tick of the safety monitor (``SafetyMonitor``): its kernel
     ``safety_law.safety_update`` interpreted on counting inputs (the flags of the 8 encoder and
     velocity channels and the 5 gauges, |f|, the contact-loss test, the stuck test of the three
-    micro arms with J^T F_tip), on a tick in run with every check evaluated. Its memory
+    micro arms' momentum residual observer with M theta' and J^T F_tip), on a tick in run with
+    every check evaluated (the observer started and settled). Its memory
     (timers, held commands) is plain floats: their few updates are not counted."""
     from mm_drake.dynamics.safety_law import safety_update
     from mm_drake.jit import interpreted
@@ -188,7 +189,10 @@ def safety_monitor_cost(monitor) -> TaskCost:
 
     inputs = _representative_impedance_inputs()
     position = POSITION_GROUP.pack(
-        J=np.eye(3).ravel() * 0.1, J_inv=np.eye(3).ravel() * 10.0, tau_static=[0.1, 0.2, 0.3]
+        J=np.eye(3).ravel() * 0.1,
+        J_inv=np.eye(3).ravel() * 10.0,
+        mass_matrix=np.eye(3).ravel() * 3e-3,
+        tau_static=[0.1, 0.2, 0.3],
     )
     ops, _ = count(
         interpreted(safety_update),
@@ -202,7 +206,7 @@ def safety_monitor_cost(monitor) -> TaskCost:
         counted(np.array([0.5, -0.4, 0.3])),
         counted(np.zeros(5)),
         counted(np.zeros(10)),
-        SAFETY_MEMORY.pack(source=-1.0, contact_made=1.0),
+        SAFETY_MEMORY.pack(source=-1.0, contact_made=1.0, observer_time=1.0),
     )
     return TaskCost(ops, 0.0, "instrumented kernel safety_update")
 

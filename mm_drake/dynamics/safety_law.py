@@ -33,8 +33,12 @@ position/velocity or D/A channel 0-7 for encoders, velocity and micro arms, the 
     REASON_MACRO_VELOCITY  7  a macro velocity channel is invalid              -> hold
     REASON_MICRO_ENCODER   8  a micro encoder channel is invalid               -> stop
     REASON_MICRO_VELOCITY  9  a micro velocity channel is invalid              -> stop
-    REASON_MICRO_STUCK    10  a micro arm does not follow a sustained torque (its D/A stuck or
-                              its amplifier dead)                              -> stop
+    REASON_MICRO_STUCK    10  a micro arm's momentum residual (``momentum_observer``: the torque
+                              its motion shows minus the one commanded) is large on that arm
+                              alone (its D/A stuck or its amplifier dead)      -> stop
+    REASON_FORCE_RESIDUAL 11  that residual, in the pattern J^T e_k of a needed force channel k:
+                              the reading of k is wrong (a drift) or the arm it loads does not
+                              follow its command; the two look the same       -> stop
 
 While the measured force is above its limit the micro's command is its safe torque
 K_F theta - J^T M_T R^T g (gravity and flex-spring compensation only: the tip pushes on
@@ -55,19 +59,22 @@ from mm_drake.layouts import (
     PLANNER_TARGETS_CS,
     PLANNER_TARGETS_KS,
     PLANNER_TARGETS_MS,
+    POSITION_GROUP_FAULT,
     POSITION_GROUP_J,
+    POSITION_GROUP_MASS_MATRIX,
     POSITION_GROUP_TAU_STATIC,
     RETREAT_STATE_OFFSET,
     RETREAT_STATE_RATE,
     SAFETY_CONFIG_CLEAR_TIME,
+    SAFETY_CONFIG_DAMPING,
     SAFETY_CONFIG_FORCE_LIMIT,
     SAFETY_CONFIG_FORCE_NOMINAL,
     SAFETY_CONFIG_FORCE_RELATIVE,
     SAFETY_CONFIG_LOST_FRACTION,
     SAFETY_CONFIG_LOST_TIME,
     SAFETY_CONFIG_NEEDED,
+    SAFETY_CONFIG_OBSERVER_GAIN,
     SAFETY_CONFIG_PERIOD,
-    SAFETY_CONFIG_STUCK_SPEED,
     SAFETY_CONFIG_STUCK_TIME,
     SAFETY_CONFIG_STUCK_TORQUE,
     SAFETY_MEMORY_CLEAR_TIMER,
@@ -78,8 +85,12 @@ from mm_drake.layouts import (
     SAFETY_MEMORY_MACRO_TAU,
     SAFETY_MEMORY_MICRO_SAFE_TAU,
     SAFETY_MEMORY_MODE,
+    SAFETY_MEMORY_MOMENTUM_INTEGRAL,
+    SAFETY_MEMORY_OBSERVER_TAU,
+    SAFETY_MEMORY_OBSERVER_TIME,
     SAFETY_MEMORY_Q_D,
     SAFETY_MEMORY_REASON,
+    SAFETY_MEMORY_RESIDUAL,
     SAFETY_MEMORY_SOURCE,
     SAFETY_MEMORY_STUCK_TIMER,
 )
@@ -99,7 +110,8 @@ MODE_NAMES = ("run", "hold", "retreat", "stop")
     REASON_MICRO_ENCODER,
     REASON_MICRO_VELOCITY,
     REASON_MICRO_STUCK,
-) = range(11)
+    REASON_FORCE_RESIDUAL,
+) = range(12)
 REASON_NAMES = (
     "none",
     "force_limit",
@@ -112,8 +124,19 @@ REASON_NAMES = (
     "micro_encoder",
     "micro_velocity",
     "micro_stuck",
+    "force_residual",
 )
 """The reasons by code (summary.json event kinds)."""
+FORCE_PATTERN_COSINE = 0.9
+"""|cos| between a micro residual and a needed force channel's column J^T e_k above which the
+residual is named a force residual (a wrong reading of k looks like it) instead of a stuck arm:
+assumption, an actuator fault on another arm is orthogonal to J^T e_k up to the micro's
+coupling (|cos| ~ 0.01 at the centre)."""
+OBSERVER_SETTLE_TIME = 0.1
+"""Time after the momentum observer's (re)start before its residual is judged, s: assumption,
+at the start of a run the arms settle under gravity and the flex springs from rest while the
+velocity unit's period mode still reads 0 (no edge yet), a momentum error that peaks at
+0.034 N*m of residual and is gone within 0.05 s on the nominal runs (docs/safety.md)."""
 MACRO_CHANNELS = 5
 """Channels 0-4 of the position/velocity unit and the D/A are the macro's, 5-7 the micro's."""
 
@@ -128,6 +151,111 @@ def severity(mode) -> int:
     if mode == MODE_STOP:
         return 3
     return 0
+
+
+@kernel
+def momentum_observer(config, micro_sensors, position, f_tip, valid, sent, memory):
+    """One tick of the micro's generalized-momentum residual observer (De Luca & Mattone);
+    returns (arm, channel): the arm (0-2) whose residual is large alone, else -1, and the
+    needed force channel (0-2) whose J^T pattern that residual matches, else -1.
+
+    The micro's dynamics (``micro_dynamics``, base motion left out) in its momentum
+    p = M(theta) theta', with M' = J'^T M_T J + J^T M_T J':
+
+        p' = tau + J^T F_tip - D_F theta' - tau_static(theta) + J'^T M_T J theta' + d
+
+    (tau_static = K_F theta - J^T M_T R^T g, d the torque the model does not explain: zero for
+    an arm that follows its command, tau_applied - tau_sent for a stuck D/A or a dead
+    amplifier). The residual
+
+        r = K_o (p - p_0 - int_0^t (tau + J^T F - D_F theta' - tau_static + r) dt)
+
+    obeys r' = K_o (d - r): a first-order estimate of d with bandwidth K_o [1/s], from theta'
+    (no acceleration), theta (through M, J, tau_static of the position group), the gauges'
+    F_tip and the torque sent. The term J'^T M_T J theta' (second order in theta', below
+    1e-4 N*m on the tasks) and the base-motion torque (J^T M_T R^T a_o, ~0.01 N*m) are left
+    in the noise floor. Discrete form at the monitor's period h (the torque sent on the last
+    tick held over the interval): I_k = I_k-1 + h (tau_k-1 + J^T F - D_F theta' - tau_static
+    + r_k-1), r_k = K_o (p_k - I_k).
+
+    An arm is reported when |r_i| stays above ``stuck_torque`` for ``stuck_time`` while the
+    other two arms' residuals stay below half of it. A wrong force reading F_meas = F + e
+    shows as r = -J^T e (the pattern of J^T), an actuator fault as r = d e_i on its own arm.
+    Where a needed channel k's column J^T e_k points along one arm (|cos(r, J^T e_k)| >
+    FORCE_PATTERN_COSINE; near the micro's centre J^T e_z loads arm 3 alone) the two cannot be
+    told apart, and the channel is returned with the arm. The observer restarts (p_0 = p)
+    while a force channel is invalid or the position group's message is not there (its fault
+    flag, or M = 0 before its first message), and judges only OBSERVER_SETTLE_TIME after.
+
+    Args: config SAFETY_CONFIG; micro_sensors MICRO_SENSORS; position POSITION_GROUP (M, J,
+    tau_static); f_tip (3) the force reading in M [N]; valid whether every force channel is
+    valid; sent (3) the torque going to the micro's D/A this tick [N*m]; memory SAFETY_MEMORY
+    (its observer fields and stuck timers updated in place).
+    """
+    h = config[SAFETY_CONFIG_PERIOD]
+    gain = config[SAFETY_CONFIG_OBSERVER_GAIN]
+    threshold = config[SAFETY_CONFIG_STUCK_TORQUE]
+    p = np.empty_like(f_tip)
+    for i in range(3):
+        p[i] = 0.0
+        for k in range(3):
+            p[i] += (
+                position[POSITION_GROUP_MASS_MATRIX + 3 * i + k]
+                * micro_sensors[MICRO_SENSORS_THETA_DOT + k]
+            )
+    # The position group's first message (M, J, tau_static) arrives after its latency.
+    valid = valid and position[POSITION_GROUP_FAULT] == 0.0
+    valid = valid and position[POSITION_GROUP_MASS_MATRIX] > 0.0
+    started = memory[SAFETY_MEMORY_OBSERVER_TIME] > 0.0
+    for i in range(3):
+        integral = SAFETY_MEMORY_MOMENTUM_INTEGRAL + i
+        residual = SAFETY_MEMORY_RESIDUAL + i
+        if valid and started:
+            rate = (
+                memory[SAFETY_MEMORY_OBSERVER_TAU + i]
+                - position[POSITION_GROUP_TAU_STATIC + i]
+                - config[SAFETY_CONFIG_DAMPING + i] * micro_sensors[MICRO_SENSORS_THETA_DOT + i]
+                + memory[residual]
+            )
+            for k in range(3):
+                rate += position[POSITION_GROUP_J + 3 * k + i] * f_tip[k]
+            memory[integral] += h * rate
+            memory[residual] = gain * (p[i] - memory[integral])
+        else:
+            memory[integral] = p[i]
+            memory[residual] = 0.0
+        memory[SAFETY_MEMORY_OBSERVER_TAU + i] = sent[i]
+    memory[SAFETY_MEMORY_OBSERVER_TIME] = memory[SAFETY_MEMORY_OBSERVER_TIME] + h if valid else 0.0
+    settled = memory[SAFETY_MEMORY_OBSERVER_TIME] >= OBSERVER_SETTLE_TIME
+    arm = -1
+    for i in range(3):
+        timer = SAFETY_MEMORY_STUCK_TIMER + i
+        alone = True
+        for k in range(3):
+            if k != i and abs(memory[SAFETY_MEMORY_RESIDUAL + k]) >= 0.5 * threshold:
+                alone = False
+        if settled and alone and abs(memory[SAFETY_MEMORY_RESIDUAL + i]) > threshold:
+            memory[timer] += h
+        else:
+            memory[timer] = 0.0
+        if memory[timer] >= config[SAFETY_CONFIG_STUCK_TIME] * (1.0 - 1e-9):
+            arm = i
+    channel = -1
+    if arm >= 0:
+        r_norm = 0.0
+        for i in range(3):
+            r_norm += memory[SAFETY_MEMORY_RESIDUAL + i] ** 2
+        for k in range(3):
+            if config[SAFETY_CONFIG_NEEDED + k] > 0.5:
+                dot = 0.0
+                c_norm = 0.0
+                for i in range(3):
+                    c = position[POSITION_GROUP_J + 3 * k + i]
+                    dot += c * memory[SAFETY_MEMORY_RESIDUAL + i]
+                    c_norm += c * c
+                if dot * dot > FORCE_PATTERN_COSINE**2 * r_norm * c_norm:
+                    channel = k
+    return arm, channel
 
 
 @kernel
@@ -225,27 +353,19 @@ def safety_update(
     for k in range(MACRO_CHANNELS):
         if encoder_valid[k] < 0.5 and severity(new_mode) <= severity(MODE_HOLD):
             new_mode, reason, source = MODE_HOLD, REASON_MACRO_ENCODER, k
-    # A micro arm that does not follow its command: the accelerating torque
-    # tau - tau_static + J^T F_tip [N*m] (what the command adds to the arm's static balance)
-    # stays large while the arm does not move. Judged only with every force channel valid.
+    # A micro arm that does not follow its command: its momentum residual (the torque its
+    # motion shows that the command, the flex bearings, gravity and J^T F do not explain).
     limp_before = memory[SAFETY_MEMORY_LIMP] > 0.5
+    sent = np.empty_like(f_tip)
     for i in range(3):
-        sent = memory[SAFETY_MEMORY_MICRO_SAFE_TAU + i] if limp_before else micro_command[i]
-        drive = sent - position[POSITION_GROUP_TAU_STATIC + i]
-        for k in range(3):
-            drive += position[POSITION_GROUP_J + 3 * k + i] * f_tip[k]
-        speed = abs(micro_sensors[MICRO_SENSORS_THETA_DOT + i])
-        timer = SAFETY_MEMORY_STUCK_TIMER + i
-        if (
-            all_valid
-            and abs(drive) > config[SAFETY_CONFIG_STUCK_TORQUE]
-            and (speed < config[SAFETY_CONFIG_STUCK_SPEED])
-        ):
-            memory[timer] += h
-        else:
-            memory[timer] = 0.0
-        if memory[timer] >= config[SAFETY_CONFIG_STUCK_TIME] * (1.0 - 1e-9):
-            new_mode, reason, source = MODE_STOP, REASON_MICRO_STUCK, MACRO_CHANNELS + i
+        sent[i] = memory[SAFETY_MEMORY_MICRO_SAFE_TAU + i] if limp_before else micro_command[i]
+    arm, channel = momentum_observer(
+        config, micro_sensors, position, f_tip, all_valid, sent, memory
+    )
+    if channel >= 0:
+        new_mode, reason, source = MODE_STOP, REASON_FORCE_RESIDUAL, channel
+    elif arm >= 0:
+        new_mode, reason, source = MODE_STOP, REASON_MICRO_STUCK, MACRO_CHANNELS + arm
     for k in range(MACRO_CHANNELS, MACRO_CHANNELS + 3):
         if velocity_valid[k] < 0.5:
             new_mode, reason, source = MODE_STOP, REASON_MICRO_VELOCITY, k

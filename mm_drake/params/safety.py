@@ -73,23 +73,29 @@ class SafetyParams:
         ),
     )
     stuck_torque: float = param(
-        0.5,
+        0.025,
         unit="N*m",
-        source=_ASSUMED + "an accelerating torque tau - tau_static + J^T F_tip above 0.5 N*m on a "
-        "micro arm (inertia ~0.02 kg*m^2: 25 rad/s^2) must move it; above the model errors of "
-        "the law's static torque (~0.05 N*m), below the 10 N * 0.1 m torque of the task",
-    )
-    stuck_speed: float = param(
-        0.05,
-        unit="rad/s",
-        source=_ASSUMED + "a micro arm slower than 0.05 rad/s (5 mm/s at the tip) under that "
-        "torque does not follow its command; 25 rad/s^2 gives that speed in 2 ms",
+        source=_ASSUMED + "1.7 x the nominal momentum residual's sustained peak (the "
+        "largest |r_i| held for stuck_time) over the Figure 8 task approach_slide_leave, 0.0144 "
+        "N*m on arm 3, 1.35 x the largest over the bundled tasks, 0.0185 N*m (deburr_edge, a "
+        "velocity-unit glitch on arm 2); from the quantised encoders, the dual-mode velocity, "
+        "the 12-bit A/D and D/A (docs/safety.md); an arm's unexplained torque above it (the "
+        "others below half of it) is a stuck D/A, a dead amplifier or a wrong force reading",
     )
     stuck_time: float = param(
-        0.02,
+        0.015,
         unit="s",
-        source=_ASSUMED + "the torque must stay unanswered 20 ms (10x the 2 ms response) before "
-        "the channel is declared stuck (D/A stuck or amplifier dead): the micro then stops",
+        source=_ASSUMED + "the residual must stay above stuck_torque 15 ms: the touch, "
+        "the velocity unit's glitches (0.39 N*m for one tick, then ~0.06 N*m for ~10 ms on "
+        "deburr_edge) give nominal peaks that last less; a torque error is persistent",
+    )
+    observer_gain: float = param(
+        100.0,
+        unit="1/s",
+        source=_ASSUMED + "bandwidth K_o of the momentum residual observer (time "
+        "constant 10 ms): a torque step is seen at 63 % in 10 ms, within the 50 ms detection "
+        "bound with the 15 ms hold, while the velocity unit's quantisation (a momentum noise "
+        "times K_o) stays below the threshold",
     )
 
     def _validate_extra(self, prefix: str) -> None:

@@ -50,9 +50,11 @@ class SafetyMonitor(LeafSystem):
       min(force_limit, force_ratio |F_des|) -> retreat, with the micro's safe torque at the
       next D/A write; below contact_lost_fraction |F_des| for contact_lost_time after the
       contact was made, while the plan asks for at least |F_des| / 2 -> retreat;
-    * the micro's command and motion: an arm whose accelerating torque
-      |tau - tau_static + J^T F_tip| stays above stuck_torque [N*m] for stuck_time while it
-      turns slower than stuck_speed [rad/s] (its D/A stuck or its amplifier dead) -> stop.
+    * the micro's command and motion: the momentum residual of each arm
+      (``safety_law.momentum_observer``, r' = K_o (d - r) with d the torque the command, the
+      flex bearings, gravity and J^T F_tip do not explain); an arm whose |r| stays above
+      stuck_torque [N*m] for stuck_time while the other arms' stay below half of it (its D/A
+      stuck or its amplifier dead) -> stop.
 
     Any mode but stop returns to run once every fault has been absent ``clear_time``.
 
@@ -76,13 +78,20 @@ class SafetyMonitor(LeafSystem):
     """
 
     def __init__(
-        self, params: SafetyParams | None = None, *, period: float, desired_force: float
+        self,
+        params: SafetyParams | None = None,
+        *,
+        period: float,
+        desired_force: float,
+        damping=(0.0, 0.0, 0.0),
     ) -> None:
         """Args:
           params: thresholds and recovery (default SafetyParams()).
           period: the monitor's period, s (the force group's, ``impedance.force_period``).
           desired_force: |F_des|, the task's nominal force, N (0: no force task; the
             relative force limit and the contact-lost check are then off).
+          damping: the flex bearings' damping D_F of the micro's arms, N*m*s/rad (the momentum
+            observer's model, ``robot.micro.flex_bearing_damping``).
 
         Raises:
           ValueError: naming the field for a bad parameter.
@@ -97,6 +106,9 @@ class SafetyMonitor(LeafSystem):
         p = self._params
         needed = np.zeros(3)
         needed[p.needed_gauge_channels] = 1.0
+        damping = np.asarray(damping, dtype=float)
+        if damping.shape != (3,) or not np.all(np.isfinite(damping) & (damping >= 0.0)):
+            raise ValueError(f"damping = {damping!r}: must be 3 finite numbers >= 0 N*m*s/rad")
         relative = p.force_ratio * desired_force if desired_force > 0.0 else np.inf
         self.config = SAFETY_CONFIG.pack(
             period=period,
@@ -108,8 +120,9 @@ class SafetyMonitor(LeafSystem):
             contact_lost_time=p.contact_lost_time,
             needed=needed,
             stuck_torque=p.stuck_torque,
-            stuck_speed=p.stuck_speed,
             stuck_time=p.stuck_time,
+            observer_gain=p.observer_gain,
+            damping=damping,
         )
         self.config.flags.writeable = False
         self.period = period
@@ -165,7 +178,12 @@ class SafetyMonitor(LeafSystem):
         if task.kind in ("approach_slide_leave", "polish", "deburr"):
             edge = task.edge_force_N if task.kind == "deburr" else 0.0
             force = math.hypot(task.desired_force_N, edge)
-        return cls(scenario.safety, period=scenario.impedance.force_period, desired_force=force)
+        return cls(
+            scenario.safety,
+            period=scenario.impedance.force_period,
+            desired_force=force,
+            damping=scenario.robot.micro.flex_bearing_damping,
+        )
 
     @property
     def params(self) -> SafetyParams:

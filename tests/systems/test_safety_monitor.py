@@ -9,9 +9,11 @@ from mm_drake.dynamics.safety_law import (
     MODE_RETREAT,
     MODE_RUN,
     MODE_STOP,
+    OBSERVER_SETTLE_TIME,
     REASON_CONTACT_LOST,
     REASON_FORCE_LIMIT,
     REASON_FORCE_RELATIVE,
+    REASON_FORCE_RESIDUAL,
     REASON_GAUGE_DEGRADED,
     REASON_GAUGE_NEEDED,
     REASON_MACRO_ENCODER,
@@ -240,20 +242,28 @@ def test_contact_lost_after_contact_was_made():
 
 
 def test_a_micro_arm_that_does_not_follow_its_torque_stops():
-    """1 N*m of accelerating torque on arm 2 (inertia ~0.02 kg*m^2: 50 rad/s^2) with the arm at
-    rest for stuck_time (40 ticks) is a stuck D/A or a dead amplifier."""
-    ticks = round(SafetyParams().stuck_time / PERIOD)
-    bench = Bench()
-    command = nominal_inputs()["micro_tau"] + np.array([0.0, 1.0, 0.0])
-    bench.set(micro_tau=command)
-    bench.step(ticks - 1)
-    assert bench.mode == MODE_RUN
-    bench.step()
-    assert (bench.mode, bench.reason, bench.source) == (MODE_STOP, REASON_MICRO_STUCK, 6)
-    moving = Bench()
-    moving.set(micro_tau=command, micro_sensors=MICRO_SENSORS.pack(theta_dot=[0.0, 0.5, 0.0]))
-    moving.step(4 * ticks)
-    assert moving.mode == MODE_RUN
+    """0.1 N*m more command than the arm's motion shows on arm 2 (it stays at rest): the
+    residual has converged to -0.1 N*m within the observer's settle time (10 / K_o), so
+    stuck_time after it the arm is declared stuck (a D/A stuck or a dead amplifier). The same
+    torque on arm 3, which J^T e_z loads, is a force residual of the needed f_z channel."""
+    params = SafetyParams()
+    settle = round(OBSERVER_SETTLE_TIME / PERIOD)
+    ticks = settle + round(params.stuck_time / PERIOD) - 1
+    position = POSITION_GROUP.pack(
+        J=J, J_inv=np.eye(3) * 10.0, mass_matrix=np.eye(3) * 3e-3, tau_static=TAU_STATIC
+    )
+    for arm, reason, source in ((1, REASON_MICRO_STUCK, 6), (2, REASON_FORCE_RESIDUAL, 2)):
+        command = nominal_inputs()["micro_tau"] + 0.1 * np.eye(3)[arm]
+        bench = Bench()
+        bench.set(micro_tau=command, position_group=position)
+        bench.step(ticks - 2)
+        assert bench.mode == MODE_RUN
+        bench.step(2)
+        assert (bench.mode, bench.reason, bench.source) == (MODE_STOP, reason, source)
+    still = Bench()
+    still.set(position_group=position)  # the command the model explains: no residual
+    still.step(4 * ticks)
+    assert still.mode == MODE_RUN
 
 
 def test_retreat_steps_out_and_returns_at_the_reapproach_speed():
