@@ -28,11 +28,13 @@ KNOWN_FAILURES: dict[str, str] = {
     "until re-homed); " + _BLIND_SHOULDER,
     "macro_velocity_dropout": "quick: peak 136.06 N at +0.48 s, then stop at +0.54 s "
     "(micro_stuck, arm 3); " + _BLIND_SHOULDER,
-    "dac_stuck": "quick: no event within 0.55 s (carried on, peak 10.63 N), expected stopped "
-    "within 50 ms: the micro_stuck check (0.5 N*m unanswered for 20 ms, arm still) never fires",
+    "dac_stuck": "quick: stopped at +53 ms (micro_stuck, arm 1), expected within 50 ms: the "
+    "stuck D/A's missing torque is the law's drift away from the held command, 0.035 N*m at "
+    "+50 ms; the momentum residual (10 ms lag) passes the 0.025 N*m threshold at +38 ms, then "
+    "the 15 ms hold the velocity unit's glitches need",
     "amplifier_off": "quick: no event within 0.55 s (carried on, peak 10.62 N), expected "
-    "stopped within 50 ms: the micro_stuck check (0.5 N*m unanswered for 20 ms, arm still) "
-    "never fires",
+    "stopped within 50 ms: micro arm 2's command in the slide is 0.005-0.017 N*m, its momentum "
+    "residual below the 0.025 N*m threshold (the nominal floor is 0.0185 N*m)",
 }
 """Rows of the --quick table that do not meet the acceptance, with the figures measured
 (xfail, strict: a row that starts to pass must be taken off)."""
