@@ -49,10 +49,10 @@ s: the flag is set at the next read (0.5 ms) and the monitor sees it at its next
 MOTION_DETECTION_S = 0.05
 """Detection bound of a fault only the motion shows (a stuck D/A, a dead amplifier), s: the
 monitor's stuck time (15 ms) after the arm's momentum residual builds up past its threshold."""
-RESIDUAL_DETECTION_S = 0.15
+RESIDUAL_DETECTION_S = 0.2
 """Detection bound of a drifting gauge on the normal-force axis, s: the momentum residual is
 J^T times the drift, on the f_z channel's arm (0.1 m * 4 N/s = 0.4 N*m/s at the row's rate),
-past the 0.025 N*m threshold in about 75 ms, plus the 15 ms hold; named a force residual (the
+past the 0.045 N*m threshold in about 120 ms, plus the 15 ms hold; named a force residual (the
 f_z reading or that arm's actuator), not a stuck arm."""
 CONTACT_DETECTION_S = 0.05
 """Detection bound of a push off the surface, s: the monitor's contact-lost time (10 ms) after

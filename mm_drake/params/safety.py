@@ -73,13 +73,14 @@ class SafetyParams:
         ),
     )
     stuck_torque: float = param(
-        0.025,
+        0.045,
         unit="N*m",
-        source=_ASSUMED + "1.7 x the nominal momentum residual's sustained peak (the "
-        "largest |r_i| held for stuck_time) over the Figure 8 task approach_slide_leave, 0.0144 "
-        "N*m on arm 3, 1.35 x the largest over the bundled tasks, 0.0185 N*m (deburr_edge, a "
-        "velocity-unit glitch on arm 2); from the quantised encoders, the dual-mode velocity, "
-        "the 12-bit A/D and D/A (docs/safety.md); an arm's unexplained torque above it (the "
+        source=_ASSUMED + "1.6 x the nominal momentum residual's sustained peak (the "
+        "largest |r_i| held for stuck_time) over the Figure 8 task, 0.028 N*m on arm 3 in its "
+        "shortened form (0.3 s approach: the base-motion torque the observer leaves out), "
+        "0.0144 N*m in the full one, 0.0185 N*m on the other bundled tasks; from the quantised "
+        "encoders, the dual-mode velocity, the 12-bit A/D and D/A (docs/safety.md); an arm's "
+        "unexplained torque above it (the "
         "others below half of it) is a stuck D/A, a dead amplifier or a wrong force reading",
     )
     stuck_time: float = param(
