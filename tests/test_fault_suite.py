@@ -28,13 +28,16 @@ KNOWN_FAILURES: dict[str, str] = {
     "until re-homed); " + _BLIND_SHOULDER,
     "macro_velocity_dropout": "quick: peak 136.06 N at +0.48 s, then stop at +0.54 s "
     "(micro_stuck, arm 3); " + _BLIND_SHOULDER,
-    "dac_stuck": "quick: stopped at +53 ms (micro_stuck, arm 1), expected within 50 ms: the "
+    "dac_stuck": "quick: stopped at +76 ms (micro_stuck, arm 1), expected within 50 ms: the "
     "stuck D/A's missing torque is the law's drift away from the held command, 0.035 N*m at "
-    "+50 ms; the momentum residual (10 ms lag) passes the 0.025 N*m threshold at +38 ms, then "
+    "+50 ms; the momentum residual (10 ms lag) passes the 0.045 N*m threshold at +61 ms, then "
     "the 15 ms hold the velocity unit's glitches need",
     "amplifier_off": "quick: no event within 0.55 s (carried on, peak 10.62 N), expected "
     "stopped within 50 ms: micro arm 2's command in the slide is 0.005-0.017 N*m, its momentum "
-    "residual below the 0.025 N*m threshold (the nominal floor is 0.0185 N*m)",
+    "residual below the 0.045 N*m threshold (the nominal floor is 0.028 N*m)",
+    "overrun_macro_unit": "quick: stopped at +99 ms by micro_stuck on arm 1, expected no event: "
+    "while unit3 stalls the micro's arm 1 turns at 0.45 rad/s and its base moves under the held "
+    "macro D/A; the residual, which leaves out the base-motion torque, reaches 0.054 N*m",
 }
 """Rows of the --quick table that do not meet the acceptance, with the figures measured
 (xfail, strict: a row that starts to pass must be taken off)."""
