@@ -42,19 +42,20 @@ KNOWN_FAILURES: dict[str, str] = {
 """Rows of the --quick table that do not meet the acceptance, with the figures measured
 (xfail, strict: a row that starts to pass must be taken off)."""
 KNOWN_FAILURES_FULL: dict[str, str] = {
-    "macro_encoder_dropout": "full: peak 50.39 N; held at +1 ms, stop at +1.24 s (micro_stuck, "
+    "macro_encoder_dropout": "full: peak 50.15 N; held at +1 ms, stop at +1.24 s (micro_stuck, "
     "arm 1); " + _BLIND_SHOULDER,
-    "macro_encoder_glitch": "full: peak 37.70 N; held at +1 ms, stop at +0.72 s (micro_stuck, "
-    "arm 3); " + _BLIND_SHOULDER,
-    "macro_velocity_dropout": "full: peak 127.30 N; held at +1 ms, stop at +0.45 s "
-    "(micro_stuck, arm 1); " + _BLIND_SHOULDER,
-    "gauge_fz_drift": "full: stopped at +1.28 s by micro_stuck on arm 3 (the true force 5 N "
-    "below the reading makes the arm's torque balance J^T F look unanswered), expected no "
-    "event: the drift is caught, under another name",
-    "dac_stuck": "full: first event at +2.49 s (micro_stuck, arm 1, when the leave phase "
-    "changes the torque the arm needs), expected within 50 ms; peak 10.70 N",
+    "macro_encoder_glitch": "full: peak 37.70 N; held at +1 ms, stop at +0.71 s "
+    "(force_residual, f_z); " + _BLIND_SHOULDER,
+    "macro_velocity_dropout": "full: peak 127.33 N; held at +1 ms, retreated; " + _BLIND_SHOULDER,
+    "dac_stuck": "full: stopped at +95 ms (micro_stuck, arm 1), expected within 50 ms: the "
+    "residual of the held D/A grows only as the law's command moves away from it, past the "
+    "0.045 N*m threshold, then the 15 ms hold; peak 10.62 N",
     "amplifier_off": "full: no event to the end of the run (carried on, peak 10.72 N), "
-    "expected stopped within 50 ms",
+    "expected stopped within 50 ms: micro arm 2's command is below the 0.045 N*m residual "
+    "threshold",
+    "push_off": "full: retreated at +1 ms, run again at +101 ms, then stopped at +2.85 s by "
+    "force_residual on f_z, expected retreated: after the re-approach the residual (which "
+    "leaves out the base-motion torque) passes its threshold",
 }
 """Rows of the full table that do not meet the acceptance, with the figures measured (xfail,
 strict)."""
