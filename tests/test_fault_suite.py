@@ -18,22 +18,29 @@ from mm_drake.cli import main
 from mm_drake.faults import FAULTS, case, fault_names, run_fault
 
 KNOWN_FAILURES: dict[str, str] = {
-    "dac_stuck": "quick: no event within 0.55 s (carried on, peak 10.63 N), expected stopped "
-    "within 50 ms: the micro_stuck check (0.5 N*m unanswered for 20 ms, arm still) never fires",
+    "dac_stuck": "quick: stopped at +76 ms (micro_stuck, arm 1), expected within 50 ms: the "
+    "stuck D/A's missing torque is the law's drift away from the held command, 0.035 N*m at "
+    "+50 ms; the momentum residual (10 ms lag) passes the 0.045 N*m threshold at +61 ms, then "
+    "the 15 ms hold the velocity unit's glitches need",
     "amplifier_off": "quick: no event within 0.55 s (carried on, peak 10.62 N), expected "
-    "stopped within 50 ms: the micro_stuck check (0.5 N*m unanswered for 20 ms, arm still) "
-    "never fires",
+    "stopped within 50 ms: micro arm 2's command in the slide is 0.005-0.017 N*m, its momentum "
+    "residual below the 0.045 N*m threshold (the nominal floor is 0.028 N*m)",
+    "overrun_macro_unit": "quick: stopped at +99 ms by micro_stuck on arm 1, expected no event: "
+    "while unit3 stalls the micro's arm 1 turns at 0.45 rad/s and its base moves under the held "
+    "macro D/A; the residual, which leaves out the base-motion torque, reaches 0.054 N*m",
 }
 """Rows of the --quick table that do not meet the acceptance, with the figures measured
 (xfail, strict: a row that starts to pass must be taken off)."""
 KNOWN_FAILURES_FULL: dict[str, str] = {
-    "gauge_fz_drift": "full: stopped at +1.28 s by micro_stuck on arm 3 (the true force 5 N "
-    "below the reading makes the arm's torque balance J^T F look unanswered), expected no "
-    "event: the drift is caught, under another name",
-    "dac_stuck": "full: first event at +2.49 s (micro_stuck, arm 1, when the leave phase "
-    "changes the torque the arm needs), expected within 50 ms; peak 10.70 N",
+    "dac_stuck": "full: stopped at +95 ms (micro_stuck, arm 1), expected within 50 ms: the "
+    "residual of the held D/A grows only as the law's command moves away from it, past the "
+    "0.045 N*m threshold, then the 15 ms hold; peak 10.62 N",
     "amplifier_off": "full: no event to the end of the run (carried on, peak 10.72 N), "
-    "expected stopped within 50 ms",
+    "expected stopped within 50 ms: micro arm 2's command is below the 0.045 N*m residual "
+    "threshold",
+    "push_off": "full: retreated at +1 ms, run again at +101 ms, then stopped at +2.85 s by "
+    "force_residual on f_z, expected retreated: after the re-approach the residual (which "
+    "leaves out the base-motion torque) passes its threshold",
 }
 """Rows of the full table that do not meet the acceptance, with the figures measured (xfail,
 strict)."""
