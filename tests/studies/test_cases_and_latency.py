@@ -106,11 +106,12 @@ def test_bad_cases_are_refused_with_the_field():
 
 
 def test_4khz_is_beyond_the_c31s_and_the_remote_gauges_cross_units():
-    # The force update, its sensor reads, the safety monitor and the D/A write cost more than
-    # the 250 us period on a C31 (mm-drake partition): unit 2 is over its capacity.
+    # The force update (exact kinematics), its sensor reads, the safety monitor and the D/A
+    # write every 250 us load unit 2 on its C31 above the 70 % limit (mm-drake partition).
     summary_4k = partition_summary(make_case("rate", 4000.0))
     assert not summary_4k["feasible"]
-    assert summary_4k["violations"][0].startswith("unit2 is over by ")
+    assert summary_4k["violations"][0].startswith("unit2 is ")
+    assert "above compute.max_utilisation = 70.0 %" in summary_4k["violations"][0]
     paper = partition_summary(make_case("latency", 2000.0, extra_latency=2e-3))
     remote = partition_summary(
         make_case("latency", 2000.0, extra_latency=2e-3, partition="gauges_remote")
