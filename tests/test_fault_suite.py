@@ -38,9 +38,6 @@ KNOWN_FAILURES_FULL: dict[str, str] = {
     "amplifier_off": "full: no event to the end of the run (carried on, peak 10.72 N), "
     "expected stopped within 50 ms: micro arm 2's command is below the 0.045 N*m residual "
     "threshold",
-    "push_off": "full: retreated at +1 ms, run again at +101 ms, then stopped at +2.85 s by "
-    "force_residual on f_z, expected retreated: after the re-approach the residual (which "
-    "leaves out the base-motion torque) passes its threshold",
 }
 """Rows of the full table that do not meet the acceptance, with the figures measured (xfail,
 strict)."""
