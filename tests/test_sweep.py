@@ -310,7 +310,7 @@ def test_the_2x2_grid_is_identical_on_ray_and_locally(tmp_path):
             for path in (local, ray)
         ]
         for summary in summaries:
-            del summary["wall_time_s"], summary["realtime_factor"]
+            del summary["wall_time_s"], summary["realtime_factor"], summary["run_id"]
         assert summaries[0] == summaries[1]
         with (
             np.load(local / "cases" / here.name / "log.npz") as a,
