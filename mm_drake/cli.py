@@ -311,6 +311,18 @@ def _describe(parser: argparse.ArgumentParser, description: str, epilog: str | N
     parser.formatter_class = HelpFormatter
 
 
+def _add_quiet(parser: argparse.ArgumentParser) -> None:
+    """A sub-command's own --quiet, the same as mm-drake --quiet (left unset when not given)."""
+    parser.add_argument(
+        "--quiet",
+        dest="verbosity",
+        action="store_const",
+        const=-1,
+        default=argparse.SUPPRESS,
+        help="as mm-drake --quiet: no progress bar, warnings only",
+    )
+
+
 def _add(sub, name: str, *, help: str, description: str, epilog: str | None = None):
     return sub.add_parser(
         name, help=help, description=description, epilog=epilog, formatter_class=HelpFormatter
@@ -451,14 +463,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also show the run live in a MeshCat browser window",
     )
-    run.add_argument(
-        "--quiet",
-        dest="verbosity",
-        action="store_const",
-        const=-1,
-        default=argparse.SUPPRESS,
-        help="as mm-drake --quiet: no progress bar, warnings only",
-    )
+    _add_quiet(run)
     run.set_defaults(func=_run)
 
     sweep = _add(
@@ -522,14 +527,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--resume", action="store_true", help="keep the finished cases in --out, run the rest"
     )
     sweep.add_argument("--html", action="store_true", help="write each case's animation.html")
-    sweep.add_argument(
-        "--quiet",
-        dest="verbosity",
-        action="store_const",
-        const=-1,
-        default=argparse.SUPPRESS,
-        help="as mm-drake --quiet: no progress bar, warnings only",
-    )
+    _add_quiet(sweep)
     sweep.set_defaults(func=_sweep)
 
     replay = _add(

@@ -353,13 +353,10 @@ def _run_local(todo, run_one, out_dir, workers, finish) -> None:
                 if worker.case is None:
                     continue
                 if worker.connection in ready or worker.connection.poll():
-                    try:
-                        status, result, error, wall = worker.connection.recv()
-                    except (EOFError, OSError):
-                        pass
-                    else:
+                    message = _receive(worker.connection)
+                    if message is not None:
                         case, worker.case = worker.case, None
-                        finish(case, status, result, error, wall, None)
+                        finish(case, *message, None)
                         continue
                 if worker.process.sentinel in ready or not worker.process.is_alive():
                     worker.process.join()
@@ -377,6 +374,15 @@ def _run_local(todo, run_one, out_dir, workers, finish) -> None:
             if worker.case is None:
                 worker.process.join(5.0)
             worker.stop()
+
+
+def _receive(connection):
+    """A worker's (status, result, error, wall) message, or None when its pipe broke (the
+    worker died; its sentinel says how)."""
+    try:
+        return connection.recv()
+    except (EOFError, OSError):
+        return None
 
 
 def _death(exitcode: int | None) -> str:
