@@ -62,6 +62,7 @@ from mm_drake.compute.apply import connect_with_latency, initialize_holds
 from mm_drake.compute.overrun import freeze_message, stalled_tasks
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
 from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, periods, task
+from mm_drake.dispatch import skip_witness_lookup
 from mm_drake.hardware.dac_amplifier import DacAmplifier
 from mm_drake.hardware.position_velocity_unit import PositionVelocityUnit
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
@@ -300,6 +301,7 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
         add_live_visualization(builder, (plant, robot.scene_graph), meshcat)
     diagram = builder.Build()
     diagram.set_name("macro_micro_station")
+    skip_witness_lookup(diagram)
     return Station(diagram=diagram, robot=robot)
 
 
@@ -653,6 +655,7 @@ def build_diagram(
     builder.Connect(rows.get_output_port(), logger.get_input_port())
     diagram = builder.Build()
     diagram.set_name("macro_micro_robot")
+    skip_witness_lookup(diagram)  # the controllers (and any replacement) too
     return MacroMicroDiagram(
         diagram=diagram,
         station=station,
