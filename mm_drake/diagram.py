@@ -558,7 +558,14 @@ def build_diagram(
             builder.Connect(output, input_)
             return
         hold = connect_with_latency(
-            builder, report, sender, receiver, output, input_, exact=exact_holds
+            builder,
+            report,
+            sender,
+            receiver,
+            output,
+            input_,
+            exact=exact_holds,
+            step=scenario.time_step,
         )
         if hold is not None:
             holds.append(hold)

@@ -35,8 +35,20 @@ n = floor(L / g): the receiver sees tick k iff m T_r - k T_s > L, i.e. (a multip
 >= (n + 1) g, i.e. > L'. The hold samples at the middle, L' = (n + 1/2) g
 (``WireDelay.hold_latency``): g/2 away from every receiver instant, so the strict order never
 rests on two event times being equal in floating point, and on the grid of g/2, which the
-other tasks' instants usually share (no new simulator instants). ``exact=True`` builds every
-hold, observable or not, with the exact L: the reference the tests compare with.
+other tasks' instants usually share. ``exact=True`` builds every hold, observable or not, with
+the exact L: the reference the tests compare with.
+
+On the simulation's step grid. A hold sampled at t_k + L' = k T_s + (n + 1/2) g is on the
+grid of g/2 in exact arithmetic, but Drake computes its event times as offset + j * period in
+floating point, which differs by an ulp from the plant's j' * h at about a quarter of them
+(measured: the paper's one built hold, T_s = 5 ms, L' = 2.5 ms, added 54 simulator steps per
+simulated second, each a step of ~1e-17 s). When the simulation's step h (the plant's) is
+given and g/2 is a whole multiple of it, the hold is instead ``DiscreteTimeDelay(h, d)``
+sampled at every step, d = L' / h - 1: the receiver at t reads what the delay presented after
+its update at t - h, the sample it took at t - h - d h = t - L', i.e. the sender's last tick
+before t - L', as above, and every event time is the plant's own j * h (bitwise, the same
+period and offset 0). The samples it takes at the sender's ticks never reach a receiver
+(t - L' is always half a g away from them).
 
 Every hold that is built starts from its input's initial value: :func:`initialize_holds` (run
 by ``MacroMicroDiagram.initialize``) sets its state to what its input reads after the
@@ -58,7 +70,7 @@ from pydrake.systems.framework import (
     LeafSystem,
     OutputPort,
 )
-from pydrake.systems.primitives import ZeroOrderHold
+from pydrake.systems.primitives import DiscreteTimeDelay, ZeroOrderHold
 
 from mm_drake.compute.partition import PartitionReport
 from mm_drake.hardware.delay import TransportDelay
@@ -93,6 +105,8 @@ class WireDelay:
     latency: float
     period: float
     receiver_period: float
+    step: float | None = None
+    """The simulation's step h, s (the plant's), or None: see ``grid_steps``."""
 
     @property
     def grid(self) -> float:
@@ -110,21 +124,44 @@ class WireDelay:
         g = self.grid
         return (math.floor(self.latency / g + 1e-9) + 0.5) * g
 
-    def make_system(self, size: int, *, exact: bool = False) -> LeafSystem | TransportDelay:
+    @property
+    def grid_steps(self) -> int | None:
+        """d = L' / h - 1 when the hold can sample at every simulation step h (``step`` given
+        and g/2 a whole multiple of h, both on the 1 ns grid), else None (module docstring)."""
+        if self.step is None:
+            return None
+        h = round(self.step / _NS)
+        if h < 1 or abs(h * _NS - self.step) > 1e-6 * self.step:
+            return None
+        g = round(self.grid / _NS)
+        if g % (2 * h):
+            return None
+        return round(self.hold_latency / _NS) // h - 1
+
+    def make_system(
+        self, size: int, *, exact: bool = False
+    ) -> LeafSystem | TransportDelay | DiscreteTimeDelay:
         """The Drake block that delays a ``size``-vector by ``hold_latency`` (or, with
-        ``exact``, by the latency itself; module docstring)."""
+        ``exact``, by the latency itself; module docstring): on the simulation's step grid
+        when ``grid_steps`` allows it."""
+        steps = None if exact else self.grid_steps
+        if steps is not None:
+            return DiscreteTimeDelay(self.step, steps, size)
         latency = self.latency if exact else self.hold_latency
         if latency < self.period:
             return ZeroOrderHold(self.period, size, latency)
         return TransportDelay(latency - self.period, self.period, size)
 
 
-def wire_delays(report: PartitionReport) -> dict[tuple[str, str], WireDelay]:
-    """(sender task, receiver task) -> WireDelay for every message that crosses units."""
+def wire_delays(
+    report: PartitionReport, step: float | None = None
+) -> dict[tuple[str, str], WireDelay]:
+    """(sender task, receiver task) -> WireDelay for every message that crosses units, with
+    the simulation's ``step`` (s, or None)."""
     periods = report.periods
     return {
         (c.sender, c.receiver): WireDelay(
-            c.sender, c.receiver, c.port, c.latency, periods[c.sender], periods[c.receiver]
+            c.sender, c.receiver, c.port, c.latency, periods[c.sender], periods[c.receiver], step
         )
         for c in report.connections
         if c.crosses_units
@@ -140,13 +177,15 @@ def connect_with_latency(
     input_port: InputPort,
     *,
     exact: bool = False,
-) -> LeafSystem | TransportDelay | None:
+    step: float | None = None,
+) -> LeafSystem | TransportDelay | DiscreteTimeDelay | None:
     """Connects ``output_port`` (of the system running task ``sender``) to ``input_port`` (of
     the system running ``receiver``), through the partition's hold when the two tasks are on
     different units (a named system ``delay_<sender>_<receiver>_<port>``) and the receiver
-    can observe it (``WireDelay.observable``), sampled at ``WireDelay.hold_latency``; with
-    ``exact``, through a hold of the exact latency whether observable or not. Returns the
-    hold, or None for a direct connection.
+    can observe it (``WireDelay.observable``), sampled at ``WireDelay.hold_latency`` (at
+    every simulation ``step``, s, where ``WireDelay.grid_steps`` allows); with ``exact``,
+    through a hold of the exact latency whether observable or not. Returns the hold, or None
+    for a direct connection.
 
     Raises:
       ValueError: if ``sender`` or ``receiver`` is not a task of the report.
@@ -154,7 +193,7 @@ def connect_with_latency(
     for role, task in (("sender", sender), ("receiver", receiver)):
         if task not in report.assignment:
             raise ValueError(f"{role} = {task!r}: not a task of the partition")
-    delay = wire_delays(report).get((sender, receiver))
+    delay = wire_delays(report, step).get((sender, receiver))
     if delay is None or not (exact or delay.observable):
         builder.Connect(output_port, input_port)
         return None

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import DiscreteTimeDelay, ZeroOrderHold
 
 from mm_drake.compute.apply import WireDelay, connect_with_latency, initialize_holds, wire_delays
 from mm_drake.compute.costs import TaskCost
@@ -162,9 +163,10 @@ class _Source(_Ticker):
         state.get_mutable_vector(0).SetFromVector([-1.0])
 
 
-def _received(sender_period, receiver_period, latency, *, exact, horizon):
+def _received(sender_period, receiver_period, latency, *, exact, horizon, step=None, times=None):
     """What the receiver read at each of its ticks in [0, horizon], through the hold of a
-    message of latency L between units (or directly when the hold is elided)."""
+    message of latency L between units (or directly when the hold is elided), built for a
+    simulation ``step``; ``times`` (a list) collects the time of every simulator step."""
     tasks = [
         Task("planner", sender_period, TaskCost(OpCounts(), 0.0, "hand")),
         Task("macro_ik", receiver_period, TaskCost(OpCounts(), 0.0, "hand")),
@@ -193,9 +195,12 @@ def _received(sender_period, receiver_period, latency, *, exact, horizon):
         source.get_output_port(),
         recorder.get_input_port(),
         exact=exact,
+        step=step,
     )
     diagram = builder.Build()
     simulator = Simulator(diagram)
+    if times is not None:
+        simulator.set_monitor(lambda context: times.append(context.get_time()))
     context = simulator.get_mutable_context()
     initialize_holds(diagram, [] if hold is None else [hold], context)
     simulator.Initialize()
@@ -246,19 +251,10 @@ def test_an_observable_hold_shows_each_sample_exactly_latency_late(
     horizon = 60e-3
     hold, seen = _received(sender_period, receiver_period, latency, exact=False, horizon=horizon)
     assert hold is not None
-    # Independent expectation: at t = m T_r the receiver reads the sender's tick k (value k,
-    # -1 before the first) with the largest k T_s < t - L; the tick at 0 leaves -1 until
-    # the next: the source's initial value is what the hold starts from.
-    n_s = round(sender_period * 1e9)
-    n_l = round(latency * 1e9)
-    expected = []
-    for m in range(len(seen)):
-        age = round(m * receiver_period * 1e9) - n_l  # t - L in ns
-        k = (age - 1) // n_s if age > 0 else -1  # no tick yet: the initial -1
-        expected.append(float(k))
-    np.testing.assert_array_equal(seen, expected)
+    np.testing.assert_array_equal(seen, _expected(sender_period, receiver_period, latency, seen))
     # The hold samples at the middle of L's gcd interval, and the receiver sees what the
     # exact latency shows it.
+    n_s, n_l = round(sender_period * 1e9), round(latency * 1e9)
     g = round(np.gcd(n_s, round(receiver_period * 1e9)))
     assert hold.get_name().startswith("delay_planner_macro_ik")
     assert round(wire_delay_of(sender_period, receiver_period, latency).hold_latency * 1e9) == (
@@ -268,5 +264,61 @@ def test_an_observable_hold_shows_each_sample_exactly_latency_late(
     np.testing.assert_array_equal(seen, exact)
 
 
-def wire_delay_of(sender_period, receiver_period, latency):
-    return WireDelay("planner", "macro_ik", "o_d", latency, sender_period, receiver_period)
+def _expected(sender_period, receiver_period, latency, seen):
+    """Independent expectation: at t = m T_r the receiver reads the sender's tick k (value k,
+    -1 before the first) with the largest k T_s < t - L; the tick at 0 leaves -1 until the
+    next: the source's initial value is what the hold starts from."""
+    n_s = round(sender_period * 1e9)
+    n_l = round(latency * 1e9)
+    expected = []
+    for m in range(len(seen)):
+        age = round(m * receiver_period * 1e9) - n_l  # t - L in ns
+        k = (age - 1) // n_s if age > 0 else -1  # no tick yet: the initial -1
+        expected.append(float(k))
+    return expected
+
+
+@pytest.mark.parametrize(
+    "sender_period, receiver_period, latency, steps",
+    [
+        (5e-3, 2e-3, 2.7083e-3, 4),  # the paper's macro_trajectory -> macro_state: L' = 2.5 ms
+        (2e-3, 4e-3, 4.5e-3, 9),  # g = 2 ms: L' = 5 ms, beyond T_s
+        (5e-3, 5e-3, 6.2e-3, 14),  # same rate: g = T, L' = 7.5 ms
+    ],
+)
+def test_a_hold_on_the_step_grid_samples_at_every_step_and_adds_no_instant(
+    sender_period, receiver_period, latency, steps
+):
+    """Given the simulation's step h (0.5 ms) with g/2 a multiple of it, the hold is a
+    DiscreteTimeDelay at h: the receiver sees each sample exactly L late, and the simulator
+    meets no instant off the grid of h (no doubled instant an ulp apart)."""
+    horizon, h = 60e-3, 0.5e-3
+    times = []
+    hold, seen = _received(
+        sender_period, receiver_period, latency, exact=False, horizon=horizon, step=h, times=times
+    )
+    assert isinstance(hold, DiscreteTimeDelay)
+    assert wire_delay_of(sender_period, receiver_period, latency, h).grid_steps == steps
+    np.testing.assert_array_equal(seen, _expected(sender_period, receiver_period, latency, seen))
+    # Leave out the steps that end where _received stops to read (0.1 us past a receiver
+    # tick); every other step (and the monitor's call at initialization) is on the grid of
+    # h, each grid instant once.
+    t = np.array(times)
+    stops = np.abs((t - 1e-7) / receiver_period - np.round((t - 1e-7) / receiver_period)) < 1e-6
+    events = t[~stops]
+    np.testing.assert_array_equal(events, np.arange(len(events)) * h)  # from t = 0
+    assert len(events) == round(horizon / h) + 1
+
+
+def test_no_step_grid_where_half_the_gcd_is_not_a_whole_number_of_steps():
+    """g = 0.5 ms and h = 0.5 ms: L' = (n + 1/2) g is between two steps, so the hold stays a
+    ZeroOrderHold at its own offset (and shows the same as without a step)."""
+    delay = wire_delay_of(2e-3, 0.5e-3, 1.3e-3, 0.5e-3)
+    assert delay.grid_steps is None
+    assert isinstance(delay.make_system(1), ZeroOrderHold)
+    _, seen = _received(2e-3, 0.5e-3, 1.3e-3, exact=False, horizon=20e-3, step=0.5e-3)
+    np.testing.assert_array_equal(seen, _expected(2e-3, 0.5e-3, 1.3e-3, seen))
+
+
+def wire_delay_of(sender_period, receiver_period, latency, step=None):
+    return WireDelay("planner", "macro_ik", "o_d", latency, sender_period, receiver_period, step)
