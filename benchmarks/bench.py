@@ -1,7 +1,9 @@
 """``make bench``: wall time of the whole Figure 9 diagram against the plant alone, and where the
 time goes.
 
-In one process, pinned to one CPU:
+In one process, pinned to one CPU (1, 2 and 2c built side by side and advanced in turn, CHUNK
+simulated seconds each, so that a burst of load on the machine falls on all of them alike;
+built afresh for each of ``--rounds`` rounds, each chunk's time the minimum over the rounds):
 
 1. the full diagram of the default scenario (``build_diagram``), simulated for ``--duration``
    seconds from the scenario's start: wall seconds per simulated second;
@@ -12,6 +14,17 @@ In one process, pinned to one CPU:
 2b. the plant alone again from the state the full run ended in (sliding on the plate, pressed)
    with the torques the D/A applied then held constant: the plant's cost in contact, which the
    full run pays for most of its span (``ratio_to_plant_in_contact``);
+2c. the layers of Drake's share, stripped: the full diagram with every
+   Python system's body emptied (every method taking ``context`` a no-op: events keep their
+   state, outputs keep the value they were allocated with) and the D/A's actuation state set
+   to the holding torque of 2, so its plant does what the plant alone does; and the same with
+   the logger's period made longer than the run. Their differences split the diagram's time
+   into: the plant's step (2), Drake's per-step work for the other leaf systems with the
+   dispatch of every Python event and the pybind11 calls around it (emptied, no logger,
+   minus 2), the logger (emptied minus emptied without logger: its sampling and Multiplexer,
+   not the Python outputs it makes other systems compute), and the Python bodies with
+   everything they make Drake do (full minus emptied: the pydrake calls, the outputs they
+   evaluate, the plant's extra work in contact);
 3. a second run of the full diagram for ``--profile-duration`` seconds with every Python
    system's callbacks wrapped by a timer (how: below), giving each system's share.
 
@@ -31,9 +44,10 @@ which run warm.
 
 Writes ``--out`` (JSON): full_wall_s_per_sim_s, plant_wall_s_per_sim_s, ratio,
 realtime_factor, simulator_counts (steps and updates per simulated second), start (cold, warm,
-compile seconds), shares (per system: seconds per simulated second, share of the profiled wall
-time, calls into the system per simulated second, microseconds per call), and the machine
-with the packages' versions.
+compile seconds), layers (2c: the stripped runs and the split of the full diagram's time),
+shares (per system: seconds per simulated second, share of the profiled wall time, calls into
+the system per simulated second, microseconds per call), and the machine with the packages'
+versions.
 """
 
 from __future__ import annotations
@@ -56,12 +70,14 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
+from mm_drake import diagram as diagram_module
 from mm_drake.diagram import build_diagram
 from mm_drake.plant import add_robot
 from mm_drake.scenario import Scenario, load_scenario
 
 DEFAULT_SCENARIO = "approach_slide_leave"
 PROGRESS_STEP = 0.25  # s of simulated time between progress lines
+CHUNK = 0.05  # s of simulated time each interleaved simulator advances in turn
 
 
 def advance_with_progress(simulator: Simulator, duration: float, label: str) -> float:
@@ -85,6 +101,40 @@ def advance_with_progress(simulator: Simulator, duration: float, label: str) -> 
     return wall
 
 
+def advance_interleaved(
+    simulators: dict[str, Simulator], duration: float, step: float, label: str
+) -> dict[str, np.ndarray]:
+    """Advances every simulator by ``duration`` in chunks of about CHUNK simulated seconds
+    (each chunk's end on the grid of the plant's ``step``, bitwise as the plant computes its
+    own event times, so the chunk ends add no simulator steps), taking them in turn (the first
+    one first in odd chunks, last in even ones), so a burst of load on the machine falls on
+    all alike; prints progress. Returns each one's wall time per chunk, s."""
+    names = list(simulators)
+    per_chunk = max(1, int(round(CHUNK / step)))
+    chunks = max(1, int(round(duration / step)) // per_chunk)
+    walls = {name: np.zeros(chunks) for name in names}
+    starts = {name: round(sim.get_context().get_time() / step) for name, sim in simulators.items()}
+    report_every = max(1, int(round(PROGRESS_STEP / CHUNK)))
+    for k in range(chunks):
+        for name in names if k % 2 == 0 else names[::-1]:
+            simulator = simulators[name]
+            target = (starts[name] + (k + 1) * per_chunk) * step
+            tic = time.perf_counter()
+            simulator.AdvanceTo(target)
+            walls[name][k] = time.perf_counter() - tic
+        if (k + 1) % report_every == 0 or k + 1 == chunks:
+            end = "\n" if k + 1 == chunks or not sys.stdout.isatty() else ""
+            done = (k + 1) * per_chunk * step
+            spent = sum(float(w[: k + 1].sum()) for w in walls.values())
+            print(
+                f"\r  {label}: {done:5.2f} / {chunks * per_chunk * step:.2f} sim s, "
+                f"{spent:6.2f} wall s",
+                end=end,
+                flush=True,
+            )
+    return walls
+
+
 def full_diagram_simulator(scenario: Scenario):
     """The Figure 9 diagram at the scenario's start, initialized."""
     built = build_diagram(scenario)
@@ -94,43 +144,23 @@ def full_diagram_simulator(scenario: Scenario):
     return built, simulator
 
 
-def time_full(scenario: Scenario, duration: float) -> tuple[float, np.ndarray, dict]:
-    """Wall s per simulated s of the full diagram, the plant's initial state, and the
-    simulator's counts per simulated second (steps, discrete and unrestricted updates)."""
-    built, simulator = full_diagram_simulator(scenario)
-    plant = built.station.robot.plant
-    context = plant.GetMyContextFromRoot(simulator.get_context())
-    x0 = plant.GetPositionsAndVelocities(context).copy()
-    simulator.ResetStatistics()
-    wall = advance_with_progress(simulator, duration, "full diagram")
-    counts = {
-        "steps_per_sim_s": simulator.get_num_steps_taken() / duration,
-        "discrete_updates_per_sim_s": simulator.get_num_discrete_updates() / duration,
-        "unrestricted_updates_per_sim_s": simulator.get_num_unrestricted_updates() / duration,
-        "publishes_per_sim_s": simulator.get_num_publishes() / duration,
-    }
-    end_context = plant.GetMyContextFromRoot(simulator.get_context())
-    contact = {
-        "x": plant.GetPositionsAndVelocities(end_context).copy(),
-        "u": plant.get_actuation_input_port().Eval(end_context).copy(),
-    }
-    return wall / duration, x0, counts, contact
+def holding_torque(plant, x: np.ndarray) -> np.ndarray:
+    """u = -B^T tau_g(x): the actuation holding the actuated joints against gravity at x."""
+    scratch = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(scratch, x)
+    return -plant.MakeActuationMatrix().T @ plant.CalcGravityGeneralizedForces(scratch)
 
 
-def time_plant_alone(
-    scenario: Scenario, x0: np.ndarray, duration: float, actuation: np.ndarray | None = None
-) -> tuple[float, float]:
-    """Wall s per simulated s of the plant alone from x0, with constant ``actuation`` (default:
-    holding the actuated joints against gravity at x0), and the largest number of point
-    contacts seen at the progress instants."""
+def plant_alone_simulator(
+    scenario: Scenario, x0: np.ndarray, actuation: np.ndarray | None = None
+) -> tuple[Simulator, object]:
+    """The plant alone from x0 with constant ``actuation`` (default: the holding torque at
+    x0), initialized, and the plant."""
     builder = DiagramBuilder()
     robot = add_robot(builder, scenario.robot, time_step=scenario.time_step)
     plant = robot.plant
     if actuation is None:
-        scratch = plant.CreateDefaultContext()
-        plant.SetPositionsAndVelocities(scratch, x0)
-        tau_g = plant.CalcGravityGeneralizedForces(scratch)
-        actuation = -plant.MakeActuationMatrix().T @ tau_g
+        actuation = holding_torque(plant, x0)
     source = builder.AddNamedSystem("holding_torque", ConstantVectorSource(actuation))
     builder.Connect(source.get_output_port(), plant.get_actuation_input_port())
     diagram = builder.Build()
@@ -139,10 +169,141 @@ def time_plant_alone(
         plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()), x0
     )
     simulator.Initialize()
+    return simulator, plant
+
+
+def time_plant_alone(
+    scenario: Scenario, x0: np.ndarray, duration: float, actuation: np.ndarray | None = None
+) -> tuple[float, int]:
+    """Wall s per simulated s of the plant alone from x0 with constant ``actuation``, and the
+    number of point contacts at the end."""
+    simulator, plant = plant_alone_simulator(scenario, x0, actuation)
     wall = advance_with_progress(simulator, duration, "plant alone ")
     context = plant.GetMyContextFromRoot(simulator.get_context())
     contacts = plant.get_contact_results_output_port().Eval(context).num_point_pair_contacts()
     return wall / duration, contacts
+
+
+# --- layers: the diagram with its Python bodies emptied ------------------------------------------
+
+
+def context_methods(cls: type) -> dict[str, object]:
+    """The methods of ``cls`` (its own, not inherited) whose first argument after ``self`` is
+    ``context``: the event, output and helper callbacks."""
+    found = {}
+    for attribute, function in vars(cls).items():
+        if inspect.isfunction(function):
+            parameters = list(inspect.signature(function).parameters)
+            if len(parameters) >= 2 and parameters[1] == "context":
+                found[attribute] = function
+    return found
+
+
+def _do_nothing(*args, **kwargs) -> None:
+    return None
+
+
+def _state_group_of_output(system: LeafSystem, context, port_name: str) -> int:
+    """The discrete state group a state output port of ``system`` shows (found by writing a
+    marker into each group of matching size in turn and reading the port)."""
+    port = system.GetOutputPort(port_name)
+    for group in range(context.num_discrete_state_groups()):
+        value = context.get_discrete_state(group).value()
+        if value.size != port.size():
+            continue
+        saved = value.copy()
+        marker = np.arange(1.0, port.size() + 1.0) * np.pi
+        context.SetDiscreteState(group, marker)
+        found = np.array_equal(port.Eval(context), marker)
+        context.SetDiscreteState(group, saved)
+        if found:
+            return group
+    raise LookupError(f"{system.get_name()}.{port_name}: not a state output port")
+
+
+def emptied_diagram_simulator(
+    scenario: Scenario, classes: dict[type, str], actuation: np.ndarray, *, logger: bool
+) -> Simulator:
+    """The full diagram built with every method taking ``context`` of ``classes`` a no-op
+    (restored afterwards: the diagram keeps the no-ops it was built with), the D/A's
+    actuation state set to ``actuation``; without ``logger``, the logger samples once in a
+    million simulated seconds."""
+    saved = {(cls, name): f for cls in classes for name, f in context_methods(cls).items()}
+    log_sink = diagram_module.VectorLogSink
+    if not logger:
+        diagram_module.VectorLogSink = lambda size, period: log_sink(size, 1e6)
+    try:
+        for cls, name in saved:
+            setattr(cls, name, _do_nothing)
+        built = build_diagram(scenario)
+    finally:
+        for (cls, name), function in saved.items():
+            setattr(cls, name, function)
+        diagram_module.VectorLogSink = log_sink
+    simulator = Simulator(built.diagram)
+    root = simulator.get_mutable_context()
+    built.initialize(root)
+    dac = built.station.diagram.GetSubsystemByName("dac")
+    dac_context = dac.GetMyMutableContextFromRoot(root)
+    dac_context.SetDiscreteState(_state_group_of_output(dac, dac_context, "actuation"), actuation)
+    simulator.Initialize()
+    return simulator
+
+
+def time_stripped(scenario: Scenario, duration: float, rounds: int) -> tuple[dict, dict, dict]:
+    """The full diagram, the plant alone (1. and 2. of the module docstring) and the emptied
+    diagram with and without its logger (2c), built afresh in each of ``rounds`` rounds and
+    advanced interleaved; each chunk's time is its minimum over the rounds (the run least
+    disturbed by the machine's other load).
+
+    Returns wall s per simulated s of each ("full", "plant", "emptied", "emptied_no_logger"),
+    the full run's simulator counts per simulated second (steps, discrete and unrestricted
+    updates, publishes; the last round), and its end state {"x", "u"} (plant state and
+    actuation)."""
+    step = scenario.time_step
+    best: dict[str, np.ndarray] = {}
+    for r in range(rounds):
+        built, full = full_diagram_simulator(scenario)
+        plant = built.station.robot.plant
+        x0 = plant.GetPositionsAndVelocities(plant.GetMyContextFromRoot(full.get_context())).copy()
+        holding = holding_torque(plant, x0)
+        classes = python_system_classes(built.diagram)
+        simulators = {
+            "full": full,
+            "plant": plant_alone_simulator(scenario, x0, holding)[0],
+            "emptied": emptied_diagram_simulator(scenario, classes, holding, logger=True),
+            "emptied_no_logger": emptied_diagram_simulator(
+                scenario, classes, holding, logger=False
+            ),
+        }
+        full.ResetStatistics()
+        walls = advance_interleaved(simulators, duration, step, f"round {r + 1}/{rounds}")
+        for name, chunk_walls in walls.items():
+            best[name] = np.minimum(best[name], chunk_walls) if name in best else chunk_walls
+    simulated = full.get_context().get_time()
+    counts = {
+        "steps_per_sim_s": full.get_num_steps_taken() / simulated,
+        "discrete_updates_per_sim_s": full.get_num_discrete_updates() / simulated,
+        "unrestricted_updates_per_sim_s": full.get_num_unrestricted_updates() / simulated,
+        "publishes_per_sim_s": full.get_num_publishes() / simulated,
+    }
+    end_context = plant.GetMyContextFromRoot(full.get_context())
+    contact = {
+        "x": plant.GetPositionsAndVelocities(end_context).copy(),
+        "u": plant.get_actuation_input_port().Eval(end_context).copy(),
+    }
+    return {name: float(w.sum()) / simulated for name, w in best.items()}, counts, contact
+
+
+def layer_split(walls: dict[str, float]) -> dict[str, float]:
+    """The full diagram's wall s per simulated s split by the stripped runs (2c)."""
+    return {
+        "plant step (the plant alone)": walls["plant"],
+        "Drake's per-step work and the Python events' dispatch": walls["emptied_no_logger"]
+        - walls["plant"],
+        "logger (sampling, Multiplexer)": walls["emptied"] - walls["emptied_no_logger"],
+        "Python bodies and what they make Drake do": walls["full"] - walls["emptied"],
+    }
 
 
 # --- per-system exclusive time -------------------------------------------------------------------
@@ -197,12 +358,8 @@ def python_system_classes(diagram: Diagram) -> dict[type, str]:
 def instrument(classes: dict[type, str], timer: SystemTimer) -> None:
     """Wraps the methods taking ``context`` first of each class (before any is constructed)."""
     for cls, name in classes.items():
-        for attribute, function in list(vars(cls).items()):
-            if not inspect.isfunction(function):
-                continue
-            parameters = list(inspect.signature(function).parameters)
-            if len(parameters) >= 2 and parameters[1] == "context":
-                setattr(cls, attribute, timer.wrap(name, function))
+        for attribute, function in context_methods(cls).items():
+            setattr(cls, attribute, timer.wrap(name, function))
 
 
 def profile_shares(scenario: Scenario, duration: float) -> tuple[dict, float]:
@@ -267,17 +424,29 @@ def machine_info(cpu: int | None) -> dict:
     }
 
 
-VERSIONED_PACKAGES = ("mm_drake", "drake", "pin", "osqp", "numba", "numpy", "scipy")
+VERSIONED_PACKAGES = {
+    "mm_drake": "mm_drake",
+    "drake": "pydrake",
+    "pin": "pinocchio",
+    "osqp": "osqp",
+    "numba": "numba",
+    "numpy": "numpy",
+    "scipy": "scipy",
+}
+"""Distribution name -> the module it installs (whose ``__version__`` is the fallback when the
+distribution has no metadata, e.g. mm_drake run from a source tree on PYTHONPATH)."""
 
 
 def package_versions() -> dict[str, str | None]:
-    """Installed versions of the packages the timings depend on (None: not installed)."""
+    """Versions of the packages the timings depend on: the installed distribution's, else the
+    imported module's ``__version__`` (None: neither)."""
     versions = {}
-    for name in VERSIONED_PACKAGES:
+    for name, module in VERSIONED_PACKAGES.items():
         try:
             versions[name] = importlib.metadata.version(name)
         except importlib.metadata.PackageNotFoundError:
-            versions[name] = None
+            imported = sys.modules.get(module)
+            versions[name] = getattr(imported, "__version__", None) if imported else None
     return versions
 
 
@@ -326,9 +495,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--profile-duration", type=float, default=1.0, help="simulated s of the profiled run"
     )
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=2,
+        help="rounds of the interleaved timings (each chunk's minimum over them is kept)",
+    )
     args = parser.parse_args(argv)
     if not (args.duration > 0.0 and args.profile_duration > 0.0):
         parser.error("--duration and --profile-duration must be > 0")
+    if args.rounds < 1:
+        parser.error("--rounds must be >= 1")
     cpu = pin_to_one_cpu()
     scenario = load_scenario(args.scenario)
     duration = min(args.duration, scenario.duration_s)
@@ -339,14 +516,20 @@ def main(argv: list[str] | None = None) -> int:
         f"  start to 10 ms simulated: cold cache {starts['cold_start_s']:.1f} s, warm "
         f"{starts['warm_start_s']:.1f} s (kernel compile {starts['compile_s']:.1f} s)"
     )
-    full, x0, counts, contact = time_full(scenario, duration)
-    plant_only, _ = time_plant_alone(scenario, x0, duration)
+    walls, counts, contact = time_stripped(scenario, duration, args.rounds)
+    full, plant_only = walls["full"], walls["plant"]
     plant_contact, contacts = time_plant_alone(scenario, contact["x"], duration, contact["u"])
+    layers = {
+        "emptied_wall_s_per_sim_s": walls["emptied"],
+        "emptied_no_logger_wall_s_per_sim_s": walls["emptied_no_logger"],
+        "split_wall_s_per_sim_s": layer_split(walls),
+    }
     shares, profiled = profile_shares(scenario, min(args.profile_duration, duration))
     results = {
         "scenario": args.scenario,
         "time_step_s": scenario.time_step,
         "simulated_s": duration,
+        "rounds": args.rounds,
         "full_wall_s_per_sim_s": full,
         "plant_wall_s_per_sim_s": plant_only,
         "ratio": full / plant_only,
@@ -355,6 +538,7 @@ def main(argv: list[str] | None = None) -> int:
         "ratio_to_plant_in_contact": full / plant_contact,
         "realtime_factor": 1.0 / full,
         "simulator_counts": counts,
+        "layers": layers,
         "start": starts,
         "profiled_wall_s_per_sim_s": profiled,
         "shares": shares,
@@ -379,6 +563,16 @@ def main(argv: list[str] | None = None) -> int:
         f"{counts['discrete_updates_per_sim_s']:.0f}, unrestricted "
         f"{counts['unrestricted_updates_per_sim_s']:.0f}"
     )
+    emptied, bare = (
+        layers["emptied_wall_s_per_sim_s"],
+        layers["emptied_no_logger_wall_s_per_sim_s"],
+    )
+    print(
+        f"\nlayers (the diagram with its Python bodies emptied: {emptied:.3f} wall s/sim s, "
+        f"without its logger {bare:.3f}):"
+    )
+    for name, seconds in layers["split_wall_s_per_sim_s"].items():
+        print(f"  {name:56s} {seconds:7.3f} {100 * seconds / full:5.1f}%")
     print(f"\nwhere the time goes (profiled run, {profiled:.3f} wall s/sim s):")
     print(f"{'system':50s} {'s/sim s':>8s} {'share':>6s} {'calls/s':>8s} {'us/call':>8s}")
     for name, row in shares.items():
