@@ -17,7 +17,8 @@ built afresh for each of ``--rounds`` rounds, each chunk's time the minimum over
 2c. the layers of Drake's share, stripped: the full diagram with every
    Python system's body emptied (every method taking ``context`` a no-op: events keep their
    state, outputs keep the value they were allocated with) and the D/A's actuation state set
-   to the holding torque of 2, so its plant does what the plant alone does; and the same with
+   to the holding torque of 2, so its plant does what the plant alone does (its state after
+   0.5 s simulated is bitwise the plant alone's); and the same with
    the logger's period made longer than the run. Their differences split the diagram's time
    into: the plant's step (2), Drake's per-step work for the other leaf systems with the
    dispatch of every Python event and the pybind11 calls around it (emptied, no logger,
@@ -225,9 +226,12 @@ def emptied_diagram_simulator(
     scenario: Scenario, classes: dict[type, str], actuation: np.ndarray, *, logger: bool
 ) -> Simulator:
     """The full diagram built with every method taking ``context`` of ``classes`` a no-op
-    (restored afterwards: the diagram keeps the no-ops it was built with), the D/A's
-    actuation state set to ``actuation``; without ``logger``, the logger samples once in a
-    million simulated seconds."""
+    (restored afterwards: the diagram keeps the no-ops it was built with), the state behind
+    the plant's actuation input (the D/A's ``actuation`` state output) set to ``actuation``;
+    without ``logger``, the logger samples once in a million simulated seconds.
+
+    Raises:
+      LookupError: if the plant's actuation does not come from a state output port."""
     saved = {(cls, name): f for cls in classes for name, f in context_methods(cls).items()}
     log_sink = diagram_module.VectorLogSink
     if not logger:
@@ -243,11 +247,23 @@ def emptied_diagram_simulator(
     simulator = Simulator(built.diagram)
     root = simulator.get_mutable_context()
     built.initialize(root)
-    dac = built.station.diagram.GetSubsystemByName("dac")
-    dac_context = dac.GetMyMutableContextFromRoot(root)
-    dac_context.SetDiscreteState(_state_group_of_output(dac, dac_context, "actuation"), actuation)
+    source, port_name = _actuation_source(built.station)
+    source_context = source.GetMyMutableContextFromRoot(root)
+    group = _state_group_of_output(source, source_context, port_name)
+    source_context.SetDiscreteState(group, actuation)
     simulator.Initialize()
     return simulator
+
+
+def _actuation_source(station) -> tuple[LeafSystem, str]:
+    """The leaf system and output port name feeding the plant's actuation input in the
+    station (the D/A's ``actuation`` state output)."""
+    plant = station.robot.plant
+    actuation = plant.get_actuation_input_port().get_index()
+    for (receiver, index), (sender, output) in station.diagram.connection_map().items():
+        if receiver is plant and index == actuation:
+            return sender, sender.get_output_port(output).get_name()
+    raise LookupError("the station's plant actuation input is not connected to a leaf system")
 
 
 def time_stripped(scenario: Scenario, duration: float, rounds: int) -> tuple[dict, dict, dict]:
