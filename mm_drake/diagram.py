@@ -418,7 +418,8 @@ def build_diagram(
         ``meshcat``; kept on the result).
       exact_holds: put a hold of the exact latency on every wire between units, also where
         the receiver cannot observe it (for tests); by default only the observable holds are
-        built, each on its receiver's coarse grid (``mm_drake.compute.apply``).
+        built, each on its receiver's coarse grid and, where that allows, sampled at the
+        plant's steps (``mm_drake.compute.apply``).
       controller_robot: the robot as the controllers know it (default ``scenario.robot``, the
         plant's own parameters): the impedance groups' micro model (tip masses, flex-bearing
         stiffness, micro geometry), the macro kinematics of the state estimator, the inverse

@@ -12,7 +12,7 @@ overridden", a hash-set lookup from then on), but it remembers nothing when the 
 not exist at all: then every call repeats a failing ``getattr`` from C++, which builds and
 clears an ``AttributeError`` (profiled with ``py-spy record --native``: the trampoline's
 ``PyObject_GetAttrString``). With the diagram's 13 Python systems and about 2,000 steps per
-simulated second that lookup was about 8 % of the whole diagram's wall time (measured by
+simulated second that lookup was 7 to 8 % of the whole diagram's wall time (measured by
 building the diagram with and without :func:`skip_witness_lookup` in one process and advancing
 both alternately; the logs were bitwise equal).
 
