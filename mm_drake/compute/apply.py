@@ -48,7 +48,10 @@ sampled at every step, d = L' / h - 1: the receiver at t reads what the delay pr
 its update at t - h, the sample it took at t - h - d h = t - L', i.e. the sender's last tick
 before t - L', as above, and every event time is the plant's own j * h (bitwise, the same
 period and offset 0). The samples it takes at the sender's ticks never reach a receiver
-(t - L' is always half a g away from them).
+(t - L' is always half a g away from them). Like the elision above, this relies on the tasks'
+instants k T being the plant's instants (k T / h) h bitwise, as Drake computes both (offset 0):
+true of the paper's periods (0.5, 1, 2 and 5 ms against h = 0.5 ms) over 600 s, and checked
+by the tests.
 
 Every hold that is built starts from its input's initial value: :func:`initialize_holds` (run
 by ``MacroMicroDiagram.initialize``) sets its state to what its input reads after the

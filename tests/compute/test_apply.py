@@ -310,6 +310,17 @@ def test_a_hold_on_the_step_grid_samples_at_every_step_and_adds_no_instant(
     assert len(events) == round(horizon / h) + 1
 
 
+@pytest.mark.parametrize("period", [0.5e-3, 1e-3, 2e-3, 5e-3])
+def test_the_tasks_instants_are_the_plants_bitwise(period):
+    """What the holds (and their elision) rest on: a task's k-th instant, computed as Drake
+    computes periodic event times (offset 0: k T), is bitwise the plant's (k T / h)-th,
+    for the paper's periods against h = 0.5 ms, over 600 s."""
+    h = 0.5e-3
+    ratio = round(period / h)
+    k = np.arange(round(600.0 / period) + 1)
+    np.testing.assert_array_equal(k * period, (k * ratio) * h)
+
+
 def test_no_step_grid_where_half_the_gcd_is_not_a_whole_number_of_steps():
     """g = 0.5 ms and h = 0.5 ms: L' = (n + 1/2) g is between two steps, so the hold stays a
     ZeroOrderHold at its own offset (and shows the same as without a step)."""
