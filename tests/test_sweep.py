@@ -144,12 +144,13 @@ from pathlib import Path
 from mm_drake.sweep import Case, run_cases
 
 LOG = Path(sys.argv[2]) if __name__ == "__main__" else None
+STOPPED = __name__ == "__main__"  # the run that is stopped: cases 4 on outlast the stop
 
 
 def run_one(case, folder):
     with open(LOG, "a") as stream:
         stream.write(case.name + "\\n")
-    time.sleep(0.4)
+    time.sleep(60.0 if STOPPED and case.params["k"] >= 4 else 0.4)
     folder.mkdir()
     (folder / "value.txt").write_text(str(3 * case.params["k"]))
     return {"triple": 3 * case.params["k"]}
