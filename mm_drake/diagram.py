@@ -49,6 +49,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import (
     AffineSystem,
+    Demultiplexer,
     MatrixGain,
     Multiplexer,
     Saturation,
@@ -72,6 +73,8 @@ from mm_drake.layouts import (
     MACRO_TARGET,
     MICRO_SENSORS,
     PLANNER_TARGETS,
+    TOOL_WRENCH,
+    UNIT_REGISTERS,
     Layout,
 )
 from mm_drake.params import RobotParams, validate
@@ -182,10 +185,23 @@ class Station:
         )
 
 
+def _fields(builder: DiagramBuilder, name: str, port, layout: Layout) -> dict:
+    """The fields of ``layout`` out of ``port`` as the output ports of one C++ Demultiplexer
+    (named ``name``): {field: port}. Each field is an exact copy, computed only when read,
+    without a Python call."""
+    split = builder.AddNamedSystem(
+        name, Demultiplexer([layout.field_size(field) for field in layout.names])
+    )
+    builder.Connect(port, split.get_input_port())
+    return {field: split.get_output_port(i) for i, field in enumerate(layout.names)}
+
+
 def _export_joint_messages(builder: DiagramBuilder, unit: PositionVelocityUnit) -> None:
     """Exports the position/velocity unit's messages ``macro_sensors`` and ``micro_sensors``
     (its state output ports), for loggers and users the per-quantity ports q, q_dot, theta,
-    theta_dot (the unit's slices of the messages, computed only when read) and the flags."""
+    theta_dot (the unit's slices of the messages, computed only when read) and the flags
+    encoder_valid, velocity_valid (fields of the unit's registers split in C++: the safety
+    monitor reads both at every tick)."""
     for message in ("macro_sensors", "micro_sensors"):
         builder.ExportOutput(unit.GetOutputPort(message), message)
     for port, name in (
@@ -193,10 +209,11 @@ def _export_joint_messages(builder: DiagramBuilder, unit: PositionVelocityUnit) 
         ("macro_q_dot", "q_dot"),
         ("micro_theta", "theta"),
         ("micro_theta_dot", "theta_dot"),
-        ("encoder_valid", "encoder_valid"),
-        ("velocity_valid", "velocity_valid"),
     ):
         builder.ExportOutput(unit.GetOutputPort(port), name)
+    registers = _fields(builder, "unit_registers", unit.GetOutputPort("registers"), UNIT_REGISTERS)
+    for name in ("encoder_valid", "velocity_valid"):
+        builder.ExportOutput(registers[name], name)
 
 
 def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None) -> Station:
@@ -245,8 +262,11 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     )
     builder.ExportInput(tool_force.GetInputPort("f_disturbance_W"), "f_disturbance_W")
     builder.ConnectInput("f_disturbance_W", wrench.GetInputPort("f_disturbance_W"))
+    wrench_fields = _fields(
+        builder, "tool_wrench_fields", wrench.GetOutputPort("tool_wrench"), TOOL_WRENCH
+    )
     gauges = builder.AddNamedSystem("strain_gauge_adc", StrainGaugeADC(hardware.gauges))
-    builder.Connect(wrench.GetOutputPort("wrench"), gauges.GetInputPort("wrench"))
+    builder.Connect(wrench_fields["wrench"], gauges.GetInputPort("wrench"))
     builder.ExportOutput(gauges.GetOutputPort("force_reading"), "force_reading")
     builder.ExportOutput(gauges.GetOutputPort("f"), "f")
     builder.ExportOutput(gauges.GetOutputPort("valid"), "f_valid")
@@ -292,7 +312,7 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     builder.ExportOutput(limit.get_output_port(), "spindle_command")
 
     builder.ExportOutput(plant.get_state_output_port(), "state")
-    builder.ExportOutput(wrench.GetOutputPort("contact_force_W"), "contact_force_W")
+    builder.ExportOutput(wrench_fields["contact_force_W"], "contact_force_W")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(robot.scene_graph.get_query_output_port(), "query_object")

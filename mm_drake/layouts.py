@@ -569,3 +569,12 @@ BRAKE_STATE_ENGAGED = BRAKE_STATE.offset("engaged")
 BRAKE_STATE_TIMER = BRAKE_STATE.offset("timer")
 BRAKE_STATE_Q_LOCK = BRAKE_STATE.offset("q_lock")
 BRAKE_STATE_TORQUE = BRAKE_STATE.offset("torque")
+
+# --- per-tick cost: messages computed once and split by C++ Demultiplexers -----------------------
+
+TOOL_WRENCH = Layout("tool_wrench", wrench=6, contact_force_W=3)
+"""ToolWrench's one output: the wrench on the tool about the tip in M, [m_M; f_M] (N*m, N;
+Drake's SpatialForce order, the strain gauges' input), and the contact force of the work piece
+on the tool in W (N, logged). One evaluation a plant step sums the contacts for both."""
+TOOL_WRENCH_WRENCH = TOOL_WRENCH.offset("wrench")
+TOOL_WRENCH_CONTACT_FORCE_W = TOOL_WRENCH.offset("contact_force_W")

@@ -150,11 +150,12 @@ class PositionVelocityUnit(LeafSystem):
     Input port:  theta (8) true joint angles, rad (channels as ``mm_drake.params.hardware``).
     Output ports (from discrete state, no direct feedthrough):
       macro_sensors (10) MACRO_SENSORS [q; q_dot];  micro_sensors (6) MICRO_SENSORS
-      [theta; theta_dot] (state output ports);  macro_q, macro_q_dot (5), micro_theta,
-      micro_theta_dot (3) their fields (slices, computed only when read);  theta_measured,
-      counts, homed, encoder_valid (8) as QuadratureEncoder's theta_measured, counts, homed,
-      valid;  theta_dot, mode, velocity_valid (8) as VelocityEstimator's theta_dot, mode,
-      valid (slices of the registers).
+      [theta; theta_dot] (state output ports);  registers (UNIT_REGISTERS, a state output
+      port: a diagram splits the fields it reads at every tick out of it in C++);  macro_q,
+      macro_q_dot (5), micro_theta, micro_theta_dot (3) their fields (slices, computed only
+      when read);  theta_measured, counts, homed, encoder_valid (8) as QuadratureEncoder's
+      theta_measured, counts, homed, valid;  theta_dot, mode, velocity_valid (8) as
+      VelocityEstimator's theta_dot, mode, valid (slices of the registers).
     """
 
     def __init__(
@@ -204,6 +205,7 @@ class PositionVelocityUnit(LeafSystem):
         self._registers = self.DeclareDiscreteState(UNIT_REGISTERS.size)
         self.DeclareStateOutputPort("macro_sensors", self._macro_sensors)
         self.DeclareStateOutputPort("micro_sensors", self._micro_sensors)
+        self.DeclareStateOutputPort("registers", self._registers)
         for name, group, layout, field in (
             ("macro_q", self._macro_sensors, MACRO_SENSORS, "q"),
             ("macro_q_dot", self._macro_sensors, MACRO_SENSORS, "q_dot"),

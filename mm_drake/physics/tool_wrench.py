@@ -10,6 +10,7 @@ from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from mm_drake.jit import kernel
+from mm_drake.layouts import TOOL_WRENCH, TOOL_WRENCH_CONTACT_FORCE_W, TOOL_WRENCH_WRENCH
 
 CONTACT_SUMS_SIZE = 6
 """[f_W (3), m_Wo (3)]: the summed contact force on the tool and its moment about W's origin."""
@@ -63,6 +64,24 @@ def wrench_about_tip(
         wrench[3 + k] = X_WM[0, k] * force[0] + X_WM[1, k] * force[1] + X_WM[2, k] * force[2]
 
 
+@kernel
+def tool_wrench_message(
+    sums: np.ndarray,
+    X_WT: np.ndarray,
+    X_WM: np.ndarray,
+    p_TP: np.ndarray,
+    f_d: np.ndarray,
+    message: np.ndarray,
+) -> None:
+    """The TOOL_WRENCH ``message`` from the contact ``sums`` [f_c; m_Wo]: its ``wrench`` by
+    ``wrench_about_tip`` (arguments as there), its ``contact_force_W`` f_c [N]."""
+    wrench_about_tip(
+        sums, X_WT, X_WM, p_TP, f_d, message[TOOL_WRENCH_WRENCH : TOOL_WRENCH_WRENCH + 6]
+    )
+    for k in range(3):
+        message[TOOL_WRENCH_CONTACT_FORCE_W + k] = sums[k]
+
+
 class ToolWrench(LeafSystem):
     """Sums the contact forces on the tool and the applied disturbance into one wrench.
 
@@ -80,13 +99,15 @@ class ToolWrench(LeafSystem):
         carriage and X_WM of the micro housing, read by their bodies' geometry frames (two
         poses, not a list of every body's pose);
       f_disturbance_W (3) the force pushed onto the pad centre, N.
-    Output ports (evaluated on demand and cached on the inputs alone; the plant is discrete,
-    so they change only at its steps; each sums the contacts itself, which costs less than a
-    cache entry the two would share, since the A/D reads the wrench at every step and the
-    logger the force at every other; the arithmetic is the kernels ``add_contact`` and
-    ``wrench_about_tip``):
-      wrench (6) on the tool about the tip, in M [N*m, N] (the strain gauges' input);
-      contact_force_W (3) the force of the work piece on the tool, N (logged).
+    Output port (evaluated on demand and cached on the inputs alone; the plant is discrete, so
+    it changes only at its steps): tool_wrench (9, ``mm_drake.layouts.TOOL_WRENCH``), one
+    message of
+      wrench (6) on the tool about the tip, in M [N*m, N] (the strain gauges' input), and
+      contact_force_W (3) the force of the work piece on the tool, N (logged),
+    so the contacts are read and summed once a plant step for both: the A/D reads the wrench at
+    every step and the logger the force at every other, and the station splits the message
+    with a C++ Demultiplexer (no Python call per reader). The arithmetic is the kernels
+    ``add_contact`` and ``tool_wrench_message`` (``wrench_about_tip``).
     """
 
     def __init__(
@@ -118,20 +139,15 @@ class ToolWrench(LeafSystem):
         self._f_disturbance = self.DeclareVectorInputPort("f_disturbance_W", 3)
         # Kernel scratch, rewritten before every use (no state).
         self._sums = np.zeros(CONTACT_SUMS_SIZE)
-        # Functions of the inputs only (not of time): evaluated once per change of the plant's
-        # outputs, however many samplers read them between two plant steps.
-        contact_ticket = self.input_port_ticket(self._contact_results.get_index())
+        # A function of the inputs only (not of time): evaluated once per change of the plant's
+        # outputs, however many samplers read it between two plant steps.
         inputs = {
-            contact_ticket,
+            self.input_port_ticket(self._contact_results.get_index()),
             self.input_port_ticket(self._geometry_pose.get_index()),
             self.input_port_ticket(self._f_disturbance.get_index()),
         }
-        self.DeclareVectorOutputPort("wrench", 6, self._calc_wrench, prerequisites_of_calc=inputs)
         self.DeclareVectorOutputPort(
-            "contact_force_W",
-            3,
-            self._calc_contact_force,
-            prerequisites_of_calc={contact_ticket},
+            "tool_wrench", TOOL_WRENCH.size, self._calc_tool_wrench, prerequisites_of_calc=inputs
         )
 
     def _contact_sums(self, context: Context) -> np.ndarray:
@@ -149,14 +165,15 @@ class ToolWrench(LeafSystem):
                 add_contact(sums, info.contact_force(), info.contact_point(), 1.0)
         return sums
 
-    def _calc_contact_force(self, context: Context, output: BasicVector) -> None:
-        output.SetFromVector(self._contact_sums(context)[0:3])
-
-    def _calc_wrench(self, context: Context, output: BasicVector) -> None:
+    def _calc_tool_wrench(self, context: Context, output: BasicVector) -> None:
         poses = self._geometry_pose.Eval(context)
         X_WT = poses.value(self._tip_frame).GetAsMatrix34()
         X_WM = poses.value(self._micro_frame).GetAsMatrix34()
-        f_d = self._f_disturbance.Eval(context)
-        wrench_about_tip(
-            self._contact_sums(context), X_WT, X_WM, self._p_TipPad, f_d, output.get_mutable_value()
+        tool_wrench_message(
+            self._contact_sums(context),
+            X_WT,
+            X_WM,
+            self._p_TipPad,
+            self._f_disturbance.Eval(context),
+            output.get_mutable_value(),
         )

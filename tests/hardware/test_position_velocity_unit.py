@@ -13,7 +13,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from mm_drake.hardware.position_velocity_unit import PositionVelocityUnit
 from mm_drake.hardware.quadrature_encoder import QuadratureEncoder
 from mm_drake.hardware.velocity_estimator import VelocityEstimator
-from mm_drake.layouts import MACRO_SENSORS, MICRO_SENSORS
+from mm_drake.layouts import MACRO_SENSORS, MICRO_SENSORS, UNIT_REGISTERS
 from mm_drake.params import EncoderGlitch, EncoderParams, VelocityParams
 
 KAPPA = np.array([4000 * 250] * 3 + [4000 * 100] * 2 + [40000] * 3) / (2 * math.pi)
@@ -39,6 +39,7 @@ def test_ports():
     assert sizes == dict(
         macro_sensors=10,
         micro_sensors=6,
+        registers=UNIT_REGISTERS.size,
         macro_q=5,
         macro_q_dot=5,
         micro_theta=3,

@@ -7,7 +7,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from mm_drake.diagram import MakeMacroMicroStation
-from mm_drake.layouts import FORCE_READING, MACRO_SENSORS, MICRO_SENSORS
+from mm_drake.layouts import FORCE_READING, MACRO_SENSORS, MICRO_SENSORS, TOOL_WRENCH
 from mm_drake.scenario import load_scenario
 
 PERIOD = 5.0e-4  # s: the plant step and every sampler's period in the scenario
@@ -59,6 +59,32 @@ def test_message_ports_are_the_readings():
     assert np.any(macro["q_dot"] != 0.0)  # the arm is falling: the readings are live
 
 
+
+def test_split_fields_are_the_systems_own_values():
+    # The flags and the tool wrench reach their readers through C++ Demultiplexers: exact
+    # copies of the unit's flag registers and of the tool wrench message, sign of zero included.
+    station, simulator = falling_station()
+    simulator.AdvanceTo(20 * PERIOD)
+    root = simulator.get_context()
+    diagram = station.diagram
+    context = diagram.GetMyContextFromRoot(root)
+    unit = diagram.GetSubsystemByName("position_velocity_unit")
+    unit_context = unit.GetMyContextFromRoot(root)
+    for name in ("encoder_valid", "velocity_valid"):
+        exported = diagram.GetOutputPort(name).Eval(context)
+        own = unit.GetOutputPort(name).Eval(unit_context)
+        assert exported.tobytes() == own.tobytes(), name
+    wrench = diagram.GetSubsystemByName("tool_wrench")
+    message = wrench.GetOutputPort("tool_wrench").Eval(wrench.GetMyContextFromRoot(root))
+    force = diagram.GetOutputPort("contact_force_W").Eval(context)
+    assert force.tobytes() == message[TOOL_WRENCH.slice("contact_force_W")].tobytes()
+    gauges = diagram.GetSubsystemByName("strain_gauge_adc")
+    sensed = gauges.GetInputPort("wrench").Eval(gauges.GetMyContextFromRoot(root))
+    assert sensed.tobytes() == message[TOOL_WRENCH.slice("wrench")].tobytes()
+    # A 23 N push on the pad: the wrench carries it, the contact force is zero (no contact).
+    np.testing.assert_allclose(np.linalg.norm(sensed[3:]), np.sqrt(20**2 + 5**2 + 10**2))
+    np.testing.assert_array_equal(force, 0.0)
+
 def test_encoders_and_adc_see_the_post_step_plant_state():
     # At every read t_k both samplers see the plant state of the step at t_k: the encoders
     # within half a count of the plant's joint angles then (and not those of t_(k-1)); the
@@ -75,7 +101,8 @@ def test_encoders_and_adc_see_the_post_step_plant_state():
         root = simulator.get_context()
         context = diagram.GetMyContextFromRoot(root)
         q_plant = diagram.GetOutputPort("state").Eval(context)[rows]
-        w = wrench_system.GetOutputPort("wrench").Eval(wrench_system.GetMyContextFromRoot(root))
+        message = wrench_system.GetOutputPort("tool_wrench")
+        w = message.Eval(wrench_system.GetMyContextFromRoot(root))[TOOL_WRENCH.slice("wrench")]
         sensed = np.array([w[3], w[4], w[5], w[0], w[1]])
         q = diagram.GetOutputPort("q").Eval(context)
         f = diagram.GetOutputPort("f").Eval(context)

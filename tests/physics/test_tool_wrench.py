@@ -5,6 +5,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
+from mm_drake.layouts import TOOL_WRENCH
 from mm_drake.params import RobotParams
 from mm_drake.physics.tool_wrench import ToolWrench
 from mm_drake.plant import HOME_Q, add_robot
@@ -40,8 +41,16 @@ def test_ports():
         "geometry_pose",
         "f_disturbance_W",
     ]
-    assert dut.GetOutputPort("wrench").size() == 6
-    assert dut.GetOutputPort("contact_force_W").size() == 3
+    assert [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())] == [
+        "tool_wrench"
+    ]
+    assert dut.GetOutputPort("tool_wrench").size() == 9
+
+
+def _fields(dut, context):
+    """The wrench (6) and the contact force (3) of the tool_wrench message."""
+    message = dut.GetOutputPort("tool_wrench").Eval(context)
+    return message[TOOL_WRENCH.slice("wrench")], message[TOOL_WRENCH.slice("contact_force_W")]
 
 
 def test_disturbance_alone_gives_force_and_moment_about_the_tip():
@@ -50,14 +59,14 @@ def test_disturbance_alone_gives_force_and_moment_about_the_tip():
     f_W = np.array([1.0, -2.0, 3.0])
     diagram.GetInputPort("f_disturbance_W").FixValue(context, f_W)
     dut_context = dut.GetMyContextFromRoot(context)
-    wrench = dut.GetOutputPort("wrench").Eval(dut_context)
+    wrench, contact_force = _fields(dut, dut_context)
     plant_context = robot.plant.GetMyContextFromRoot(context)
     R_WM = robot.micro_handles.housing.EvalPoseInWorld(plant_context).rotation().matrix()
     f_M = R_WM.T @ f_W
     lever_M = np.array([0.0, 0.0, params.tool.tool_length])
     np.testing.assert_allclose(wrench[3:], f_M, atol=1e-12)
     np.testing.assert_allclose(wrench[:3], np.cross(lever_M, f_M), atol=1e-12)
-    np.testing.assert_array_equal(dut.GetOutputPort("contact_force_W").Eval(dut_context), 0.0)
+    np.testing.assert_array_equal(contact_force, 0.0)
 
 
 def test_contact_force_matches_the_plant_and_the_pad_stiffness():
@@ -73,7 +82,7 @@ def test_contact_force_matches_the_plant_and_the_pad_stiffness():
     plant.get_actuation_input_port().FixValue(plant_context, np.zeros(plant.num_actuators()))
     Simulator(diagram, context).AdvanceTo(plant.time_step())
     dut_context = dut.GetMyContextFromRoot(context)
-    force_W = dut.GetOutputPort("contact_force_W").Eval(dut_context)
+    wrench, force_W = _fields(dut, dut_context)
     results = plant.get_contact_results_output_port().Eval(plant_context)
     assert results.num_point_pair_contacts() == 1
     info = results.point_pair_contact_info(0)
@@ -82,7 +91,6 @@ def test_contact_force_matches_the_plant_and_the_pad_stiffness():
     np.testing.assert_allclose(force_W, on_tool, atol=1e-12)
     k_e = 1.0 / (1.0 / params.tool.pad_stiffness + 1.0 / params.workpiece.contact_stiffness)
     assert 0.5 * k_e * depth < force_W[2] <= k_e * depth
-    wrench = dut.GetOutputPort("wrench").Eval(dut_context)
     R_WM = robot.micro_handles.housing.EvalPoseInWorld(plant_context).rotation().matrix()
     p_WTip = robot.tip_carriage.EvalPoseInWorld(plant_context).translation()
     lever = R_WM.T @ (info.contact_point() - p_WTip)
