@@ -317,12 +317,13 @@ class DacAmplifier(LeafSystem):
             for fault in self._amplifier_off:
                 if fault.start <= t < fault.end:
                     self._off[fault.channel] = 1.0
+        tau = state.get_mutable_value(self._tau)
         dac_update(
             self._tau_command.Eval(context),
             self._stuck,
             self._off,
             self._constants,
-            state.get_mutable_value(self._tau),
+            tau,
             state.get_mutable_value(self._flags),
         )
         if self._brakes is None:
@@ -333,6 +334,6 @@ class DacAmplifier(LeafSystem):
             command.Eval(context) if command.HasValue(context) else self._released,
             self._shaft_state.Eval(context),
             state.get_mutable_value(self._brake_state),
-            state.get_value(self._tau),
+            tau,
             state.get_mutable_value(self._actuation),
         )

@@ -59,7 +59,6 @@ def test_message_ports_are_the_readings():
     assert np.any(macro["q_dot"] != 0.0)  # the arm is falling: the readings are live
 
 
-
 def test_split_fields_are_the_systems_own_values():
     # The flags and the tool wrench reach their readers through C++ Demultiplexers: exact
     # copies of the unit's flag registers and of the tool wrench message, sign of zero included.
@@ -84,6 +83,7 @@ def test_split_fields_are_the_systems_own_values():
     # A 23 N push on the pad: the wrench carries it, the contact force is zero (no contact).
     np.testing.assert_allclose(np.linalg.norm(sensed[3:]), np.sqrt(20**2 + 5**2 + 10**2))
     np.testing.assert_array_equal(force, 0.0)
+
 
 def test_encoders_and_adc_see_the_post_step_plant_state():
     # At every read t_k both samplers see the plant state of the step at t_k: the encoders
