@@ -159,6 +159,28 @@ def brake_update(config, command, shaft, state, tau, actuation) -> None:
         actuation[i] = tau[i] + torque
 
 
+@kernel
+def dac_and_brakes_update(
+    command,
+    stuck,
+    off,
+    constants,
+    tau,
+    flags,
+    brake_config,
+    brake_command,
+    shaft,
+    brakes,
+    actuation,
+) -> None:
+    """One D/A write and the holding brakes' step of the same instant, in one call (one
+    dispatch from Python a write): ``dac_update`` (command, stuck, off, constants, tau,
+    flags), then ``brake_update`` (brake_config, brake_command, shaft, brakes, the ``tau``
+    just written, actuation)."""
+    dac_update(command, stuck, off, constants, tau, flags)
+    brake_update(brake_config, brake_command, shaft, brakes, tau, actuation)
+
+
 class DacAmplifier(LeafSystem):
     """Nine 12-bit D/A channels driving current amplifiers and motors, held between writes.
 
@@ -186,7 +208,8 @@ class DacAmplifier(LeafSystem):
       tau (9) N*m (a state output port);  valid (9) 1 if tau follows the command;
       saturated (9) 1 at a rail (slices of the flags).
     Discrete state groups: tau (9), flags (``mm_drake.layouts.DAC_FLAGS``: valid, saturated);
-    initially zero torque, valid. One write is one call of the kernel ``dac_update``.
+    initially zero torque, valid. One write is one call of the kernel ``dac_update``
+    (``dac_and_brakes_update`` with brakes).
 
     With ``brakes`` (BrakeParams), the macro motors' holding brakes, which act on the shafts
     (the true joint state: they are physics, like the plant), stepped at the same write by
@@ -317,23 +340,27 @@ class DacAmplifier(LeafSystem):
             for fault in self._amplifier_off:
                 if fault.start <= t < fault.end:
                     self._off[fault.channel] = 1.0
-        tau = state.get_mutable_value(self._tau)
-        dac_update(
+        if self._brakes is None:
+            dac_update(
+                self._tau_command.Eval(context),
+                self._stuck,
+                self._off,
+                self._constants,
+                state.get_mutable_value(self._tau),
+                state.get_mutable_value(self._flags),
+            )
+            return
+        command = self._brake_command
+        dac_and_brakes_update(
             self._tau_command.Eval(context),
             self._stuck,
             self._off,
             self._constants,
-            tau,
+            state.get_mutable_value(self._tau),
             state.get_mutable_value(self._flags),
-        )
-        if self._brakes is None:
-            return
-        command = self._brake_command
-        brake_update(
             self.brake_config,
             command.Eval(context) if command.HasValue(context) else self._released,
             self._shaft_state.Eval(context),
             state.get_mutable_value(self._brake_state),
-            tau,
             state.get_mutable_value(self._actuation),
         )

@@ -67,14 +67,22 @@ def wrench_about_tip(
 @kernel
 def tool_wrench_message(
     sums: np.ndarray,
+    force: np.ndarray,
+    point: np.ndarray,
+    sign: float,
     X_WT: np.ndarray,
     X_WM: np.ndarray,
     p_TP: np.ndarray,
     f_d: np.ndarray,
     message: np.ndarray,
 ) -> None:
-    """The TOOL_WRENCH ``message`` from the contact ``sums`` [f_c; m_Wo]: its ``wrench`` by
-    ``wrench_about_tip`` (arguments as there), its ``contact_force_W`` f_c [N]."""
+    """The TOOL_WRENCH ``message``: the last contact on the tool added to the ``sums`` of the
+    others (``add_contact`` with ``force``, ``point``, ``sign``; none when ``sign`` is 0), then
+    its ``wrench`` by ``wrench_about_tip`` (the other arguments as there) and its
+    ``contact_force_W`` f_c [N]. One call a plant step whatever the number of contacts (one, on
+    the tasks), so one dispatch from Python."""
+    if sign != 0.0:
+        add_contact(sums, force, point, sign)
     wrench_about_tip(
         sums, X_WT, X_WM, p_TP, f_d, message[TOOL_WRENCH_WRENCH : TOOL_WRENCH_WRENCH + 6]
     )
@@ -139,6 +147,7 @@ class ToolWrench(LeafSystem):
         self._f_disturbance = self.DeclareVectorInputPort("f_disturbance_W", 3)
         # Kernel scratch, rewritten before every use (no state).
         self._sums = np.zeros(CONTACT_SUMS_SIZE)
+        self._no_contact = (np.zeros(3), np.zeros(3), 0.0)  # (force, point, sign): none
         # A function of the inputs only (not of time): evaluated once per change of the plant's
         # outputs, however many samplers read it between two plant steps.
         inputs = {
@@ -150,27 +159,31 @@ class ToolWrench(LeafSystem):
             "tool_wrench", TOOL_WRENCH.size, self._calc_tool_wrench, prerequisites_of_calc=inputs
         )
 
-    def _contact_sums(self, context: Context) -> np.ndarray:
-        """[f_W; m_Wo] of the contacts on the tool (``add_contact`` per point pair), in the
-        scratch array."""
+    def _calc_tool_wrench(self, context: Context, output: BasicVector) -> None:
+        # The contacts on the tool: all but the last summed here by ``add_contact``, the last
+        # one added by the message kernel itself.
         results = self._contact_results.Eval(context)
         tool = self._tool
         sums = self._sums
         sums.fill(0.0)
+        last = self._no_contact
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
             if info.bodyA_index() == tool:
-                add_contact(sums, info.contact_force(), info.contact_point(), -1.0)
+                sign = -1.0
             elif info.bodyB_index() == tool:
-                add_contact(sums, info.contact_force(), info.contact_point(), 1.0)
-        return sums
-
-    def _calc_tool_wrench(self, context: Context, output: BasicVector) -> None:
+                sign = 1.0
+            else:
+                continue
+            if last[2] != 0.0:
+                add_contact(sums, *last)
+            last = (info.contact_force(), info.contact_point(), sign)
         poses = self._geometry_pose.Eval(context)
         X_WT = poses.value(self._tip_frame).GetAsMatrix34()
         X_WM = poses.value(self._micro_frame).GetAsMatrix34()
         tool_wrench_message(
-            self._contact_sums(context),
+            sums,
+            *last,
             X_WT,
             X_WM,
             self._p_TipPad,

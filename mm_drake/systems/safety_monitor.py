@@ -18,7 +18,6 @@ from mm_drake.dynamics.safety_law import (
     safety_update,
     servo_gate,
 )
-from mm_drake.jit import kernel
 from mm_drake.layouts import (
     BRAKE_COMMAND,
     FORCE_READING,
@@ -29,7 +28,6 @@ from mm_drake.layouts import (
     POSITION_GROUP,
     SAFETY_CONFIG,
     SAFETY_MEMORY,
-    SAFETY_MEMORY_BRAKE,
     SAFETY_MEMORY_MODE,
     SAFETY_MEMORY_REASON,
     SAFETY_MEMORY_SOURCE,
@@ -39,35 +37,6 @@ from mm_drake.params.base import validate
 from mm_drake.params.safety import SafetyParams
 
 __all__ = ["MODE_NAMES", "REASON_NAMES", "SafetyMonitor"]
-
-BRAKES = BRAKE_COMMAND.size
-STATUS_SIZE = 3 + BRAKES
-"""The monitor's outputs held in its own state groups: mode, reason, source and the brakes."""
-
-
-@kernel
-def save_status(memory, saved) -> None:
-    """Copies the mode, reason, source and brake fields of SAFETY_MEMORY ``memory`` into
-    ``saved`` (STATUS_SIZE)."""
-    saved[0] = memory[SAFETY_MEMORY_MODE]
-    saved[1] = memory[SAFETY_MEMORY_REASON]
-    saved[2] = memory[SAFETY_MEMORY_SOURCE]
-    for k in range(BRAKES):
-        saved[3 + k] = memory[SAFETY_MEMORY_BRAKE + k]
-
-
-@kernel
-def status_changed(memory, saved) -> bool:
-    """Whether ``memory``'s mode, reason, source or brakes differ from ``saved``
-    (``save_status``)."""
-    changed = (
-        saved[0] != memory[SAFETY_MEMORY_MODE]
-        or saved[1] != memory[SAFETY_MEMORY_REASON]
-        or saved[2] != memory[SAFETY_MEMORY_SOURCE]
-    )
-    for k in range(BRAKES):
-        changed = changed or saved[3 + k] != memory[SAFETY_MEMORY_BRAKE + k]
-    return changed
 
 
 class SafetyMonitor(LeafSystem):
@@ -213,7 +182,6 @@ class SafetyMonitor(LeafSystem):
             self._brake_index,
         ) = (int(index) for index in indices)
         self._brake_rows = SAFETY_MEMORY.slice("brake")
-        self._saved_status = np.zeros(STATUS_SIZE)  # scratch of one update (no state)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     @classmethod
@@ -243,12 +211,7 @@ class SafetyMonitor(LeafSystem):
         return self._memory
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        # ``discrete_state`` arrives holding the present state, in which the mode, reason,
-        # source and brake groups equal their fields of the memory: they are rewritten only
-        # when the tick changed one (each write is a pydrake call; most ticks change none).
         memory = discrete_state.get_mutable_value(self._memory_index)
-        saved = self._saved_status
-        save_status(memory, saved)
         safety_update(
             self.config,
             self._encoder_valid.Eval(context),
@@ -262,8 +225,6 @@ class SafetyMonitor(LeafSystem):
             self._joint_target.Eval(context),
             memory,
         )
-        if not status_changed(memory, saved):
-            return
         discrete_state.get_mutable_value(self._mode_index)[0] = memory[SAFETY_MEMORY_MODE]
         discrete_state.get_mutable_value(self._reason_index)[0] = memory[SAFETY_MEMORY_REASON]
         discrete_state.get_mutable_value(self._source_index)[0] = memory[SAFETY_MEMORY_SOURCE]

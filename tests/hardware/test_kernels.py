@@ -15,7 +15,8 @@ from mm_drake.hardware.velocity_estimator import (
     MODE_TIMER,
     dual_mode_velocity,
 )
-from mm_drake.physics.tool_wrench import add_contact, wrench_about_tip
+from mm_drake.layouts import TOOL_WRENCH
+from mm_drake.physics.tool_wrench import add_contact, tool_wrench_message
 
 IO_WORD = 0.18e-6  # s
 finite = st.floats(-10.0, 10.0, allow_nan=False)
@@ -67,18 +68,27 @@ def test_wrench_about_tip_matches_the_closed_form(values, rpy):
     R_WM = RollPitchYaw(*rpy).ToRotationMatrix().matrix()
     X_WT = RigidTransform(RollPitchYaw(rpy[2], rpy[0], rpy[1]), p_WT)
     p_WP = X_WT.multiply(p_TP)
+    X_WM = RigidTransform(RotationMatrix(R_WM), np.zeros(3))
+    poses = (X_WT.GetAsMatrix34(), X_WM.GetAsMatrix34(), p_TP, f_d)
+    # Two contacts on the tool: the first summed by add_contact, the last by the message kernel.
     sums = np.zeros(6)
     add_contact(sums, force, point, 1.0)
-    add_contact(sums, force2, point2, -1.0)
-    wrench = np.zeros(6)
-    X_WM = RigidTransform(RotationMatrix(R_WM), np.zeros(3))
-    wrench_about_tip(sums, X_WT.GetAsMatrix34(), X_WM.GetAsMatrix34(), p_TP, f_d, wrench)
+    message = np.full(TOOL_WRENCH.size, np.nan)
+    tool_wrench_message(sums, force2, point2, -1.0, *poses, message)
+    wrench = message[TOOL_WRENCH.slice("wrench")]
+    # No contact (sign 0): the disturbance alone, a zero contact force.
+    alone = np.full(TOOL_WRENCH.size, np.nan)
+    tool_wrench_message(np.zeros(6), force, point, 0.0, *poses, alone)
+    np.testing.assert_array_equal(alone[TOOL_WRENCH.slice("contact_force_W")], 0.0)
+    np.testing.assert_allclose(alone[3:6], R_WM.T @ f_d, atol=1e-10)
+    np.testing.assert_allclose(alone[:3], R_WM.T @ np.cross(p_WP - p_WT, f_d), atol=1e-9)
     # The moment about the tip of every force, from numpy's cross product, then into M.
     total_force = force - force2 + f_d
     moment = (
         np.cross(point - p_WT, force) - np.cross(point2 - p_WT, force2) + np.cross(p_WP - p_WT, f_d)
     )
     np.testing.assert_allclose(sums[:3], force - force2, atol=1e-12)
+    np.testing.assert_array_equal(message[TOOL_WRENCH.slice("contact_force_W")], sums[:3])
     np.testing.assert_allclose(wrench[3:], R_WM.T @ total_force, atol=1e-10)
     np.testing.assert_allclose(wrench[:3], R_WM.T @ moment, atol=1e-9)
 
