@@ -73,6 +73,33 @@ def is_kernel(function: object) -> bool:
     return isinstance(function, CPUDispatcher)
 
 
+def bind(owner: object, attribute: str, function: Callable) -> None:
+    """Sets ``owner.<attribute>`` to the kernel ``function``, to be called at a hot call site
+    (a system's event or output, thousands of times a simulated second).
+
+    The first call goes through numba's dispatcher, which compiles (or loads) the
+    specialisation for the call's argument types; the attribute is then replaced by that
+    specialisation's compiled entry point (``function.overloads[types].entry_point``), the very
+    machine code the dispatcher would run, without its per-call resolution of the argument
+    types: inside a running simulation, with its caches cold after the plant's step, that
+    resolution costs 1 to 2 us a call. The call site must pass arguments of the same types at
+    every call (the layouts' flat float64 arrays, ints, floats, bools do); the attribute stays
+    the dispatcher when the types found no compiled specialisation, and is the plain function
+    when the kernels are not compiled (``NUMBA_DISABLE_JIT=1``)."""
+    if not is_kernel(function):
+        setattr(owner, attribute, function)
+        return
+
+    def first_call(*args):
+        result = function(*args)
+        argument_types = tuple(numba.typeof(argument) for argument in args)
+        compiled = function.overloads.get(argument_types)
+        setattr(owner, attribute, function if compiled is None else compiled.entry_point)
+        return result
+
+    setattr(owner, attribute, first_call)
+
+
 _INTERPRETED: dict[int, types.FunctionType] = {}
 
 

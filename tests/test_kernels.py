@@ -3,6 +3,8 @@
 import importlib
 import pkgutil
 
+import numba
+import numpy as np
 import pytest
 
 import mm_drake
@@ -83,3 +85,32 @@ def test_the_partition_counts_the_kernels_the_systems_run(monkeypatch):
     assert impedance_force.force_group is impedance_law.force_group
     assert position_velocity_unit.sensor_messages in KERNELS.values()
     assert run_by_systems <= counted
+
+
+def test_bind_replaces_the_attribute_by_the_dispatchers_own_compiled_code():
+    from mm_drake.physics.tool_wrench import add_contact
+
+    class Owner:
+        pass
+
+    owner = Owner()
+    jit.bind(owner, "add", add_contact)
+    sums = np.zeros(6)
+    owner.add(sums, np.array([1.0, 2.0, 3.0]), np.array([0.5, 0.0, -1.0]), 1.0)
+    signature = (numba.typeof(sums),) * 3 + (numba.float64,)
+    assert owner.add is add_contact.overloads[signature].entry_point
+    # The bound call and the dispatcher's agree to the bit: F = (1, 2, 3), p x F.
+    again = np.zeros(6)
+    add_contact(again, np.array([1.0, 2.0, 3.0]), np.array([0.5, 0.0, -1.0]), 1.0)
+    owner.add(sums, np.array([1.0, 2.0, 3.0]), np.array([0.5, 0.0, -1.0]), -1.0)
+    np.testing.assert_array_equal(sums, 0.0)
+    np.testing.assert_array_equal(again, [1.0, 2.0, 3.0, 2.0, -2.5, 1.0])
+
+
+def test_bind_of_a_plain_function_sets_the_function():
+    class Owner:
+        pass
+
+    owner = Owner()
+    jit.bind(owner, "length", len)
+    assert owner.length is len

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mm_drake.jit import kernel
+from mm_drake.jit import bind, kernel
 from mm_drake.layouts import (
     BRAKE_COMMAND,
     BRAKE_CONFIG,
@@ -235,6 +235,9 @@ class DacAmplifier(LeafSystem):
         brakes: the macro's holding brakes (default none: no brake ports).
         """
         super().__init__()
+        # The kernels this system calls at every tick, bound to their compiled code.
+        bind(self, "_dac_update", dac_update)
+        bind(self, "_dac_and_brakes_update", dac_and_brakes_update)
         self._params = copy.deepcopy(params if params is not None else DacParams())
         validate(self._params, prefix="dac.")
         if gear_ratio is None:
@@ -341,7 +344,7 @@ class DacAmplifier(LeafSystem):
                 if fault.start <= t < fault.end:
                     self._off[fault.channel] = 1.0
         if self._brakes is None:
-            dac_update(
+            self._dac_update(
                 self._tau_command.Eval(context),
                 self._stuck,
                 self._off,
@@ -351,7 +354,7 @@ class DacAmplifier(LeafSystem):
             )
             return
         command = self._brake_command
-        dac_and_brakes_update(
+        self._dac_and_brakes_update(
             self._tau_command.Eval(context),
             self._stuck,
             self._off,

@@ -14,7 +14,7 @@ from mm_drake.hardware.velocity_estimator import (
     velocity_initialize,
     velocity_update,
 )
-from mm_drake.jit import kernel
+from mm_drake.jit import bind, kernel
 from mm_drake.layouts import (
     MACRO_SENSORS,
     MACRO_SENSORS_Q,
@@ -174,6 +174,8 @@ class PositionVelocityUnit(LeafSystem):
           ValueError: for bad parameters, or unequal sample periods (naming both fields).
         """
         super().__init__()
+        # The kernels this system calls at every tick, bound to their compiled code.
+        bind(self, "_unit_sample", unit_sample)
         self._encoder = EncoderChannels(encoder, gear_ratio)
         self._velocity = VelocityChannels(velocity, encoder, gear_ratio)
         if self._encoder.period != self._velocity.period:
@@ -255,7 +257,7 @@ class PositionVelocityUnit(LeafSystem):
             velocity_faults(self._velocity_params, t, faults["velocity_lost"])
         if first:
             registers[UNIT_REGISTERS.slice("homed")] = self._already_homed
-        unit_sample(
+        self._unit_sample(
             t,
             first,
             self._theta.Eval(context),

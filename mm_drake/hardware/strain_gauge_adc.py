@@ -7,7 +7,7 @@ import copy
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mm_drake.jit import kernel
+from mm_drake.jit import bind, kernel
 from mm_drake.layouts import (
     FORCE_READING,
     FORCE_READING_F,
@@ -252,6 +252,9 @@ class StrainGaugeADC(LeafSystem):
 
     def __init__(self, params: StrainGaugeParams | None = None) -> None:
         super().__init__()
+        # The kernels this system calls at every tick, bound to their compiled code.
+        bind(self, "_adc_sample", adc_sample)
+        bind(self, "_adc_convert", adc_convert)
         self._params = copy.deepcopy(params if params is not None else StrainGaugeParams())
         validate(self._params, prefix="gauges.")
         p = self._params
@@ -378,7 +381,7 @@ class StrainGaugeADC(LeafSystem):
         codes = state.get_mutable_value(self._codes)
         reading = state.get_mutable_value(self._reading)
         if sample:
-            adc_sample(
+            self._adc_sample(
                 self._wrench.Eval(context),
                 noise,
                 row,
@@ -390,4 +393,6 @@ class StrainGaugeADC(LeafSystem):
                 reading,
             )
         else:
-            adc_convert(noise, row, self._fault, self._bias, first, self._constants, codes, reading)
+            self._adc_convert(
+                noise, row, self._fault, self._bias, first, self._constants, codes, reading
+            )

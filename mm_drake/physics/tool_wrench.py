@@ -9,7 +9,7 @@ from pydrake.multibody.plant import ContactResults, MultibodyPlant
 from pydrake.multibody.tree import RigidBody
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
-from mm_drake.jit import kernel
+from mm_drake.jit import bind, kernel
 from mm_drake.layouts import TOOL_WRENCH, TOOL_WRENCH_CONTACT_FORCE_W, TOOL_WRENCH_WRENCH
 
 CONTACT_SUMS_SIZE = 6
@@ -134,6 +134,9 @@ class ToolWrench(LeafSystem):
         p_TipPad: the pad centre in the tip carriage's frame, m.
         """
         super().__init__()
+        # The kernels this system calls at every tick, bound to their compiled code.
+        bind(self, "_add_contact", add_contact)
+        bind(self, "_tool_wrench_message", tool_wrench_message)
         self._tool = tool_body.index()
         self._tip_frame = plant.GetBodyFrameIdOrThrow(tip_body.index())
         self._micro_frame = plant.GetBodyFrameIdOrThrow(micro_body.index())
@@ -176,12 +179,12 @@ class ToolWrench(LeafSystem):
             else:
                 continue
             if last[2] != 0.0:
-                add_contact(sums, *last)
+                self._add_contact(sums, *last)
             last = (info.contact_force(), info.contact_point(), sign)
         poses = self._geometry_pose.Eval(context)
         X_WT = poses.value(self._tip_frame).GetAsMatrix34()
         X_WM = poses.value(self._micro_frame).GetAsMatrix34()
-        tool_wrench_message(
+        self._tool_wrench_message(
             sums,
             *last,
             X_WT,

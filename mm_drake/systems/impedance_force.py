@@ -13,6 +13,7 @@ from mm_drake.dynamics.impedance_law import (
     requested_gains,
 )
 from mm_drake.dynamics.micro_dynamics import STANDARD_GRAVITY_W
+from mm_drake.jit import bind
 from mm_drake.layouts import (
     FORCE_READING,
     IMPEDANCE_CONFIG_ALPHA,
@@ -88,6 +89,8 @@ class ImpedanceForceGroup(LeafSystem):
           ValueError: naming the field and its range for any invalid parameter.
         """
         super().__init__()
+        # The kernels this system calls at every tick, bound to their compiled code.
+        bind(self, "_force_group", force_group)
         if not isinstance(base_motion_terms, bool):
             raise ValueError(f"base_motion_terms = {base_motion_terms!r}: must be True or False")
         # The position group's own model, parameters and checks (for the initialization).
@@ -175,7 +178,7 @@ class ImpedanceForceGroup(LeafSystem):
         return (self._config,)
 
     def _update(self, context: Context, discrete_state: DiscreteValues, position) -> None:
-        force_group(
+        self._force_group(
             self._config,
             self._targets.Eval(context),
             self._micro_sensors.Eval(context),

@@ -7,7 +7,7 @@ import copy
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
-from mm_drake.jit import kernel
+from mm_drake.jit import bind, kernel
 from mm_drake.layouts import (
     JOINT_TARGET_Q_D,
     JOINT_TARGET_QD_D,
@@ -142,6 +142,8 @@ class JointServos(LeafSystem):
         self, params: JointServoParams | None = None, macro: MacroParams | None = None
     ) -> None:
         super().__init__()
+        # The kernels this system calls at every tick, bound to their compiled code.
+        bind(self, "_servo_tick", servo_tick)
         self._params = copy.deepcopy(params if params is not None else JointServoParams())
         self._macro = copy.deepcopy(macro if macro is not None else MacroParams())
         validate(self._params, prefix="servo.")
@@ -193,7 +195,7 @@ class JointServos(LeafSystem):
         return servo_tick(joint_target, macro_sensors, now, self.constants, memory, tau)
 
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        fault = servo_tick(
+        fault = self._servo_tick(
             self._joint_target.Eval(context),
             self._macro_sensors.Eval(context),
             context.get_time(),

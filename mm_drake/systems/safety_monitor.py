@@ -18,6 +18,7 @@ from mm_drake.dynamics.safety_law import (
     safety_update,
     servo_gate,
 )
+from mm_drake.jit import bind
 from mm_drake.layouts import (
     BRAKE_COMMAND,
     FORCE_READING,
@@ -104,6 +105,10 @@ class SafetyMonitor(LeafSystem):
           ValueError: naming the field for a bad parameter.
         """
         super().__init__()
+        # The kernels this system calls at every tick, bound to their compiled code.
+        bind(self, "_micro_gate", micro_gate)
+        bind(self, "_macro_gate", macro_gate)
+        bind(self, "_servo_gate", servo_gate)
         self._params = copy.deepcopy(params if params is not None else SafetyParams())
         validate(self._params, prefix="safety.")
         if not (math.isfinite(period) and period > 0.0):
@@ -231,21 +236,21 @@ class SafetyMonitor(LeafSystem):
         discrete_state.get_mutable_value(self._brake_index)[:] = memory[self._brake_rows]
 
     def _calc_micro(self, context: Context, output: BasicVector) -> None:
-        micro_gate(
+        self._micro_gate(
             context.get_discrete_state(self._memory_index).get_value(),
             self._micro_tau.Eval(context),
             output.get_mutable_value(),
         )
 
     def _calc_macro(self, context: Context, output: BasicVector) -> None:
-        macro_gate(
+        self._macro_gate(
             context.get_discrete_state(self._memory_index).get_value(),
             self._macro_tau.Eval(context),
             output.get_mutable_value(),
         )
 
     def _calc_joint_target(self, context: Context, output: BasicVector) -> None:
-        servo_gate(
+        self._servo_gate(
             context.get_discrete_state(self._memory_index).get_value(),
             self._joint_target.Eval(context),
             output.get_mutable_value(),
