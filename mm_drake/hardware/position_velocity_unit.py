@@ -14,7 +14,7 @@ from mm_drake.hardware.velocity_estimator import (
     velocity_initialize,
     velocity_update,
 )
-from mm_drake.jit import kernel
+from mm_drake.jit import bind, kernel
 from mm_drake.layouts import (
     MACRO_SENSORS,
     MACRO_SENSORS_Q,
@@ -150,11 +150,12 @@ class PositionVelocityUnit(LeafSystem):
     Input port:  theta (8) true joint angles, rad (channels as ``mm_drake.params.hardware``).
     Output ports (from discrete state, no direct feedthrough):
       macro_sensors (10) MACRO_SENSORS [q; q_dot];  micro_sensors (6) MICRO_SENSORS
-      [theta; theta_dot] (state output ports);  macro_q, macro_q_dot (5), micro_theta,
-      micro_theta_dot (3) their fields (slices, computed only when read);  theta_measured,
-      counts, homed, encoder_valid (8) as QuadratureEncoder's theta_measured, counts, homed,
-      valid;  theta_dot, mode, velocity_valid (8) as VelocityEstimator's theta_dot, mode,
-      valid (slices of the registers).
+      [theta; theta_dot] (state output ports);  registers (UNIT_REGISTERS, a state output
+      port: a diagram splits the fields it reads at every tick out of it in C++);  macro_q,
+      macro_q_dot (5), micro_theta, micro_theta_dot (3) their fields (slices, computed only
+      when read);  theta_measured, counts, homed, encoder_valid (8) as QuadratureEncoder's
+      theta_measured, counts, homed, valid;  theta_dot, mode, velocity_valid (8) as
+      VelocityEstimator's theta_dot, mode, valid (slices of the registers).
     """
 
     def __init__(
@@ -173,6 +174,8 @@ class PositionVelocityUnit(LeafSystem):
           ValueError: for bad parameters, or unequal sample periods (naming both fields).
         """
         super().__init__()
+        # The kernels this system calls at every tick, bound to their compiled code.
+        bind(self, "_unit_sample", unit_sample)
         self._encoder = EncoderChannels(encoder, gear_ratio)
         self._velocity = VelocityChannels(velocity, encoder, gear_ratio)
         if self._encoder.period != self._velocity.period:
@@ -204,6 +207,7 @@ class PositionVelocityUnit(LeafSystem):
         self._registers = self.DeclareDiscreteState(UNIT_REGISTERS.size)
         self.DeclareStateOutputPort("macro_sensors", self._macro_sensors)
         self.DeclareStateOutputPort("micro_sensors", self._micro_sensors)
+        self.DeclareStateOutputPort("registers", self._registers)
         for name, group, layout, field in (
             ("macro_q", self._macro_sensors, MACRO_SENSORS, "q"),
             ("macro_q_dot", self._macro_sensors, MACRO_SENSORS, "q_dot"),
@@ -253,7 +257,7 @@ class PositionVelocityUnit(LeafSystem):
             velocity_faults(self._velocity_params, t, faults["velocity_lost"])
         if first:
             registers[UNIT_REGISTERS.slice("homed")] = self._already_homed
-        unit_sample(
+        self._unit_sample(
             t,
             first,
             self._theta.Eval(context),
