@@ -491,7 +491,8 @@ def build_diagram(
     safety = None
     if safety_monitor:
         safety = builder.AddNamedSystem(
-            task("safety_monitor").system, SafetyMonitor.from_scenario(scenario)
+            task("safety_monitor").system,
+            SafetyMonitor.from_scenario(scenario, model=position.dynamics),
         )
     estimator = builder.AddNamedSystem(
         task("macro_state").system,

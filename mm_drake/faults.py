@@ -194,6 +194,22 @@ FAULTS: tuple[FaultCase, ...] = (
         MOTION_DETECTION_S,
     ),
     FaultCase(
+        "amplifier_off_arm1",
+        "the amplifier of micro arm 1 (D/A channel 5, ~0.3 N*m in the slide) stops driving "
+        "its motor for good",
+        lambda t: [f"hardware.dac.amplifier_off=[{{channel: 5, start: {t.onset}}}]"],
+        STOPPED,
+        MOTION_DETECTION_S,
+    ),
+    FaultCase(
+        "amplifier_off_arm3",
+        "the amplifier of micro arm 3 (D/A channel 7, ~0.9 N*m in the slide: the normal "
+        "force's arm) stops driving its motor for good",
+        lambda t: [f"hardware.dac.amplifier_off=[{{channel: 7, start: {t.onset}}}]"],
+        STOPPED,
+        MOTION_DETECTION_S,
+    ),
+    FaultCase(
         "overrun_force_unit",
         "unit2 (the force loop, its sensors and D/A) completes no task for 0.1 s",
         lambda t: [f"compute.overruns=[{{unit: unit2, {_window(t, 0.1)}}}]"],

@@ -416,14 +416,15 @@ SAFETY_CONFIG = Layout(
     stuck_torque=1,
     stuck_time=1,
     observer_gain=1,
-    damping=3,
+    model=MICRO_MODEL.size,
 )
 """The constants of ``safety_law.safety_update``: the monitor's period [s], the payload limit
 [N], the relative limit force_ratio |F_des| (inf when the task asks for no force) [N], |F_des|
 the task's nominal force [N], the clear time [s], the contact-lost fraction [-] and time [s],
 1.0 for each force channel the task's normal force needs, the stuck torque (the momentum
 observer's threshold on a micro arm's unexplained torque) [N*m] and time [s], the observer's
-gain K_o [1/s] and the flex bearings' damping D_F [N*m*s/rad]."""
+gain K_o [1/s] and the controller's MICRO_MODEL of the micro (the observer's static and
+base-motion torques, ``micro_dynamics``; its flex bearings' damping D_F)."""
 SAFETY_CONFIG_PERIOD = SAFETY_CONFIG.offset("period")
 SAFETY_CONFIG_FORCE_LIMIT = SAFETY_CONFIG.offset("force_limit")
 SAFETY_CONFIG_FORCE_RELATIVE = SAFETY_CONFIG.offset("force_relative")
@@ -435,7 +436,7 @@ SAFETY_CONFIG_NEEDED = SAFETY_CONFIG.offset("needed")
 SAFETY_CONFIG_STUCK_TORQUE = SAFETY_CONFIG.offset("stuck_torque")
 SAFETY_CONFIG_STUCK_TIME = SAFETY_CONFIG.offset("stuck_time")
 SAFETY_CONFIG_OBSERVER_GAIN = SAFETY_CONFIG.offset("observer_gain")
-SAFETY_CONFIG_DAMPING = SAFETY_CONFIG.offset("damping")
+SAFETY_CONFIG_MODEL = SAFETY_CONFIG.offset("model")
 SAFETY_CONFIG_SIZE = SAFETY_CONFIG.size
 SAFETY_MEMORY = Layout(
     "safety_memory",
@@ -456,6 +457,12 @@ SAFETY_MEMORY = Layout(
     momentum_integral=3,
     residual=3,
     observer_tau=3,
+    position_momentum=3,
+    damping_filter=3,
+    damping_last=3,
+    torque_filter=3,
+    torque_last=3,
+    base_torque=3,
 )
 """The safety monitor's state: the mode and reason codes (``safety_law`` MODE_*, REASON_*),
 the channel the reason concerns (-1: none), 1.0 while this tick's force is above the limit
@@ -467,8 +474,11 @@ the last macro joint target q_d of run or retreat [rad], the micro's safe torque
 K_F theta - J^T M_T R^T g [N*m], the brake command to the macro's holding brakes (1.0 =
 brake, BRAKE_COMMAND), and the micro's momentum observer
 (``safety_law.momentum_observer``): the time since it (re)started [s], the integral
-p_0 + int (tau + J^T F - D_F theta' - tau_static + r) dt [N*m*s], the residual r (each arm's
-unexplained torque) [N*m] and the torque sent to the micro's D/A on the last tick [N*m]."""
+int (u_f + r) dt [N*m*s], the residual r (each arm's unexplained torque) [N*m], the torque
+sent to the micro's D/A on the last tick [N*m], the integral of the momentum estimate
+from the positions [kg*m^2*rad], the low-passed D_F theta [N*m*s] and the last D_F theta,
+u_f the low-passed model torque tau + J^T F - tau_static - tau_base [N*m] and its last input,
+and the base-motion torque tau_base of this tick [N*m] (a diagnostic)."""
 SAFETY_MEMORY_MODE = SAFETY_MEMORY.offset("mode")
 SAFETY_MEMORY_REASON = SAFETY_MEMORY.offset("reason")
 SAFETY_MEMORY_SOURCE = SAFETY_MEMORY.offset("source")
@@ -486,6 +496,12 @@ SAFETY_MEMORY_OBSERVER_TIME = SAFETY_MEMORY.offset("observer_time")
 SAFETY_MEMORY_MOMENTUM_INTEGRAL = SAFETY_MEMORY.offset("momentum_integral")
 SAFETY_MEMORY_RESIDUAL = SAFETY_MEMORY.offset("residual")
 SAFETY_MEMORY_OBSERVER_TAU = SAFETY_MEMORY.offset("observer_tau")
+SAFETY_MEMORY_POSITION_MOMENTUM = SAFETY_MEMORY.offset("position_momentum")
+SAFETY_MEMORY_DAMPING_FILTER = SAFETY_MEMORY.offset("damping_filter")
+SAFETY_MEMORY_DAMPING_LAST = SAFETY_MEMORY.offset("damping_last")
+SAFETY_MEMORY_TORQUE_FILTER = SAFETY_MEMORY.offset("torque_filter")
+SAFETY_MEMORY_TORQUE_LAST = SAFETY_MEMORY.offset("torque_last")
+SAFETY_MEMORY_BASE_TORQUE = SAFETY_MEMORY.offset("base_torque")
 SAFETY_MEMORY_SIZE = SAFETY_MEMORY.size
 RETREAT_STATE = Layout("retreat_state", offset=1, rate=1)
 """The planner's retreat of X_0 along the surface normal: the distance [m] and its rate [m/s]."""

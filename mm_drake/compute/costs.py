@@ -180,15 +180,17 @@ def safety_monitor_cost(monitor) -> TaskCost:
     """One tick of the safety monitor (``SafetyMonitor``): its kernel
     ``safety_law.safety_update`` interpreted on counting inputs (the flags of the 8 encoder and
     velocity channels and the 5 gauges, |f|, the contact-loss test, the stuck test of the three
-    micro arms' momentum residual observer with M theta' and J^T F_tip), on a tick in run with
+    micro arms' momentum residual observer: the checks of the macro state and R_WM, the static
+    torque, the base-motion torque, M theta, J^T F_tip and its filters), on a tick in run with
     every check evaluated (the observer started and settled). Its memory
     (timers, held commands) is plain floats: their few updates are not counted."""
     from mm_drake.dynamics.safety_law import safety_update
     from mm_drake.jit import interpreted
-    from mm_drake.layouts import POSITION_GROUP, SAFETY_MEMORY
+    from mm_drake.layouts import MICRO_SENSORS, POSITION_GROUP, SAFETY_MEMORY
 
     inputs = _representative_impedance_inputs()
     position = POSITION_GROUP.pack(
+        theta=inputs["micro_sensors"][MICRO_SENSORS.slice("theta")],
         J=np.eye(3).ravel() * 0.1,
         J_inv=np.eye(3).ravel() * 10.0,
         mass_matrix=np.eye(3).ravel() * 3e-3,
@@ -203,6 +205,8 @@ def safety_monitor_cost(monitor) -> TaskCost:
         counted(inputs["micro_sensors"]),
         counted(np.array([0.0, 0.0, 10.0])),
         counted(position),
+        counted(inputs["macro_state"]),
+        counted(np.array([0.0, 0.0, 0.15])),
         counted(np.array([0.5, -0.4, 0.3])),
         counted(np.zeros(5)),
         counted(np.zeros(10)),

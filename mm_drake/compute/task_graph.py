@@ -142,6 +142,10 @@ MESSAGES: tuple[Message, ...] = (
     Message("adc_read", "safety_monitor", "force_reading", layouts.FORCE_READING),
     Message("planner", "safety_monitor", "f_desired", layouts.FORCE_DESIRED),
     Message("impedance_position", "safety_monitor", "position_group", layouts.POSITION_GROUP),
+    # The macro state estimate and the force group's tip estimate: the momentum observer's
+    # base-motion torque and R_WM (as the force group reads them).
+    Message("macro_state", "safety_monitor", "macro_state", layouts.MACRO_STATE),
+    Message("impedance_force", "safety_monitor", "x_i", layouts.MICRO_OFFSET),
     Message("safety_monitor", "planner", "mode", layouts.SAFETY_MODE, "safety_mode"),
     # Its brake command to the macro's holding brakes, whose coil drivers the macro's D/A
     # write sets with the torques (the station's ``brake`` input).

@@ -53,12 +53,23 @@ from __future__ import annotations
 
 import numpy as np
 
+from mm_drake.dynamics.linalg3 import mat_vec3
+from mm_drake.dynamics.micro_dynamics import base_motion_torque, static_torque
+from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
 from mm_drake.jit import kernel
 from mm_drake.layouts import (
     FORCE_READING_F,
     FORCE_READING_F_VALID,
     JOINT_TARGET_Q_D,
     JOINT_TARGET_QD_D,
+    MACRO_STATE_OMEGA_WM,
+    MACRO_STATE_OMEGADOT_WM,
+    MACRO_STATE_R_WM,
+    MACRO_STATE_SIZE,
+    MACRO_STATE_XDD_A,
+    MICRO_MODEL_DAMPING,
+    MICRO_MODEL_SIZE,
+    MICRO_SENSORS_THETA,
     MICRO_SENSORS_THETA_DOT,
     PLANNER_TARGETS_CS,
     PLANNER_TARGETS_KS,
@@ -67,23 +78,27 @@ from mm_drake.layouts import (
     POSITION_GROUP_J,
     POSITION_GROUP_MASS_MATRIX,
     POSITION_GROUP_TAU_STATIC,
+    POSITION_GROUP_THETA,
     RETREAT_STATE_OFFSET,
     RETREAT_STATE_RATE,
     SAFETY_CONFIG_CLEAR_TIME,
-    SAFETY_CONFIG_DAMPING,
     SAFETY_CONFIG_FORCE_LIMIT,
     SAFETY_CONFIG_FORCE_NOMINAL,
     SAFETY_CONFIG_FORCE_RELATIVE,
     SAFETY_CONFIG_LOST_FRACTION,
     SAFETY_CONFIG_LOST_TIME,
+    SAFETY_CONFIG_MODEL,
     SAFETY_CONFIG_NEEDED,
     SAFETY_CONFIG_OBSERVER_GAIN,
     SAFETY_CONFIG_PERIOD,
     SAFETY_CONFIG_STUCK_TIME,
     SAFETY_CONFIG_STUCK_TORQUE,
+    SAFETY_MEMORY_BASE_TORQUE,
     SAFETY_MEMORY_BRAKE,
     SAFETY_MEMORY_CLEAR_TIMER,
     SAFETY_MEMORY_CONTACT_MADE,
+    SAFETY_MEMORY_DAMPING_FILTER,
+    SAFETY_MEMORY_DAMPING_LAST,
     SAFETY_MEMORY_LIMP,
     SAFETY_MEMORY_LOST_TIMER,
     SAFETY_MEMORY_MACRO_BLIND,
@@ -93,11 +108,14 @@ from mm_drake.layouts import (
     SAFETY_MEMORY_MOMENTUM_INTEGRAL,
     SAFETY_MEMORY_OBSERVER_TAU,
     SAFETY_MEMORY_OBSERVER_TIME,
+    SAFETY_MEMORY_POSITION_MOMENTUM,
     SAFETY_MEMORY_Q_D,
     SAFETY_MEMORY_REASON,
     SAFETY_MEMORY_RESIDUAL,
     SAFETY_MEMORY_SOURCE,
     SAFETY_MEMORY_STUCK_TIMER,
+    SAFETY_MEMORY_TORQUE_FILTER,
+    SAFETY_MEMORY_TORQUE_LAST,
 )
 
 MODE_RUN, MODE_HOLD, MODE_RETREAT, MODE_STOP = 0, 1, 2, 3
@@ -142,6 +160,16 @@ OBSERVER_SETTLE_TIME = 0.1
 at the start of a run the arms settle under gravity and the flex springs from rest while the
 velocity unit's period mode still reads 0 (no edge yet), a momentum error that peaks at
 0.034 N*m of residual and is gone within 0.05 s on the nominal runs (docs/safety.md)."""
+POSITION_AGE_ANGLE = 0.01
+"""Largest |theta - theta_pg| [rad] of any arm (theta this tick's encoder reading, theta_pg the
+one the position group's message was computed at) at which the momentum observer judges: its
+M, J and the base motion are the position group's and the macro state's, and a stale J turns
+the gauge force and gravity (~10 N each) into a torque error of about |dJ/dtheta| |F| per rad.
+Measured: a unit stall of 0.1 s that leaves the message 0.045 rad behind (arm 1 at 0.45 rad/s)
+gave a residual of 0.024 N*m, ~0.5 N*m/rad, so at 0.01 rad about 0.005 N*m, a quarter of
+``stuck_torque``; nominal runs stay below 0.003 rad (docs/faults.md). Beyond it the observer
+restarts (the model, not the arm, is in doubt) and judges again OBSERVER_SETTLE_TIME after the
+message has caught up."""
 MACRO_CHANNELS = 5
 """Channels 0-4 of the position/velocity unit and the D/A are the macro's, 5-7 the micro's."""
 
@@ -159,77 +187,148 @@ def severity(mode) -> int:
 
 
 @kernel
-def momentum_observer(config, micro_sensors, position, f_tip, valid, sent, memory):
-    """One tick of the micro's generalized-momentum residual observer (De Luca & Mattone);
-    returns (arm, channel): the arm (0-2) whose residual is large alone, else -1, and the
-    needed force channel (0-2) whose J^T pattern that residual matches, else -1.
+def momentum_observer(
+    config, micro_sensors, position, macro_state, x_i, f_tip, valid, sent, memory
+):
+    """One tick of the micro's generalized-momentum residual observer (De Luca & Mattone), in
+    a second-order form that reads the arms' motion from the encoders' positions; returns
+    (arm, channel): the arm (0-2) whose residual is large alone, else -1, and the needed force
+    channel (0-2) whose J^T pattern that residual matches, else -1.
 
-    The micro's dynamics (``micro_dynamics``, base motion left out) in its momentum
-    p = M(theta) theta', with M' = J'^T M_T J + J^T M_T J':
+    The micro's dynamics (``micro_dynamics``) in its momentum p = M(theta) theta':
 
-        p' = tau + J^T F_tip - D_F theta' - tau_static(theta) + J'^T M_T J theta' + d
+        p' = tau + J^T F_tip - D_F theta' - tau_static(theta) - tau_base + J'^T M_T J theta' + d
 
-    (tau_static = K_F theta - J^T M_T R^T g, d the torque the model does not explain: zero for
-    an arm that follows its command, tau_applied - tau_sent for a stuck D/A or a dead
-    amplifier). The residual
+    with tau_static = K_F theta - J^T M_T R^T g (``micro_dynamics.static_torque``, from this
+    tick's theta, the position group's J and the macro state's R_WM), tau_base the torque of
+    the base's motion (``micro_dynamics.base_motion_torque``: J^T M_T R^T a_o, the arms'
+    coupling I A omega' and the rotation terms, from the macro state estimate, the force
+    group's tip estimate x_i and J theta') and d the torque the model does not explain: zero
+    for an arm that follows its command, tau_applied - tau_sent for a stuck D/A or a dead
+    amplifier. J'^T M_T J theta' (second order in theta', below 1e-4 N*m on the tasks) is
+    left out. With u = tau + J^T F - tau_static - tau_base and p = M theta' = (M theta)'
+    (M' theta, with theta a few mrad from the centre, is below 1e-6 N*m*s), the residual
 
-        r = K_o (p - p_0 - int_0^t (tau + J^T F - D_F theta' - tau_static + r) dt)
+        r = K_o^2 / (s + K_o)^2 [ (M theta)'' + D_F theta' - u ]  =  K_o^2 / (s + K_o)^2 d
 
-    obeys r' = K_o (d - r): a first-order estimate of d with bandwidth K_o [1/s], from theta'
-    (no acceleration), theta (through M, J, tau_static of the position group), the gauges'
-    F_tip and the torque sent. The term J'^T M_T J theta' (second order in theta', below
-    1e-4 N*m on the tasks) and the base-motion torque (J^T M_T R^T a_o, ~0.01 N*m) are left
-    in the noise floor. Discrete form at the monitor's period h (the torque sent on the last
-    tick held over the interval): I_k = I_k-1 + h (tau_k-1 + J^T F - D_F theta' - tau_static
-    + r_k-1), r_k = K_o (p_k - I_k).
+    is a second-order low-pass estimate of d (bandwidth K_o [1/s], 63 % of a step at
+    2.15 / K_o) that needs neither an acceleration nor the velocity unit's theta': it is built
+    from the encoders' theta (exact to one count), as a cascade of two first-order stages,
+
+        p~ = K_o / (s + K_o) [ (M theta)' + D_F theta ]      (momentum from the positions)
+        r  = K_o (p~ - int (u_f + r) dt),  u_f = K_o / (s + K_o) u,
+
+    so r' = K_o (K_o / (s + K_o) d - r). The velocity unit's timer mode at an arm nearly at
+    rest reads theta' in steps of up to 2 rad/s for a ms (one count after a long period);
+    through p = M theta' that was a residual of up to 0.45 N*m; through the positions one count
+    (2 pi / 40000 rad) is at most K_o^2 M_ii 2 pi / 40000 (3.6e-3 N*m at K_o = 100).
+    Discrete form at the monitor's period h (the torque sent on the last tick held over the
+    interval), each low-pass x += K_o h (input - x).
 
     An arm is reported when |r_i| stays above ``stuck_torque`` for ``stuck_time`` while the
     other two arms' residuals stay below half of it. A wrong force reading F_meas = F + e
     shows as r = -J^T e (the pattern of J^T), an actuator fault as r = d e_i on its own arm.
     Where a needed channel k's column J^T e_k points along one arm (|cos(r, J^T e_k)| >
     FORCE_PATTERN_COSINE; near the micro's centre J^T e_z loads arm 3 alone) the two cannot be
-    told apart, and the channel is returned with the arm. The observer restarts (p_0 = p)
-    while a force channel is invalid or the position group's message is not there (its fault
-    flag, or M = 0 before its first message), and judges only OBSERVER_SETTLE_TIME after.
+    told apart, and the channel is returned with the arm. The observer restarts (its filters
+    set to the present values, r = 0) while a force channel is invalid, the position group's
+    message is not there (its fault flag, or M = 0 before its first message) or left behind
+    the motion (an arm more than POSITION_AGE_ANGLE from the theta it was computed at), or the
+    macro state or x_i is not finite or R_WM not a rotation (``safety_update`` also passes
+    ``valid`` False while a macro encoder or velocity channel is invalid: the macro state
+    estimate is then wrong), and judges only OBSERVER_SETTLE_TIME after.
 
-    Args: config SAFETY_CONFIG; micro_sensors MICRO_SENSORS; position POSITION_GROUP (M, J,
-    tau_static); f_tip (3) the force reading in M [N]; valid whether every force channel is
-    valid; sent (3) the torque going to the micro's D/A this tick [N*m]; memory SAFETY_MEMORY
-    (its observer fields and stuck timers updated in place).
+    Args: config SAFETY_CONFIG (its MICRO_MODEL); micro_sensors MICRO_SENSORS; position
+    POSITION_GROUP (M, J); macro_state MACRO_STATE (R_WM, the base's motion); x_i (3) the
+    force group's tip estimate in M [m]; f_tip (3) the force reading in M [N]; valid whether
+    every force channel (and every macro channel) is valid; sent (3) the torque going to the
+    micro's D/A this tick [N*m]; memory SAFETY_MEMORY (its observer fields and stuck timers
+    updated in place).
     """
     h = config[SAFETY_CONFIG_PERIOD]
     gain = config[SAFETY_CONFIG_OBSERVER_GAIN]
     threshold = config[SAFETY_CONFIG_STUCK_TORQUE]
-    p = np.empty_like(f_tip)
-    for i in range(3):
-        p[i] = 0.0
-        for k in range(3):
-            p[i] += (
-                position[POSITION_GROUP_MASS_MATRIX + 3 * i + k]
-                * micro_sensors[MICRO_SENSORS_THETA_DOT + k]
-            )
-    # The position group's first message (M, J, tau_static) arrives after its latency.
+    model = config[SAFETY_CONFIG_MODEL : SAFETY_CONFIG_MODEL + MICRO_MODEL_SIZE]
+    theta = micro_sensors[MICRO_SENSORS_THETA : MICRO_SENSORS_THETA + 3]
+    theta_dot = micro_sensors[MICRO_SENSORS_THETA_DOT : MICRO_SENSORS_THETA_DOT + 3]
+    J = position[POSITION_GROUP_J : POSITION_GROUP_J + 9]
+    # The position group's first message (M, J) arrives after its latency; a message left
+    # behind the arms' motion (its unit stalled) is not judged on.
     valid = valid and position[POSITION_GROUP_FAULT] == 0.0
     valid = valid and position[POSITION_GROUP_MASS_MATRIX] > 0.0
+    for k in range(3):
+        age = abs(theta[k] - position[POSITION_GROUP_THETA + k])
+        valid = valid and age <= POSITION_AGE_ANGLE
+    for k in range(MACRO_STATE_SIZE):
+        valid = valid and np.isfinite(macro_state[k])
+    for k in range(3):
+        valid = valid and np.isfinite(theta[k]) and np.isfinite(theta_dot[k])
+        valid = valid and np.isfinite(x_i[k])
+    R = np.empty_like(J)
+    valid = valid and rotation_check(
+        macro_state[MACRO_STATE_R_WM : MACRO_STATE_R_WM + 9], ROTATION_TOLERANCE, R
+    )
+    z = np.empty_like(f_tip)  # M theta
+    u = np.empty_like(f_tip)  # J^T F - tau_static - tau_base (u without the torque sent)
+    base = np.empty_like(f_tip)
+    for i in range(3):
+        base[i] = 0.0
+    if valid:
+        static_torque(model, theta, J, R, u)
+        tip_dot = np.empty_like(f_tip)
+        mat_vec3(J, theta_dot, tip_dot)
+        base_motion_torque(
+            model,
+            x_i,
+            tip_dot,
+            J,
+            R,
+            macro_state[MACRO_STATE_OMEGA_WM : MACRO_STATE_OMEGA_WM + 3],
+            macro_state[MACRO_STATE_OMEGADOT_WM : MACRO_STATE_OMEGADOT_WM + 3],
+            macro_state[MACRO_STATE_XDD_A : MACRO_STATE_XDD_A + 3],
+            base,
+        )
+        for i in range(3):
+            z[i] = 0.0
+            lever = 0.0
+            for k in range(3):
+                z[i] += position[POSITION_GROUP_MASS_MATRIX + 3 * i + k] * theta[k]
+                lever += J[3 * k + i] * f_tip[k]
+            u[i] = lever - u[i] - base[i]
     started = memory[SAFETY_MEMORY_OBSERVER_TIME] > 0.0
+    step = gain * h
     for i in range(3):
         integral = SAFETY_MEMORY_MOMENTUM_INTEGRAL + i
         residual = SAFETY_MEMORY_RESIDUAL + i
+        tracked = SAFETY_MEMORY_POSITION_MOMENTUM + i
+        damped = SAFETY_MEMORY_DAMPING_FILTER + i
+        damped_last = SAFETY_MEMORY_DAMPING_LAST + i
+        torque = SAFETY_MEMORY_TORQUE_FILTER + i
+        torque_last = SAFETY_MEMORY_TORQUE_LAST + i
+        damping = model[MICRO_MODEL_DAMPING + i] * theta[i] if valid else 0.0
         if valid and started:
-            rate = (
-                memory[SAFETY_MEMORY_OBSERVER_TAU + i]
-                - position[POSITION_GROUP_TAU_STATIC + i]
-                - config[SAFETY_CONFIG_DAMPING + i] * micro_sensors[MICRO_SENSORS_THETA_DOT + i]
-                + memory[residual]
-            )
-            for k in range(3):
-                rate += position[POSITION_GROUP_J + 3 * k + i] * f_tip[k]
-            memory[integral] += h * rate
-            memory[residual] = gain * (p[i] - memory[integral])
+            momentum = gain * (z[i] - memory[tracked])
+            memory[tracked] += h * momentum
+            memory[damped] += step * (0.5 * (damping + memory[damped_last]) - memory[damped])
+            memory[damped_last] = damping
+            applied = memory[SAFETY_MEMORY_OBSERVER_TAU + i] + u[i]
+            memory[torque] += step * (0.5 * (applied + memory[torque_last]) - memory[torque])
+            memory[torque_last] = applied
+            memory[integral] += h * (memory[torque] + memory[residual])
+            memory[residual] = gain * (momentum + memory[damped] - memory[integral])
+        elif valid:
+            # (Re)start as if at rest under this tick's torque, held over the next interval.
+            memory[tracked] = z[i]
+            memory[damped] = damping
+            memory[damped_last] = damping
+            memory[torque] = sent[i] + u[i]
+            memory[torque_last] = sent[i] + u[i]
+            memory[integral] = damping
+            memory[residual] = 0.0
         else:
-            memory[integral] = p[i]
             memory[residual] = 0.0
         memory[SAFETY_MEMORY_OBSERVER_TAU + i] = sent[i]
+        memory[SAFETY_MEMORY_BASE_TORQUE + i] = base[i]
     memory[SAFETY_MEMORY_OBSERVER_TIME] = memory[SAFETY_MEMORY_OBSERVER_TIME] + h if valid else 0.0
     settled = memory[SAFETY_MEMORY_OBSERVER_TIME] >= OBSERVER_SETTLE_TIME
     arm = -1
@@ -272,6 +371,8 @@ def safety_update(
     micro_sensors,
     f_desired,
     position,
+    macro_state,
+    x_i,
     micro_command,
     macro_command,
     joint_target,
@@ -282,7 +383,9 @@ def safety_update(
     Args (flat float64 arrays):
       config: SAFETY_CONFIG;  encoder_valid, velocity_valid: VALID_FLAGS (8 each);
       reading: FORCE_READING (f in M [N, N*m], f_valid);  micro_sensors: MICRO_SENSORS;
-      f_desired (3): the plan's force [N];  position: POSITION_GROUP (J, the static torque);
+      f_desired (3): the plan's force [N];  position: POSITION_GROUP (M, J, the static torque);
+      macro_state: MACRO_STATE, the macro state estimate;  x_i (3): the force group's tip
+      estimate in M [m] (the momentum observer's base-motion torque);
       micro_command (3), macro_command (5): the commands arriving at the D/A gate [N*m];
       joint_target: JOINT_TARGET, the macro IK's target arriving at the servos' gate;
       memory: SAFETY_MEMORY, read and updated in place.
@@ -364,8 +467,13 @@ def safety_update(
     sent = np.empty_like(f_tip)
     for i in range(3):
         sent[i] = memory[SAFETY_MEMORY_MICRO_SAFE_TAU + i] if limp_before else micro_command[i]
+    # Its model needs the macro state estimate (R_WM, the base's motion): not while a macro
+    # channel is blind (its estimate is wrong, and the hold brakes the base).
+    seen = all_valid
+    for k in range(MACRO_CHANNELS):
+        seen = seen and encoder_valid[k] > 0.5 and velocity_valid[k] > 0.5
     arm, channel = momentum_observer(
-        config, micro_sensors, position, f_tip, all_valid, sent, memory
+        config, micro_sensors, position, macro_state, x_i, f_tip, seen, sent, memory
     )
     if channel >= 0:
         new_mode, reason, source = MODE_STOP, REASON_FORCE_RESIDUAL, channel

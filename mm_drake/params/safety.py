@@ -73,7 +73,7 @@ class SafetyParams:
         ),
     )
     stuck_torque: float = param(
-        0.045,
+        0.02,
         unit="N*m",
         source=_ASSUMED + "1.6 x the nominal momentum residual's sustained peak (the "
         "largest |r_i| held for stuck_time) over the Figure 8 task, 0.028 N*m on arm 3 in its "
@@ -84,14 +84,14 @@ class SafetyParams:
         "others below half of it) is a stuck D/A, a dead amplifier or a wrong force reading",
     )
     stuck_time: float = param(
-        0.015,
+        0.005,
         unit="s",
         source=_ASSUMED + "the residual must stay above stuck_torque 15 ms: the touch, "
         "the velocity unit's glitches (0.39 N*m for one tick, then ~0.06 N*m for ~10 ms on "
         "deburr_edge) give nominal peaks that last less; a torque error is persistent",
     )
     observer_gain: float = param(
-        100.0,
+        150.0,
         unit="1/s",
         source=_ASSUMED + "bandwidth K_o of the momentum residual observer (time "
         "constant 10 ms): a torque step is seen at 63 % in 10 ms, within the 50 ms detection "

@@ -10,6 +10,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from mm_drake.dynamics.micro_dynamics import MicroDynamics
 from mm_drake.dynamics.safety_law import (
     MODE_NAMES,
     REASON_NAMES,
@@ -22,7 +23,9 @@ from mm_drake.layouts import (
     BRAKE_COMMAND,
     FORCE_READING,
     JOINT_TARGET,
+    MACRO_STATE,
     MACRO_TORQUE,
+    MICRO_OFFSET,
     MICRO_SENSORS,
     MICRO_TORQUE,
     POSITION_GROUP,
@@ -33,6 +36,7 @@ from mm_drake.layouts import (
     SAFETY_MEMORY_SOURCE,
     VALID_FLAGS,
 )
+from mm_drake.params import RobotParams
 from mm_drake.params.base import validate
 from mm_drake.params.safety import SafetyParams
 
@@ -52,8 +56,9 @@ class SafetyMonitor(LeafSystem):
       next D/A write; below contact_lost_fraction |F_des| for contact_lost_time after the
       contact was made, while the plan asks for at least |F_des| / 2 -> retreat;
     * the micro's command and motion: the momentum residual of each arm
-      (``safety_law.momentum_observer``, r' = K_o (d - r) with d the torque the command, the
-      flex bearings, gravity and J^T F_tip do not explain); an arm whose |r| stays above
+      (``safety_law.momentum_observer``, r = K_o^2 / (s + K_o)^2 d from the encoders'
+      positions, with d the torque the command, the flex bearings, gravity, the base's motion
+      and J^T F_tip do not explain); an arm whose |r| stays above
       stuck_torque [N*m] for stuck_time while the other arms' stay below half of it (its D/A
       stuck or its amplifier dead) -> stop.
 
@@ -76,9 +81,11 @@ class SafetyMonitor(LeafSystem):
 
     Input ports: encoder_valid, velocity_valid (8 each, VALID_FLAGS); force_reading (10,
     FORCE_READING); micro_sensors (6, MICRO_SENSORS); f_desired (3, the plan's force, N);
-    position_group (34, POSITION_GROUP: J and the static torque); micro_tau (3, the force
-    group's command, N*m); macro_tau (5, the joint servos' command, N*m); joint_target (10,
-    JOINT_TARGET, the macro IK's target).
+    position_group (34, POSITION_GROUP: M, J and the static torque); macro_state (21,
+    MACRO_STATE, the macro state estimate: R_WM and the base's motion); x_i (3, the force
+    group's tip estimate in M, m); micro_tau (3, the force group's command, N*m); macro_tau
+    (5, the joint servos' command, N*m); joint_target (10, JOINT_TARGET, the macro IK's
+    target).
     Output ports: mode, reason, source (1 each, state: the mode and reason codes of
     ``safety_law`` and the channel, -1 for none); brake (5, state, BRAKE_COMMAND); micro_tau
     (3), macro_tau (5) the gated commands, N*m; joint_target (10) the gated joint target.
@@ -90,15 +97,16 @@ class SafetyMonitor(LeafSystem):
         *,
         period: float,
         desired_force: float,
-        damping=(0.0, 0.0, 0.0),
+        model: MicroDynamics | None = None,
     ) -> None:
         """Args:
           params: thresholds and recovery (default SafetyParams()).
           period: the monitor's period, s (the force group's, ``impedance.force_period``).
           desired_force: |F_des|, the task's nominal force, N (0: no force task; the
             relative force limit and the contact-lost check are then off).
-          damping: the flex bearings' damping D_F of the micro's arms, N*m*s/rad (the momentum
-            observer's model, ``robot.micro.flex_bearing_damping``).
+          model: the controller's model of the micro (the momentum observer's static and
+            base-motion torques and the flex bearings' damping D_F; default the default
+            robot's, ``MicroDynamics.from_params(RobotParams())``).
 
         Raises:
           ValueError: naming the field for a bad parameter.
@@ -113,9 +121,10 @@ class SafetyMonitor(LeafSystem):
         p = self._params
         needed = np.zeros(3)
         needed[p.needed_gauge_channels] = 1.0
-        damping = np.asarray(damping, dtype=float)
-        if damping.shape != (3,) or not np.all(np.isfinite(damping) & (damping >= 0.0)):
-            raise ValueError(f"damping = {damping!r}: must be 3 finite numbers >= 0 N*m*s/rad")
+        if model is None:
+            model = MicroDynamics.from_params(RobotParams())
+        if not isinstance(model, MicroDynamics):
+            raise TypeError(f"model = {model!r}: must be a MicroDynamics")
         relative = p.force_ratio * desired_force if desired_force > 0.0 else np.inf
         self.config = SAFETY_CONFIG.pack(
             period=period,
@@ -129,7 +138,7 @@ class SafetyMonitor(LeafSystem):
             stuck_torque=p.stuck_torque,
             stuck_time=p.stuck_time,
             observer_gain=p.observer_gain,
-            damping=damping,
+            model=model.vector,
         )
         self.config.flags.writeable = False
         self.period = period
@@ -140,6 +149,8 @@ class SafetyMonitor(LeafSystem):
         self._micro_sensors = self.DeclareVectorInputPort("micro_sensors", MICRO_SENSORS.size)
         self._f_desired = self.DeclareVectorInputPort("f_desired", 3)
         self._position_group = self.DeclareVectorInputPort("position_group", POSITION_GROUP.size)
+        self._macro_state = self.DeclareVectorInputPort("macro_state", MACRO_STATE.size)
+        self._x_i = self.DeclareVectorInputPort("x_i", MICRO_OFFSET.size)
         self._micro_tau = self.DeclareVectorInputPort("micro_tau", MICRO_TORQUE.size)
         self._macro_tau = self.DeclareVectorInputPort("macro_tau", MACRO_TORQUE.size)
         self._joint_target = self.DeclareVectorInputPort("joint_target", JOINT_TARGET.size)
@@ -185,9 +196,10 @@ class SafetyMonitor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     @classmethod
-    def from_scenario(cls, scenario) -> SafetyMonitor:
+    def from_scenario(cls, scenario, model: MicroDynamics | None = None) -> SafetyMonitor:
         """The monitor of a scenario: ``scenario.safety`` at ``impedance.force_period``, with
-        |F_des| = |(F_d, edge force)| of its task (0 for a task without contact force)."""
+        |F_des| = |(F_d, edge force)| of its task (0 for a task without contact force) and the
+        controller's ``model`` of the micro (default ``scenario.robot``'s)."""
         task = scenario.task
         force = 0.0
         if task.kind in ("approach_slide_leave", "polish", "deburr"):
@@ -197,7 +209,7 @@ class SafetyMonitor(LeafSystem):
             scenario.safety,
             period=scenario.impedance.force_period,
             desired_force=force,
-            damping=scenario.robot.micro.flex_bearing_damping,
+            model=model if model is not None else MicroDynamics.from_params(scenario.robot),
         )
 
     @property
@@ -220,6 +232,8 @@ class SafetyMonitor(LeafSystem):
             self._micro_sensors.Eval(context),
             self._f_desired.Eval(context),
             self._position_group.Eval(context),
+            self._macro_state.Eval(context),
+            self._x_i.Eval(context),
             self._micro_tau.Eval(context),
             self._macro_tau.Eval(context),
             self._joint_target.Eval(context),

@@ -4,6 +4,7 @@ retreat. Expectations are the documented thresholds and hand-computed tick count
 import numpy as np
 import pytest
 
+from mm_drake.dynamics.micro_dynamics import MicroDynamics
 from mm_drake.dynamics.safety_law import (
     MODE_HOLD,
     MODE_RETREAT,
@@ -28,6 +29,7 @@ from mm_drake.dynamics.safety_law import (
 from mm_drake.layouts import (
     FORCE_READING,
     JOINT_TARGET,
+    MACRO_STATE,
     MICRO_SENSORS,
     PLANNER_TARGETS,
     POSITION_GROUP,
@@ -40,8 +42,20 @@ from mm_drake.systems.safety_monitor import SafetyMonitor
 
 PERIOD = 5.0e-4
 F_D = 10.0
-TAU_STATIC = np.array([0.11, -0.22, 0.33])
+THETA = np.array([0.01, -0.02, 0.03])
+STIFFNESS = 11.0
+TAU_STATIC = STIFFNESS * THETA  # [0.11, -0.22, 0.33] N*m: the flex springs alone
 J = 0.1 * np.eye(3)
+MODEL = MicroDynamics(
+    stage_masses=np.array([0.1, 0.1, 0.1, 0.1]),
+    arm_inertia=np.full(3, 1e-3),
+    arm_axes=np.eye(3),
+    stiffness=np.full(3, STIFFNESS),
+    damping=np.zeros(3),
+    gravity_W=np.zeros(3),
+)
+"""The monitor's model of the micro on the bench: no gravity, K_F = 11 N*m/rad, so the static
+torque K_F theta at THETA is TAU_STATIC."""
 
 
 def nominal_inputs(**overrides) -> dict[str, np.ndarray]:
@@ -52,9 +66,13 @@ def nominal_inputs(**overrides) -> dict[str, np.ndarray]:
         encoder_valid=np.ones(8),
         velocity_valid=np.ones(8),
         force_reading=FORCE_READING.pack(f=f, f_valid=np.ones(5)),
-        micro_sensors=MICRO_SENSORS.pack(theta=[0.01, 0.02, 0.03]),
+        micro_sensors=MICRO_SENSORS.pack(theta=THETA),
         f_desired=np.array([0.0, 0.0, F_D]),
-        position_group=POSITION_GROUP.pack(J=J, J_inv=np.eye(3) * 10.0, tau_static=TAU_STATIC),
+        position_group=POSITION_GROUP.pack(
+            theta=THETA, J=J, J_inv=np.eye(3) * 10.0, tau_static=TAU_STATIC
+        ),
+        macro_state=MACRO_STATE.pack(R_WM=np.eye(3)),
+        x_i=np.array([0.0, 0.0, 0.05]),
         micro_tau=TAU_STATIC - J.T @ f[:3],
         macro_tau=np.array([1.0, 2.0, 3.0, 4.0, 5.0]),
         joint_target=JOINT_TARGET.pack(q_d=[0.1, 0.2, 0.3, 0.4, 0.5], qd_d=[0.01] * 5),
@@ -71,7 +89,7 @@ class Bench:
     """A monitor with fixed inputs, stepped one periodic update at a time."""
 
     def __init__(self, params: SafetyParams | None = None, desired_force: float = F_D):
-        self.dut = SafetyMonitor(params, period=PERIOD, desired_force=desired_force)
+        self.dut = SafetyMonitor(params, period=PERIOD, desired_force=desired_force, model=MODEL)
         self.context = self.dut.CreateDefaultContext()
         self.set(**nominal_inputs())
 
@@ -111,6 +129,8 @@ def test_ports():
         micro_sensors=6,
         f_desired=3,
         position_group=POSITION_GROUP.size,
+        macro_state=MACRO_STATE.size,
+        x_i=3,
         micro_tau=3,
         macro_tau=5,
         joint_target=10,
@@ -275,7 +295,11 @@ def test_a_micro_arm_that_does_not_follow_its_torque_stops():
     settle = round(OBSERVER_SETTLE_TIME / PERIOD)
     ticks = settle + round(params.stuck_time / PERIOD) - 1
     position = POSITION_GROUP.pack(
-        J=J, J_inv=np.eye(3) * 10.0, mass_matrix=np.eye(3) * 3e-3, tau_static=TAU_STATIC
+        theta=THETA,
+        J=J,
+        J_inv=np.eye(3) * 10.0,
+        mass_matrix=np.eye(3) * 3e-3,
+        tau_static=TAU_STATIC,
     )
     for arm, reason, source in ((1, REASON_MICRO_STUCK, 6), (2, REASON_FORCE_RESIDUAL, 2)):
         command = nominal_inputs()["micro_tau"] + 0.1 * np.eye(3)[arm]
