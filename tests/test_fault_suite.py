@@ -18,26 +18,22 @@ from mm_drake.cli import main
 from mm_drake.faults import FAULTS, case, fault_names, run_fault
 
 KNOWN_FAILURES: dict[str, str] = {
-    "dac_stuck": "quick: stopped at +76 ms (micro_stuck, arm 1), expected within 50 ms: the "
-    "stuck D/A's missing torque is the law's drift away from the held command, 0.035 N*m at "
-    "+50 ms; the momentum residual (10 ms lag) passes the 0.045 N*m threshold at +61 ms, then "
-    "the 15 ms hold the velocity unit's glitches need",
     "amplifier_off": "quick: no event within 0.55 s (carried on, peak 10.62 N), expected "
-    "stopped within 50 ms: micro arm 2's command in the slide is 0.005-0.017 N*m, its momentum "
-    "residual below the 0.045 N*m threshold (the nominal floor is 0.028 N*m)",
-    "overrun_macro_unit": "quick: stopped at +99 ms by micro_stuck on arm 1, expected no event: "
-    "while unit3 stalls the micro's arm 1 turns at 0.45 rad/s and its base moves under the held "
-    "macro D/A; the residual, which leaves out the base-motion torque, reaches 0.054 N*m",
+    "stopped within 50 ms: micro arm 2's command in the slide is 0.005-0.017 N*m, so its "
+    "residual (0.007 N*m at +10 ms, 0.017 N*m at +0.55 s) stays below the 0.02 N*m threshold, "
+    "2.5 x the one-count floor of the encoders (0.0081 N*m); the rows amplifier_off_arm1 and "
+    "amplifier_off_arm3 (0.3 and 0.9 N*m) are detected at +8 and +7 ms",
 }
 """Rows of the --quick table that do not meet the acceptance, with the figures measured
 (xfail, strict: a row that starts to pass must be taken off)."""
 KNOWN_FAILURES_FULL: dict[str, str] = {
-    "dac_stuck": "full: stopped at +95 ms (micro_stuck, arm 1), expected within 50 ms: the "
-    "residual of the held D/A grows only as the law's command moves away from it, past the "
-    "0.045 N*m threshold, then the 15 ms hold; peak 10.62 N",
-    "amplifier_off": "full: no event to the end of the run (carried on, peak 10.72 N), "
-    "expected stopped within 50 ms: micro arm 2's command is below the 0.045 N*m residual "
-    "threshold",
+    "dac_stuck": "full: stopped at +59 ms (micro_stuck, arm 1), expected within 50 ms: the "
+    "held D/A's missing torque is the law's command drift, |tau_sent - tau_held| about "
+    "0.02 N*m at +40-50 ms in this slide; the residual lags a ramp by 13 ms and must then stay "
+    "above the 0.02 N*m threshold 5 ms; peak 10.62 N",
+    "amplifier_off": "full: stopped at +2.04 s (micro_stuck, arm 2), expected within 50 ms: "
+    "micro arm 2's command is below the 0.02 N*m threshold until the slide's end; peak "
+    "10.72 N",
 }
 """Rows of the full table that do not meet the acceptance, with the figures measured (xfail,
 strict)."""

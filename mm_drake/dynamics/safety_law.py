@@ -155,11 +155,12 @@ FORCE_PATTERN_COSINE = 0.9
 residual is named a force residual (a wrong reading of k looks like it) instead of a stuck arm:
 assumption, an actuator fault on another arm is orthogonal to J^T e_k up to the micro's
 coupling (|cos| ~ 0.01 at the centre)."""
-OBSERVER_SETTLE_TIME = 0.1
+OBSERVER_SETTLE_TIME = 0.15
 """Time after the momentum observer's (re)start before its residual is judged, s: assumption,
-at the start of a run the arms settle under gravity and the flex springs from rest while the
-velocity unit's period mode still reads 0 (no edge yet), a momentum error that peaks at
-0.034 N*m of residual and is gone within 0.05 s on the nominal runs (docs/safety.md)."""
+at the start of a run the arms settle under gravity and the flex springs from rest (the
+observer starts as if they were at rest under the torque sent): a residual of 0.033-0.040 N*m
+in the first 25 ms, 0.014-0.019 N*m at 0.10-0.125 s, below 0.009 N*m from 0.15 s on the
+nominal runs (docs/safety.md)."""
 POSITION_AGE_ANGLE = 0.01
 """Largest |theta - theta_pg| [rad] of any arm (theta this tick's encoder reading, theta_pg the
 one the position group's message was computed at) at which the momentum observer judges: its

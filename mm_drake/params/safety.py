@@ -75,28 +75,31 @@ class SafetyParams:
     stuck_torque: float = param(
         0.02,
         unit="N*m",
-        source=_ASSUMED + "1.6 x the nominal momentum residual's sustained peak (the "
-        "largest |r_i| held for stuck_time) over the Figure 8 task, 0.028 N*m on arm 3 in its "
-        "shortened form (0.3 s approach: the base-motion torque the observer leaves out), "
-        "0.0144 N*m in the full one, 0.0185 N*m on the other bundled tasks; from the quantised "
-        "encoders, the dual-mode velocity, the 12-bit A/D and D/A (docs/safety.md); an arm's "
-        "unexplained torque above it (the "
-        "others below half of it) is a stuck D/A, a dead amplifier or a wrong force reading",
+        source=_ASSUMED + "an arm's unexplained torque above it for stuck_time (the other arms "
+        "below half of it) is a stuck D/A, a dead amplifier or a wrong force reading. The "
+        "nominal residual's floor is the encoders' count: one count (2 pi / 40000 rad) of an arm "
+        "gives at most K_o^2 M_ii count = 0.0081 N*m at K_o = 150 1/s (M_ii ~ 2.3e-3 kg*m^2), "
+        "measured peaks 0.0088-0.0105 N*m on the bundled tasks and 0.012 N*m over the 600 s "
+        "soak; 2.5 x that floor. Held for 5 ms the nominal residual stays below 0.0057 N*m "
+        "(0.011 N*m at the touch of the shortened 0.3 s approach): margin 1.8-3.5 "
+        "(docs/safety.md, docs/faults.md)",
     )
     stuck_time: float = param(
         0.005,
         unit="s",
-        source=_ASSUMED + "the residual must stay above stuck_torque 15 ms: the touch, "
-        "the velocity unit's glitches (0.39 N*m for one tick, then ~0.06 N*m for ~10 ms on "
-        "deburr_edge) give nominal peaks that last less; a torque error is persistent",
+        source=_ASSUMED + "the residual must stay above stuck_torque 5 ms: a count's response "
+        "K_o^2 M count (1 - K_o t) exp(-K_o t) is above half its peak for less than 2.5 ms and "
+        "the touch's transient for less than 5 ms, while a torque error is persistent; 10 "
+        "force ticks",
     )
     observer_gain: float = param(
         150.0,
         unit="1/s",
-        source=_ASSUMED + "bandwidth K_o of the momentum residual observer (time "
-        "constant 10 ms): a torque step is seen at 63 % in 10 ms, within the 50 ms detection "
-        "bound with the 15 ms hold, while the velocity unit's quantisation (a momentum noise "
-        "times K_o) stays below the threshold",
+        source=_ASSUMED + "bandwidth K_o of the second-order momentum residual "
+        "K_o^2 / (s + K_o)^2 d: a torque step is seen at 63 % in 2.15 / K_o = 14 ms, a ramp "
+        "2 / K_o = 13 ms late; the floor from one encoder count grows as K_o^2 (0.0036 N*m at "
+        "100, 0.0081 at 150, 0.0144 at 200 1/s): 150 keeps a stuck D/A within ~45 ms in the "
+        "quick table at 2.5 x the floor",
     )
 
     def _validate_extra(self, prefix: str) -> None:

@@ -81,7 +81,7 @@ class SafetyMonitor(LeafSystem):
 
     Input ports: encoder_valid, velocity_valid (8 each, VALID_FLAGS); force_reading (10,
     FORCE_READING); micro_sensors (6, MICRO_SENSORS); f_desired (3, the plan's force, N);
-    position_group (34, POSITION_GROUP: M, J and the static torque); macro_state (21,
+    position_group (34, POSITION_GROUP: M, J and the static torque); macro_state (24,
     MACRO_STATE, the macro state estimate: R_WM and the base's motion); x_i (3, the force
     group's tip estimate in M, m); micro_tau (3, the force group's command, N*m); macro_tau
     (5, the joint servos' command, N*m); joint_target (10, JOINT_TARGET, the macro IK's

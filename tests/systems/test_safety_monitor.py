@@ -288,7 +288,7 @@ def test_contact_lost_after_contact_was_made():
 
 def test_a_micro_arm_that_does_not_follow_its_torque_stops():
     """0.1 N*m more command than the arm's motion shows on arm 2 (it stays at rest): the
-    residual has converged to -0.1 N*m within the observer's settle time (10 / K_o), so
+    residual has converged to -0.1 N*m within the observer's settle time (22 / K_o), so
     stuck_time after it the arm is declared stuck (a D/A stuck or a dead amplifier). The same
     torque on arm 3, which J^T e_z loads, is a force residual of the needed f_z channel."""
     params = SafetyParams()
