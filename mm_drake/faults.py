@@ -48,17 +48,17 @@ s: the flag is set at the next read (0.5 ms) and the monitor sees it at its next
 (0.5 ms) plus a latency hold; 2 ms is four force ticks."""
 MOTION_DETECTION_S = 0.05
 """Detection bound of a fault only the motion shows (a stuck D/A, a dead amplifier), s: the
-monitor's stuck time (5 ms) after the arm's momentum residual (63 % of a step in 14 ms, a ramp
+monitor's stuck time (10 ms) after the arm's momentum residual (63 % of a step in 14 ms, a ramp
 13 ms late, K_o = 150 1/s) passes its threshold (0.02 N*m). A dead amplifier is seen when the
 torque its arm was sent is above the threshold (arms 1 and 3 in the slide, ~0.3 and ~0.9 N*m:
-within 10 ms); a stuck D/A when the law's command has moved the threshold away from the held
-value, which takes the slide's command drift ~30-40 ms: about 45 ms in the quick table, 59 ms
+within 15 ms); a stuck D/A when the law's command has moved the threshold away from the held
+value, which takes the slide's command drift ~20-50 ms: 50 ms in the quick table, 64 ms
 in the full one (docs/faults.md)."""
 RESIDUAL_DETECTION_S = 0.2
 """Detection bound of a drifting gauge on the normal-force axis, s: the momentum residual is
 J^T times the drift, on the f_z channel's arm (0.1 m * 4 N/s = 0.4 N*m/s at the row's rate),
-past the 0.02 N*m threshold in about 50 ms plus the residual's 13 ms lag and the 5 ms hold
-(68-74 ms measured); named a force residual (the f_z reading or that arm's actuator), not a
+past the 0.02 N*m threshold in about 50 ms plus the residual's 13 ms lag and the 10 ms hold
+(79-82 ms measured); named a force residual (the f_z reading or that arm's actuator), not a
 stuck arm."""
 CONTACT_DETECTION_S = 0.05
 """Detection bound of a push off the surface, s: the monitor's contact-lost time (10 ms) after

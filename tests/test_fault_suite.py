@@ -22,16 +22,16 @@ KNOWN_FAILURES: dict[str, str] = {
     "stopped within 50 ms: micro arm 2's command in the slide is 0.005-0.017 N*m, so its "
     "residual (0.007 N*m at +10 ms, 0.017 N*m at +0.55 s) stays below the 0.02 N*m threshold, "
     "2.5 x the one-count floor of the encoders (0.0081 N*m); the rows amplifier_off_arm1 and "
-    "amplifier_off_arm3 (0.3 and 0.9 N*m) are detected at +8 and +7 ms",
+    "amplifier_off_arm3 (0.3 and 0.9 N*m) are detected at +13 and +12 ms",
 }
 """Rows of the --quick table that do not meet the acceptance, with the figures measured
 (xfail, strict: a row that starts to pass must be taken off)."""
 KNOWN_FAILURES_FULL: dict[str, str] = {
-    "dac_stuck": "full: stopped at +59 ms (micro_stuck, arm 1), expected within 50 ms: the "
+    "dac_stuck": "full: stopped at +64 ms (micro_stuck, arm 1), expected within 50 ms: the "
     "held D/A's missing torque is the law's command drift, |tau_sent - tau_held| about "
     "0.02 N*m at +40-50 ms in this slide; the residual lags a ramp by 13 ms and must then stay "
-    "above the 0.02 N*m threshold 5 ms; peak 10.62 N",
-    "amplifier_off": "full: stopped at +2.04 s (micro_stuck, arm 2), expected within 50 ms: "
+    "above the 0.02 N*m threshold 10 ms; peak 10.62 N",
+    "amplifier_off": "full: stopped at +2.21 s (micro_stuck, arm 2), expected within 50 ms: "
     "micro arm 2's command is below the 0.02 N*m threshold until the slide's end; peak "
     "10.72 N",
 }
@@ -69,11 +69,9 @@ def check(entry: dict, log: dict, reference: tuple[dict, dict]) -> None:
     assert entry["within_limit"], (
         f"{entry['name']}: peak {entry['peak_force_N']:.2f} N > {entry['limit_N']} N"
     )
-    bound = entry["detect_within_s"]
-    if bound is None:
-        assert entry["detection_s"] is None, entry
-    else:
-        assert entry["detection_s"] is not None and entry["detection_s"] <= bound, entry
+    # The table's own verdict (``faults.evaluate``): no event where none is expected, else one
+    # within the bound (to 1 ns: the times are differences of floats on the 1 ms log grid).
+    assert entry["detected_in_time"], entry
     assert entry["outcome"] == entry["expected"], entry
     # The fault changed the run: after the onset the force differs from the reference's.
     after = log["t"] >= entry["onset_s"]

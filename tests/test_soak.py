@@ -134,13 +134,6 @@ def check(figures: dict) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="600 s on the final code (momentum observer, brakes, exact kinematics): normal-force "
-    "RMS 8.09 N in the first minute, 1.44 N in the last: at 520 s the momentum observer stops "
-    "the task as micro_stuck on D/A channel 5 (micro arm 1), a false alarm (docs/faults.md, "
-    "Soak)",
-)
 def test_soak_polishing_600_s():
     figures = soak(600.0, window=60.0, memory_at=(120.0, 600.0))
     print(figures)

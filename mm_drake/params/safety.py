@@ -81,16 +81,19 @@ class SafetyParams:
         "gives at most K_o^2 M_ii count = 0.0081 N*m at K_o = 150 1/s (M_ii ~ 2.3e-3 kg*m^2), "
         "measured peaks 0.0088-0.0105 N*m on the bundled tasks and 0.012 N*m over the 600 s "
         "soak; 2.5 x that floor. Held for 5 ms the nominal residual stays below 0.0057 N*m "
-        "(0.011 N*m at the touch of the shortened 0.3 s approach): margin 1.8-3.5 "
-        "(docs/safety.md, docs/faults.md)",
+        "(0.011 N*m at the touch of the shortened 0.3 s approach), for 10 ms below 0.0032 N*m "
+        "(0.0092 N*m there, 0.014 N*m at the touch with the A/D read on another unit): margin "
+        "1.4-6 (docs/safety.md, docs/faults.md)",
     )
     stuck_time: float = param(
-        0.005,
+        0.01,
         unit="s",
-        source=_ASSUMED + "the residual must stay above stuck_torque 5 ms: a count's response "
-        "K_o^2 M count (1 - K_o t) exp(-K_o t) is above half its peak for less than 2.5 ms and "
-        "the touch's transient for less than 5 ms, while a torque error is persistent; 10 "
-        "force ticks",
+        source=_ASSUMED + "the residual must stay above stuck_torque 10 ms (20 force ticks): "
+        "a count's response K_o^2 M count (1 - K_o t) exp(-K_o t) is above half its peak for "
+        "less than 2.5 ms; the touch's transient (the gauges' reading and the encoders' not "
+        "sampled at one instant) is 5 ms above it when the force loop runs at 500 Hz or the "
+        "A/D is read on another unit (0.030 and 0.038 N*m held 5 ms), 0.012-0.014 N*m held "
+        "10 ms; a torque error is persistent",
     )
     observer_gain: float = param(
         150.0,
@@ -98,7 +101,7 @@ class SafetyParams:
         source=_ASSUMED + "bandwidth K_o of the second-order momentum residual "
         "K_o^2 / (s + K_o)^2 d: a torque step is seen at 63 % in 2.15 / K_o = 14 ms, a ramp "
         "2 / K_o = 13 ms late; the floor from one encoder count grows as K_o^2 (0.0036 N*m at "
-        "100, 0.0081 at 150, 0.0144 at 200 1/s): 150 keeps a stuck D/A within ~45 ms in the "
+        "100, 0.0081 at 150, 0.0144 at 200 1/s): 150 keeps a stuck D/A within ~50 ms in the "
         "quick table at 2.5 x the floor",
     )
 
