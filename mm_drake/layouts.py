@@ -157,7 +157,8 @@ MICRO_GEOMETRY_SIZE = MICRO_GEOMETRY.size
 
 MICRO_OFFSET = Layout("x_i", x_i=3)
 """The impedance force group's message to the macro trajectory generator: the micro's tool
-offset x_i from its workspace centre, in W [m]."""
+offset x_i from its workspace centre, in the micro's base frame M [m] (the trajectory generator
+turns it into W with R_WM)."""
 MACRO_FEEDFORWARD = Layout("xdd_ad", xdd_ad=3)
 """The macro trajectory generator's message to the macro state estimator: x_ad'' [m/s^2]."""
 TOOL_AXIS = Layout("o_d", o_d=3)
