@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mm_drake.dynamics.linalg3 import mat_vec3
+from mm_drake.dynamics.linalg3 import mat_t_vec3, mat_vec3
 from mm_drake.dynamics.micro_dynamics import base_motion_torque, static_torque
 from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
 from mm_drake.jit import kernel
@@ -289,13 +289,11 @@ def momentum_observer(
             macro_state[MACRO_STATE_XDD_A : MACRO_STATE_XDD_A + 3],
             base,
         )
+        mat_vec3(position[POSITION_GROUP_MASS_MATRIX : POSITION_GROUP_MASS_MATRIX + 9], theta, z)
+        lever = np.empty_like(f_tip)  # J^T F
+        mat_t_vec3(J, f_tip, lever)
         for i in range(3):
-            z[i] = 0.0
-            lever = 0.0
-            for k in range(3):
-                z[i] += position[POSITION_GROUP_MASS_MATRIX + 3 * i + k] * theta[k]
-                lever += J[3 * k + i] * f_tip[k]
-            u[i] = lever - u[i] - base[i]
+            u[i] = lever[i] - u[i] - base[i]
     started = memory[SAFETY_MEMORY_OBSERVER_TIME] > 0.0
     step = gain * h
     for i in range(3):

@@ -330,19 +330,20 @@ class DacAmplifier(LeafSystem):
 
         return calc
 
+    @staticmethod
+    def _mark_active(windows, t: float, mask: np.ndarray) -> None:
+        """mask[channel] = 1.0 for each window (channel, start, end) with start <= t < end,
+        0.0 elsewhere."""
+        mask.fill(0.0)
+        for window in windows:
+            if window.start <= t < window.end:
+                mask[window.channel] = 1.0
+
     def _update(self, context: Context, state: DiscreteValues) -> None:
         if self._faults:
-            t = context.get_time()
-            self._stuck.fill(0.0)
-            for fault in self._faults:
-                if fault.start <= t < fault.end:
-                    self._stuck[fault.channel] = 1.0
+            self._mark_active(self._faults, context.get_time(), self._stuck)
         if self._amplifier_off:
-            t = context.get_time()
-            self._off.fill(0.0)
-            for fault in self._amplifier_off:
-                if fault.start <= t < fault.end:
-                    self._off[fault.channel] = 1.0
+            self._mark_active(self._amplifier_off, context.get_time(), self._off)
         if self._brakes is None:
             self._dac_update(
                 self._tau_command.Eval(context),
