@@ -24,6 +24,9 @@ Two layers, in the style of Drake's hardware station:
                                position/velocity unit and the A/D, all sampled at the
                                plant's steps from its post-step state
              tau (9)           the torque the D/A and amplifiers apply, N*m
+             tau_register (9)  the command of the D/A's last write, N*m (its input latch;
+                               ground truth for the log: where tau leaves it, a D/A
+                               channel or an amplifier failed)
              spindle_command (1)  the spindle drive's torque request (wire it to tau_command[8])
              state (24)        plant state (ground truth: log it, never feed it back)
              brake_state (20)  the holding brakes' state (layout BRAKE_STATE: engaged flags,
@@ -288,6 +291,7 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     builder.Connect(shafts.get_output_port(), dac.GetInputPort("shaft_state"))
     builder.Connect(dac.GetOutputPort("actuation"), plant.get_actuation_input_port())
     builder.ExportOutput(dac.GetOutputPort("tau"), "tau")
+    builder.ExportOutput(dac.GetOutputPort("command_register"), "tau_register")
     builder.ExportOutput(dac.GetOutputPort("brake_state"), "brake_state")
 
     tool = scenario.robot.tool
@@ -658,6 +662,7 @@ def build_diagram(
         "contact_force_W": st.GetOutputPort("contact_force_W"),
         "force_reading": st.GetOutputPort("force_reading"),
         "tau": st.GetOutputPort("tau"),
+        "tau_register": st.GetOutputPort("tau_register"),
         "targets": planner.GetOutputPort("targets"),
         "desired_force_W": planner.GetOutputPort("f_desired"),
         "phase": planner.GetOutputPort("phase"),

@@ -18,6 +18,10 @@ The log (``log.npz``, SI units, W frame unless the name says otherwise, one row 
                            and N*m
     f_measured_W (N,3)     their force part turned into W with the true R_WM, N
     tau_micro (N,3), tau_macro (N,5), tau_spindle (N,)   torques applied after the D/A, N*m
+    tau_command_micro (N,3), tau_command_macro (N,5)   the commands of the D/A's last write
+                           (after the safety gate; the D/A's input latch, so row by row the
+                           command that gave tau_*), N*m: a stuck D/A or a dead amplifier is
+                           where tau_* stops following them
     phase (N,)             the planner's phase index (into plan.PHASE_NAMES)
     o_d (N,3)              the planner's desired tool axis (unit vector)
     positions (N,nq)       the plant's generalized positions (for replay)
@@ -165,6 +169,8 @@ def collect_log(robot: MacroMicroDiagram, context) -> dict[str, np.ndarray]:
         tau_micro=tau[:, ACTUATION.slice("micro")],
         tau_macro=tau[:, ACTUATION.slice("macro")],
         tau_spindle=tau[:, ACTUATION.offset("spindle")],
+        tau_command_micro=data["tau_register"][:, ACTUATION.slice("micro")],
+        tau_command_macro=data["tau_register"][:, ACTUATION.slice("macro")],
         phase=data["phase"][:, 0],
         o_d=data["o_d"],
         positions=positions,
@@ -338,6 +344,8 @@ LOG_UNITS = {
     "tau_micro": "N*m",
     "tau_macro": "N*m",
     "tau_spindle": "N*m",
+    "tau_command_micro": "N*m",
+    "tau_command_macro": "N*m",
     "phase": "index into phases",
     "o_d": "1 (unit vector)",
     "positions": "m or rad (the plant's generalized positions)",

@@ -46,6 +46,7 @@ TRUTH = {
     "body_poses",
     "query_object",
     "brake_state",
+    "tau_register",
 }
 START = 0.5
 """Inside the approach: the planner's targets and the robot move every sample, s."""

@@ -82,11 +82,15 @@ def dac_update(
     constants: np.ndarray,
     tau: np.ndarray,
     flags: np.ndarray,
+    register: np.ndarray,
 ) -> None:
     """``dac_write`` with the ``constants`` (DAC_CONSTANTS) and the ``flags`` (DAC_FLAGS) each
     in one array, in place; then the amplifiers: a channel whose amplifier is ``off`` (1.0)
-    applies tau = 0 whatever the D/A outputs, and its flags are the D/A's (nothing flags it)."""
+    applies tau = 0 whatever the D/A outputs, and its flags are the D/A's (nothing flags it).
+    ``register`` keeps the command written [N*m] (the D/A's input latch)."""
     n = command.shape[0]
+    for i in range(n):
+        register[i] = command[i]
     dac_write(
         command,
         stuck,
@@ -167,6 +171,7 @@ def dac_and_brakes_update(
     constants,
     tau,
     flags,
+    register,
     brake_config,
     brake_command,
     shaft,
@@ -175,9 +180,9 @@ def dac_and_brakes_update(
 ) -> None:
     """One D/A write and the holding brakes' step of the same instant, in one call (one
     dispatch from Python a write): ``dac_update`` (command, stuck, off, constants, tau,
-    flags), then ``brake_update`` (brake_config, brake_command, shaft, brakes, the ``tau``
-    just written, actuation)."""
-    dac_update(command, stuck, off, constants, tau, flags)
+    flags, register), then ``brake_update`` (brake_config, brake_command, shaft, brakes, the
+    ``tau`` just written, actuation)."""
+    dac_update(command, stuck, off, constants, tau, flags, register)
     brake_update(brake_config, brake_command, shaft, brakes, tau, actuation)
 
 
@@ -206,10 +211,13 @@ class DacAmplifier(LeafSystem):
     Input port:  tau_command (9) joint-side torque command, N*m.
     Output ports (from discrete state, no direct feedthrough):
       tau (9) N*m (a state output port);  valid (9) 1 if tau follows the command;
-      saturated (9) 1 at a rail (slices of the flags).
-    Discrete state groups: tau (9), flags (``mm_drake.layouts.DAC_FLAGS``: valid, saturated);
-    initially zero torque, valid. One write is one call of the kernel ``dac_update``
-    (``dac_and_brakes_update`` with brakes).
+      saturated (9) 1 at a rail (slices of the flags); command_register (9) the command of
+      the last write, N*m (state: the D/A's input latch, read by no controller; logged beside
+      tau, so a stuck channel or a dead amplifier shows where tau leaves what a healthy
+      channel makes of it, ``dac_write`` of the register).
+    Discrete state groups: tau (9), flags (``mm_drake.layouts.DAC_FLAGS``: valid, saturated),
+    the register (9); initially zero torque and command, valid. One write is one call of the
+    kernel ``dac_update`` (``dac_and_brakes_update`` with brakes).
 
     With ``brakes`` (BrakeParams), the macro motors' holding brakes, which act on the shafts
     (the true joint state: they are physics, like the plant), stepped at the same write by
@@ -265,7 +273,9 @@ class DacAmplifier(LeafSystem):
         )
         self._tau = self.DeclareDiscreteState(DAC_CHANNELS)
         self._flags = self.DeclareDiscreteState(DAC_FLAGS.pack(valid=np.ones(DAC_CHANNELS)))
+        self._register = self.DeclareDiscreteState(DAC_CHANNELS)
         self.DeclareStateOutputPort("tau", self._tau)
+        self.DeclareStateOutputPort("command_register", self._register)
         for name in ("valid", "saturated"):
             self.DeclareVectorOutputPort(
                 name,
@@ -352,6 +362,7 @@ class DacAmplifier(LeafSystem):
                 self._constants,
                 state.get_mutable_value(self._tau),
                 state.get_mutable_value(self._flags),
+                state.get_mutable_value(self._register),
             )
             return
         command = self._brake_command
@@ -362,6 +373,7 @@ class DacAmplifier(LeafSystem):
             self._constants,
             state.get_mutable_value(self._tau),
             state.get_mutable_value(self._flags),
+            state.get_mutable_value(self._register),
             self.brake_config,
             command.Eval(context) if command.HasValue(context) else self._released,
             self._shaft_state.Eval(context),

@@ -30,8 +30,8 @@ def test_ports():
     dut = DacAmplifier()
     assert dut.get_input_port().get_name() == "tau_command" and dut.get_input_port().size() == N
     names = [dut.get_output_port(i).get_name() for i in range(dut.num_output_ports())]
-    assert names == ["tau", "valid", "saturated"]
-    assert all(dut.get_output_port(i).size() == N for i in range(3))
+    assert names == ["tau", "command_register", "valid", "saturated"]
+    assert all(dut.get_output_port(i).size() == N for i in range(4))
     assert not dut.HasAnyDirectFeedthrough()
 
 
@@ -91,6 +91,16 @@ def test_stuck_channel_and_nan_are_flagged():
     assert tau[3] == before[3] and valid[3] == 0.0  # NaN command: held, never output
     assert np.all(np.isfinite(tau))
     assert np.all(valid[[0, 1, 2, 4, 6, 7, 8]] == 1.0)
+    # The input latch holds the command of the last write, whether or not the channel
+    # followed it: where tau leaves what a healthy channel makes of it, the channel failed.
+    register = out(dut, context, "command_register")
+    np.testing.assert_array_equal(
+        register[[0, 1, 2, 4, 5, 6, 7, 8]], command[[0, 1, 2, 4, 5, 6, 7, 8]]
+    )
+    assert np.isnan(register[3])
+    dut.get_input_port().FixValue(context, np.zeros(N))
+    simulator.AdvanceTo(2.9 * T)  # no write since 2 T: the latch holds
+    np.testing.assert_array_equal(out(dut, context, "command_register")[5], 4.0)
 
 
 @pytest.mark.parametrize(
