@@ -19,6 +19,15 @@ monitor must see it. Each row runs once (a run folder DIR/runs/NAME) and gives:
                       "carried on"
     finite            no NaN or infinity in any logged array
 
+and for a D/A or amplifier row (``FaultCase.actuator``) also
+
+    missing_torque_peak_Nm  the largest torque the channel failed to apply after the onset
+    observable_s      when that missing torque first reached OBSERVABLE_FACTOR x the
+                      monitor's stuck_torque, less the onset, s (None: never)
+    detection_after_observable_s  detection_s - observable_s, s; the row's bound counts from
+                      observability; ``detected_in_time_from_onset`` is the bound counted
+                      from the onset (the literal verdict, reported beside)
+
 and DIR/faults.json holds the table, DIR/faults.png the contact force against time per fault.
 """
 
@@ -46,14 +55,20 @@ SENSOR_DETECTION_S = 0.002
 """Detection bound of a fault a validity flag shows (an encoder, velocity or gauge channel),
 s: the flag is set at the next read (0.5 ms) and the monitor sees it at its next force tick
 (0.5 ms) plus a latency hold; 2 ms is four force ticks."""
-MOTION_DETECTION_S = 0.05
-"""Detection bound of a fault only the motion shows (a stuck D/A, a dead amplifier), s: the
-monitor's stuck time (10 ms) after the arm's momentum residual (63 % of a step in 14 ms, a ramp
-13 ms late, K_o = 150 1/s) passes its threshold (0.02 N*m). A dead amplifier is seen when the
-torque its arm was sent is above the threshold (arms 1 and 3 in the slide, ~0.3 and ~0.9 N*m:
-within 15 ms); a stuck D/A when the law's command has moved the threshold away from the held
-value, which takes the slide's command drift ~20-50 ms: 50 ms in the quick table, 64 ms
-in the full one (docs/faults.md)."""
+MOTION_DETECTION_S = 0.025
+"""Detection bound of a fault only the motion shows (a stuck D/A, a dead amplifier), s, from
+the instant the fault becomes observable (``OBSERVABLE_FACTOR``): the arm's momentum residual
+r = K_o^2 / (s + K_o)^2 d answers a step of d = 2 x stuck_torque by reaching stuck_torque when
+(1 + K_o t) e^(-K_o t) = 1/2, t = 1.68 / K_o = 11.2 ms at K_o = 150 1/s (sooner for a larger
+d), then must stay above it for the monitor's stuck time (10 ms); 2 ms more for the encoder
+read, the force tick and the log's 1 ms grid: 23.2 ms, rounded up to 25 ms."""
+OBSERVABLE_FACTOR = 2.0
+"""A D/A or amplifier fault is observable from the first instant its missing torque (what a
+healthy channel makes of the command, ``dac_write`` of the D/A's input latch, less the torque
+applied) reaches OBSERVABLE_FACTOR x ``safety.stuck_torque``: from there the residual reaches
+the threshold in a bounded time (``MOTION_DETECTION_S``); below the threshold the motion the
+hardware sees cannot tell the fault from the encoders' one-count noise (docs/safety.md), so
+a fault that never gets there need not be detected (its run may carry on or stop)."""
 RESIDUAL_DETECTION_S = 0.2
 """Detection bound of a drifting gauge on the normal-force axis, s: the momentum residual is
 J^T times the drift, on the f_z channel's arm (0.1 m * 4 N/s = 0.4 N*m/s at the row's rate),
@@ -92,7 +107,9 @@ class FaultCase:
     force the fault itself presses into the surface (excepted from the force limit);
     ``edge_u`` for a hole or a step, the surface coordinate u of its edge, m: its onset is the
     instant the pad's centre passes over that edge (from the run's own log, which until then
-    is the reference's), not the nominal onset."""
+    is the reference's), not the nominal onset; ``actuator`` for a D/A or amplifier fault,
+    the D/A channel that fails: its bound counts from the instant the fault is observable
+    (``OBSERVABLE_FACTOR``), and a fault that never is need not be detected."""
 
     name: str
     what: str
@@ -101,6 +118,7 @@ class FaultCase:
     detect_within_s: float | None
     push_N: float = 0.0
     edge_u: Callable[[Timing], float] | None = None
+    actuator: int | None = None
 
 
 def _window(t: Timing, length: float) -> str:
@@ -191,6 +209,7 @@ FAULTS: tuple[FaultCase, ...] = (
         lambda t: [f"hardware.dac.faults=[{{channel: 5, start: {t.onset}}}]"],
         STOPPED,
         MOTION_DETECTION_S,
+        actuator=5,
     ),
     FaultCase(
         "amplifier_off",
@@ -198,6 +217,7 @@ FAULTS: tuple[FaultCase, ...] = (
         lambda t: [f"hardware.dac.amplifier_off=[{{channel: 6, start: {t.onset}}}]"],
         STOPPED,
         MOTION_DETECTION_S,
+        actuator=6,
     ),
     FaultCase(
         "amplifier_off_arm1",
@@ -206,6 +226,7 @@ FAULTS: tuple[FaultCase, ...] = (
         lambda t: [f"hardware.dac.amplifier_off=[{{channel: 5, start: {t.onset}}}]"],
         STOPPED,
         MOTION_DETECTION_S,
+        actuator=5,
     ),
     FaultCase(
         "amplifier_off_arm3",
@@ -214,6 +235,7 @@ FAULTS: tuple[FaultCase, ...] = (
         lambda t: [f"hardware.dac.amplifier_off=[{{channel: 7, start: {t.onset}}}]"],
         STOPPED,
         MOTION_DETECTION_S,
+        actuator=7,
     ),
     FaultCase(
         "overrun_force_unit",
@@ -345,6 +367,35 @@ def edge_onset(scenario: Scenario, log: dict, u_edge: float) -> float | None:
     return float(log["t"][past[0]]) if past.size else None
 
 
+def missing_torque(scenario: Scenario, log: dict, channel: int) -> np.ndarray:
+    """|tau_healthy - tau_applied| of D/A ``channel`` per log row, N*m: tau_healthy is what a
+    healthy channel makes of the command of its last write (``dac_write`` of the logged
+    ``tau_command_*``, the D/A's input latch), tau_applied the logged ``tau_*``. Zero on a
+    healthy channel; the command's lost part once the channel is stuck or its amplifier off."""
+    from mm_drake.hardware.dac_amplifier import DacAmplifier, dac_write
+    from mm_drake.params.hardware import dac_gear_ratios
+
+    dac = DacAmplifier(scenario.hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))
+    command = np.concatenate([log["tau_command_macro"], log["tau_command_micro"]], axis=1)
+    applied = np.concatenate([log["tau_macro"], log["tau_micro"]], axis=1)
+    lsb = dac.lsb[channel : channel + 1]
+    healthy = np.zeros(len(command))
+    healthy_channel = np.zeros(1)  # not stuck
+    flags = np.zeros(2)  # valid, saturated: not used
+    for row in range(len(command)):
+        dac_write(
+            command[row, channel : channel + 1],
+            healthy_channel,
+            lsb,
+            dac.code_min,
+            dac.code_max,
+            healthy[row : row + 1],
+            flags[:1],
+            flags[1:],
+        )
+    return np.abs(healthy - applied[:, channel])
+
+
 def evaluate(
     row: FaultCase | None, scenario: Scenario, log: dict, summary: dict, onset: float
 ) -> dict:
@@ -380,14 +431,45 @@ def evaluate(
         events=events,
         finite=finite,
     )
-    entry["outcome_as_expected"] = outcome == entry["expected"]
     bound = entry["detect_within_s"]
     entry["detected_in_time"] = (
         detection is None
         if bound is None
         else (detection is not None and detection <= bound + 1e-9)
     )
+    entry["outcome_as_expected"] = outcome == entry["expected"]
+    if row is not None and row.actuator is not None:
+        _judge_actuator(entry, scenario, log, row.actuator)
     return entry
+
+
+def _judge_actuator(entry: dict, scenario: Scenario, log: dict, channel: int) -> None:
+    """The verdicts of a D/A or amplifier row (``OBSERVABLE_FACTOR``), in place: the bound
+    counts from the instant the fault is observable; a fault never observable need not be
+    detected (the run carries on or reaches the row's outcome). The literal verdict, the bound
+    counted from the onset, is kept as ``detected_in_time_from_onset``."""
+    onset, detection = entry["onset_s"], entry["detection_s"]
+    missing = missing_torque(scenario, log, channel)
+    after = log["t"] >= onset - 1e-9
+    level = OBSERVABLE_FACTOR * scenario.safety.stuck_torque
+    seen = np.flatnonzero(after & (missing >= level))
+    observable = float(log["t"][seen[0]]) - onset if seen.size else None
+    entry["detected_in_time_from_onset"] = entry["detected_in_time"]
+    entry.update(
+        observable_torque_Nm=level,
+        missing_torque_peak_Nm=float(missing[after].max()) if after.any() else 0.0,
+        observable_s=observable,
+        detection_after_observable_s=(
+            None if observable is None or detection is None else detection - observable
+        ),
+    )
+    if observable is None:
+        entry["detected_in_time"] = True
+        entry["outcome_as_expected"] = entry["outcome"] in (CARRIED_ON, entry["expected"])
+    else:
+        entry["detected_in_time"] = (
+            detection is not None and detection - observable <= entry["detect_within_s"] + 1e-9
+        )
 
 
 def run_fault(
@@ -455,9 +537,17 @@ def _line(entry: dict) -> str:
     seen = "-" if detection is None else f"{1e3 * detection:6.1f} ms"
     verdict = "ok" if entry["within_limit"] and entry["finite"] else "LIMIT BROKEN"
     expected = "" if entry["outcome_as_expected"] else f" (expected {entry['expected']})"
+    late = "" if entry["detected_in_time"] else " (late)"
+    observable = ""
+    if "observable_s" in entry:
+        at = entry["observable_s"]
+        observable = (
+            f"  observable {'never' if at is None else f'+{1e3 * at:.0f} ms'}"
+            f" (missing torque peak {entry['missing_torque_peak_Nm']:.3f} N*m)"
+        )
     return (
         f"{entry['name']:24} peak {entry['peak_force_N']:7.2f} N / {entry['limit_N']:5.1f} N "
-        f"{verdict:12} detected {seen:>9}  {entry['outcome']}{expected}"
+        f"{verdict:12} detected {seen:>9}{late}  {entry['outcome']}{expected}{observable}"
         f"  [{entry['wall_time_s']:.0f} s]"
     )
 

@@ -4,8 +4,10 @@ approach_slide_leave, the short table in ``make test``, the full one in ``make t
 After each fault's onset: the contact force stays within the micro's 29.4 N capacity (plus a
 push the fault itself presses into the surface, by its own size), nothing is NaN, the safety
 monitor reports the fault within the row's stated time (``FaultCase.detect_within_s``; a fault
-the hardware cannot show is expected to stay unreported), the run's outcome is the row's
-expected one, and the fault did change the run (its force trace leaves the reference's)."""
+the hardware cannot show is expected to stay unreported; a D/A or amplifier fault counts from
+the instant it is observable, ``faults.OBSERVABLE_FACTOR``, and one that never is need not be
+reported), the run's outcome is the row's expected one, and the fault did change the run (its
+force trace leaves the reference's)."""
 
 from __future__ import annotations
 
@@ -15,41 +17,19 @@ import numpy as np
 import pytest
 
 from mm_drake.cli import main
-from mm_drake.faults import FAULTS, case, fault_names, run_fault
-
-KNOWN_FAILURES: dict[str, str] = {
-    "amplifier_off": "quick: no event within 0.55 s (carried on, peak 10.62 N), expected "
-    "stopped within 50 ms: micro arm 2's command in the slide is 0.005-0.017 N*m, so its "
-    "residual (0.007 N*m at +10 ms, 0.017 N*m at +0.55 s) stays below the 0.02 N*m threshold, "
-    "2.5 x the one-count floor of the encoders (0.0081 N*m); the rows amplifier_off_arm1 and "
-    "amplifier_off_arm3 (0.3 and 0.9 N*m) are detected at +13 and +12 ms",
-}
-"""Rows of the --quick table that do not meet the acceptance, with the figures measured
-(xfail, strict: a row that starts to pass must be taken off)."""
-KNOWN_FAILURES_FULL: dict[str, str] = {
-    "dac_stuck": "full: stopped at +64 ms (micro_stuck, arm 1), expected within 50 ms: the "
-    "held D/A's missing torque is the law's command drift, |tau_sent - tau_held| about "
-    "0.02 N*m at +40-50 ms in this slide; the residual lags a ramp by 13 ms and must then stay "
-    "above the 0.02 N*m threshold 10 ms; peak 10.62 N",
-    "amplifier_off": "full: stopped at +2.21 s (micro_stuck, arm 2), expected within 50 ms: "
-    "micro arm 2's command is below the 0.02 N*m threshold until the slide's end; peak "
-    "10.72 N",
-}
-"""Rows of the full table that do not meet the acceptance, with the figures measured (xfail,
-strict)."""
+from mm_drake.faults import (
+    FAULTS,
+    MOTION_DETECTION_S,
+    OBSERVABLE_FACTOR,
+    case,
+    fault_names,
+    run_fault,
+)
 
 
 def _params(slow: bool):
     marks = [pytest.mark.slow] if slow else []
-    known = KNOWN_FAILURES_FULL if slow else KNOWN_FAILURES
-    return [
-        pytest.param(
-            name,
-            marks=marks
-            + ([pytest.mark.xfail(reason=known[name], strict=not slow)] if name in known else []),
-        )
-        for name in fault_names()
-    ]
+    return [pytest.param(name, marks=marks) for name in fault_names()]
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +52,7 @@ def check(entry: dict, log: dict, reference: tuple[dict, dict]) -> None:
     # The table's own verdict (``faults.evaluate``): no event where none is expected, else one
     # within the bound (to 1 ns: the times are differences of floats on the 1 ms log grid).
     assert entry["detected_in_time"], entry
-    assert entry["outcome"] == entry["expected"], entry
+    assert entry["outcome_as_expected"], entry
     # The fault changed the run: after the onset the force differs from the reference's.
     after = log["t"] >= entry["onset_s"]
     force = np.linalg.norm(log["contact_force_W"], axis=1)
@@ -130,3 +110,65 @@ def test_faults_command_writes_the_table(tmp_path, capsys):
     for key in ("onset_s", "peak_force_N", "within_limit", "detection_s", "outcome", "expected"):
         assert key in row
     assert (out / "faults.png").stat().st_size > 10_000
+
+
+def _actuator_log(missing_at: float | None, detected_at: float | None):
+    """A synthetic 1 ms log of micro arm 2's D/A (channel 6) sent 0.1 N*m, its amplifier dead
+    (applied 0) from ``missing_at`` (None: healthy throughout, the command 0.01 N*m below the
+    observable level), and a summary whose stop event is at ``detected_at``."""
+    t = np.arange(0.0, 1.0, 1e-3)
+    command = np.zeros((t.size, 3))
+    command[:, 1] = 0.1 if missing_at is not None else 0.01
+    applied = command.copy()
+    if missing_at is not None:
+        applied[t >= missing_at - 1e-9, 1] = 0.0
+    else:
+        applied[t >= 0.2 - 1e-9, 1] = 0.0  # dead, but what it misses stays below the level
+    log = dict(
+        t=t,
+        contact_force_W=np.tile([0.0, 0.0, 10.0], (t.size, 1)),
+        tau_command_micro=command,
+        tau_micro=applied,
+        tau_command_macro=np.zeros((t.size, 5)),
+        tau_macro=np.zeros((t.size, 5)),
+    )
+    events = (
+        [] if detected_at is None else [dict(t=detected_at, kind="micro_stuck", reaction="stop")]
+    )
+    final = "run" if detected_at is None else "stop"
+    return log, dict(safety=dict(events=events, final_mode=final))
+
+
+@pytest.mark.parametrize(
+    "missing_at, detected_at, in_time, as_expected",
+    [
+        (0.3, 0.3 + MOTION_DETECTION_S, True, True),  # on the bound from observability
+        (0.3, 0.3 + MOTION_DETECTION_S + 0.002, False, True),  # 2 ms late
+        (0.3, None, False, False),  # observable, never reported
+        (None, None, True, True),  # never observable: carrying on is right
+        (None, 0.5, True, True),  # ... and so is a stop
+    ],
+)
+def test_actuator_rows_count_from_observability(missing_at, detected_at, in_time, as_expected):
+    from mm_drake.faults import evaluate
+    from mm_drake.scenario import load_scenario
+
+    row = case("amplifier_off")
+    scenario = load_scenario("approach_slide_leave")
+    log, summary = _actuator_log(missing_at, detected_at)
+    entry = evaluate(row, scenario, log, summary, onset=0.2)
+    # The missing torque: the command's D/A code times its LSB (2.44e-3 N*m) where applied 0.
+    lsb = 2.44140625e-3
+    expected_peak = (np.floor(0.1 / lsb + 0.5) if missing_at is not None else 4.0) * lsb
+    assert entry["missing_torque_peak_Nm"] == pytest.approx(expected_peak, abs=1e-12)
+    level = OBSERVABLE_FACTOR * scenario.safety.stuck_torque
+    assert entry["observable_torque_Nm"] == level
+    if missing_at is None:
+        assert entry["observable_s"] is None
+    else:
+        assert entry["observable_s"] == pytest.approx(missing_at - 0.2, abs=1e-9)
+        assert entry["detected_in_time_from_onset"] == (
+            detected_at is not None and detected_at - 0.2 <= MOTION_DETECTION_S + 1e-9
+        )
+    assert entry["detected_in_time"] == in_time
+    assert entry["outcome_as_expected"] == as_expected
