@@ -263,15 +263,17 @@ class DacAmplifier(LeafSystem):
         self._constants = DAC_CONSTANTS.pack(
             lsb=self.lsb, code_min=self.code_min, code_max=self.code_max
         )
-        self._tau = self.DeclareDiscreteState(DAC_CHANNELS)
-        self._flags = self.DeclareDiscreteState(DAC_FLAGS.pack(valid=np.ones(DAC_CHANNELS)))
-        self.DeclareStateOutputPort("tau", self._tau)
+        tau = self.DeclareDiscreteState(DAC_CHANNELS)
+        flags = self.DeclareDiscreteState(DAC_FLAGS.pack(valid=np.ones(DAC_CHANNELS)))
+        # plain ints: DiscreteValues.get_mutable_value takes them faster than the index objects
+        self._tau, self._flags = int(tau), int(flags)
+        self.DeclareStateOutputPort("tau", tau)
         for name in ("valid", "saturated"):
             self.DeclareVectorOutputPort(
                 name,
                 DAC_CHANNELS,
                 self._flag(DAC_FLAGS.slice(name)),
-                prerequisites_of_calc={self.discrete_state_ticket(self._flags)},
+                prerequisites_of_calc={self.discrete_state_ticket(flags)},
             )
         self._brakes = None
         if brakes is not None:
@@ -294,16 +296,17 @@ class DacAmplifier(LeafSystem):
         self._released = np.zeros(MACRO_JOINTS)
         self._brake_command = self.DeclareVectorInputPort("brake", BRAKE_COMMAND.size)
         self._shaft_state = self.DeclareVectorInputPort("shaft_state", SHAFT_STATE.size)
-        self._actuation = self.DeclareDiscreteState(DAC_CHANNELS)
-        self._brake_state = self.DeclareDiscreteState(BRAKE_STATE.size)
-        self.DeclareStateOutputPort("actuation", self._actuation)
-        self.DeclareStateOutputPort("brake_state", self._brake_state)
+        actuation = self.DeclareDiscreteState(DAC_CHANNELS)
+        brake_state = self.DeclareDiscreteState(BRAKE_STATE.size)
+        self._actuation, self._brake_state = int(actuation), int(brake_state)
+        self.DeclareStateOutputPort("actuation", actuation)
+        self.DeclareStateOutputPort("brake_state", brake_state)
         for name, field in (("brake_engaged", "engaged"), ("tau_brake", "torque")):
             self.DeclareVectorOutputPort(
                 name,
                 MACRO_JOINTS,
                 self._slice(self._brake_state, BRAKE_STATE.slice(field)),
-                prerequisites_of_calc={self.discrete_state_ticket(self._brake_state)},
+                prerequisites_of_calc={self.discrete_state_ticket(brake_state)},
             )
 
     @property

@@ -202,17 +202,23 @@ class PositionVelocityUnit(LeafSystem):
         # Kernel input rewritten before every faulty read (no state).
         self._faults = np.zeros(UNIT_FAULTS.size)
         self._theta = self.DeclareVectorInputPort("theta", ENCODER_CHANNELS)
-        self._macro_sensors = self.DeclareDiscreteState(MACRO_SENSORS.size)
-        self._micro_sensors = self.DeclareDiscreteState(MICRO_SENSORS.size)
-        self._registers = self.DeclareDiscreteState(UNIT_REGISTERS.size)
-        self.DeclareStateOutputPort("macro_sensors", self._macro_sensors)
-        self.DeclareStateOutputPort("micro_sensors", self._micro_sensors)
-        self.DeclareStateOutputPort("registers", self._registers)
+        macro_sensors = self.DeclareDiscreteState(MACRO_SENSORS.size)
+        micro_sensors = self.DeclareDiscreteState(MICRO_SENSORS.size)
+        registers = self.DeclareDiscreteState(UNIT_REGISTERS.size)
+        self.DeclareStateOutputPort("macro_sensors", macro_sensors)
+        self.DeclareStateOutputPort("micro_sensors", micro_sensors)
+        self.DeclareStateOutputPort("registers", registers)
+        # plain ints: DiscreteValues.get_mutable_value takes them faster than the index objects
+        self._macro_sensors, self._micro_sensors, self._registers = (
+            int(macro_sensors),
+            int(micro_sensors),
+            int(registers),
+        )
         for name, group, layout, field in (
-            ("macro_q", self._macro_sensors, MACRO_SENSORS, "q"),
-            ("macro_q_dot", self._macro_sensors, MACRO_SENSORS, "q_dot"),
-            ("micro_theta", self._micro_sensors, MICRO_SENSORS, "theta"),
-            ("micro_theta_dot", self._micro_sensors, MICRO_SENSORS, "theta_dot"),
+            ("macro_q", macro_sensors, MACRO_SENSORS, "q"),
+            ("macro_q_dot", macro_sensors, MACRO_SENSORS, "q_dot"),
+            ("micro_theta", micro_sensors, MICRO_SENSORS, "theta"),
+            ("micro_theta_dot", micro_sensors, MICRO_SENSORS, "theta_dot"),
         ):
             self.DeclareVectorOutputPort(
                 name,
@@ -232,8 +238,8 @@ class PositionVelocityUnit(LeafSystem):
             self.DeclareVectorOutputPort(
                 name,
                 ENCODER_CHANNELS,
-                self._slice_of(self._registers, UNIT_REGISTERS.slice(name)),
-                prerequisites_of_calc={self.discrete_state_ticket(self._registers)},
+                self._slice_of(registers, UNIT_REGISTERS.slice(name)),
+                prerequisites_of_calc={self.discrete_state_ticket(registers)},
             )
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)

@@ -286,13 +286,15 @@ class StrainGaugeADC(LeafSystem):
         self._no_noise = np.zeros((1, n))
         self._volts = np.zeros(n)
         self._wrench = self.DeclareVectorInputPort("wrench", WRENCH_SIZE)
-        self._codes = self.DeclareDiscreteState(GAUGE_CODES.size)
-        self._reading = self.DeclareDiscreteState(FORCE_READING.size)
+        codes = self.DeclareDiscreteState(GAUGE_CODES.size)
+        reading = self.DeclareDiscreteState(FORCE_READING.size)
+        # plain ints: DiscreteValues.get_mutable_value takes them faster than the index objects
+        self._codes, self._reading = int(codes), int(reading)
         for name, group, layout, field in (
-            ("counts", self._codes, GAUGE_CODES, "counts"),
-            ("f", self._reading, FORCE_READING, "f"),
-            ("valid", self._reading, FORCE_READING, "f_valid"),
-            ("channel_valid", self._codes, GAUGE_CODES, "channel_valid"),
+            ("counts", codes, GAUGE_CODES, "counts"),
+            ("f", reading, FORCE_READING, "f"),
+            ("valid", reading, FORCE_READING, "f_valid"),
+            ("channel_valid", codes, GAUGE_CODES, "channel_valid"),
         ):
             self.DeclareVectorOutputPort(
                 name,
@@ -300,7 +302,7 @@ class StrainGaugeADC(LeafSystem):
                 self._slice_of(group, layout.slice(field)),
                 prerequisites_of_calc={self.discrete_state_ticket(group)},
             )
-        self.DeclareStateOutputPort("force_reading", self._reading)
+        self.DeclareStateOutputPort("force_reading", reading)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         if p.input_period == 0.0:
             for channel in self.scan_order:

@@ -166,12 +166,18 @@ class JointServos(LeafSystem):
 
         self._joint_target = self.DeclareVectorInputPort("joint_target", JOINT_TARGET_SIZE)
         self._macro_sensors = self.DeclareVectorInputPort("macro_sensors", MACRO_SENSORS_SIZE)
-        self._tau_state = self.DeclareDiscreteState(NUM_JOINTS)
-        self._fault_state = self.DeclareDiscreteState(1)
+        tau = self.DeclareDiscreteState(NUM_JOINTS)
+        fault = self.DeclareDiscreteState(1)
         memory = SERVO_MEMORY.pack(setpoint=np.full(NUM_JOINTS, np.nan), setpoint_time=np.nan)
-        self._memory_state = self.DeclareDiscreteState(BasicVector(memory))
-        self.DeclareStateOutputPort("tau", self._tau_state)
-        self.DeclareStateOutputPort("fault", self._fault_state)
+        memory_state = self.DeclareDiscreteState(BasicVector(memory))
+        self.DeclareStateOutputPort("tau", tau)
+        self.DeclareStateOutputPort("fault", fault)
+        # plain ints: DiscreteValues.get_mutable_value takes them faster than the index objects
+        self._tau_state, self._fault_state, self._memory_state = (
+            int(tau),
+            int(fault),
+            int(memory_state),
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
 
     @property
