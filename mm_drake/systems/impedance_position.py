@@ -7,6 +7,7 @@ from pydrake.systems.framework import Context, DiscreteValues, LeafSystem
 
 from mm_drake.dynamics.impedance_law import position_group
 from mm_drake.dynamics.micro_dynamics import STANDARD_GRAVITY_W, MicroDynamics
+from mm_drake.jit import bind
 from mm_drake.kinematics.micro_approx import APPROXIMATION_PASSES
 from mm_drake.kinematics.micro_geometry import MicroGeometry
 from mm_drake.kinematics.micro_kinds import kind_of
@@ -47,6 +48,8 @@ class ImpedancePositionGroup(LeafSystem):
           ValueError: naming the field and its range for any invalid parameter.
         """
         super().__init__()
+        # The kernel this system calls at every tick, bound to its compiled code.
+        bind(self, "_position_group", position_group)
         params = ImpedanceParams() if params is None else params
         validate(params, prefix="impedance.")
         validate(robot, prefix="robot.")
@@ -115,7 +118,7 @@ class ImpedancePositionGroup(LeafSystem):
         return out
 
     def _on_update(self, context: Context, discrete_state: DiscreteValues) -> None:
-        position_group(
+        self._position_group(
             self._config,
             self._micro_sensors.Eval(context),
             self._macro_state.Eval(context),
