@@ -275,7 +275,7 @@ class PositionVelocityUnit(LeafSystem):
         )
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
-        self._sample(context, state, first=True)
+        self._sample(context, state, True)
 
     def _update(self, context: Context, state: DiscreteValues) -> None:
-        self._sample(context, state, first=False)
+        self._sample(context, state, False)

@@ -276,6 +276,7 @@ class StrainGaugeADC(LeafSystem):
             gauge=self.gauge,
             calibration=self.calibration,
         )
+        self._noisy = p.noise_std > 0.0
         self._noise_block: tuple[int | None, np.ndarray | None] = (None, None)
         self._faults = p.faults
         self._drifts = p.drifts
@@ -353,19 +354,19 @@ class StrainGaugeADC(LeafSystem):
         return sample
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
-        self._convert(context, state, first=True, sample=True)
+        self._convert(context, state, True, True)
 
     def _read(self, context: Context, state: DiscreteValues) -> None:
-        self._convert(context, state, first=False, sample=False)
+        self._convert(context, state, False, False)
 
     def _sample_and_read(self, context: Context, state: DiscreteValues) -> None:
-        self._convert(context, state, first=False, sample=True)
+        self._convert(context, state, False, True)
 
     def _convert(self, context: Context, state: DiscreteValues, first: bool, sample: bool) -> None:
         """``adc_sample`` (every channel sampled now) or ``adc_convert`` (of the samples
         taken) at the read at the context's time."""
         t = context.get_time()
-        if self._params.noise_std > 0.0:
+        if self._noisy:
             noise, row = self._noise_row(int(round(t / self.period)))
         else:
             noise, row = self._no_noise, 0
