@@ -276,6 +276,7 @@ class StrainGaugeADC(LeafSystem):
             gauge=self.gauge,
             calibration=self.calibration,
         )
+        self._noisy = p.noise_std > 0.0
         self._noise_block: tuple[int | None, np.ndarray | None] = (None, None)
         self._faults = p.faults
         self._drifts = p.drifts
@@ -286,13 +287,15 @@ class StrainGaugeADC(LeafSystem):
         self._no_noise = np.zeros((1, n))
         self._volts = np.zeros(n)
         self._wrench = self.DeclareVectorInputPort("wrench", WRENCH_SIZE)
-        self._codes = self.DeclareDiscreteState(GAUGE_CODES.size)
-        self._reading = self.DeclareDiscreteState(FORCE_READING.size)
+        codes = self.DeclareDiscreteState(GAUGE_CODES.size)
+        reading = self.DeclareDiscreteState(FORCE_READING.size)
+        # plain ints: DiscreteValues.get_mutable_value takes them faster than the index objects
+        self._codes, self._reading = int(codes), int(reading)
         for name, group, layout, field in (
-            ("counts", self._codes, GAUGE_CODES, "counts"),
-            ("f", self._reading, FORCE_READING, "f"),
-            ("valid", self._reading, FORCE_READING, "f_valid"),
-            ("channel_valid", self._codes, GAUGE_CODES, "channel_valid"),
+            ("counts", codes, GAUGE_CODES, "counts"),
+            ("f", reading, FORCE_READING, "f"),
+            ("valid", reading, FORCE_READING, "f_valid"),
+            ("channel_valid", codes, GAUGE_CODES, "channel_valid"),
         ):
             self.DeclareVectorOutputPort(
                 name,
@@ -300,7 +303,7 @@ class StrainGaugeADC(LeafSystem):
                 self._slice_of(group, layout.slice(field)),
                 prerequisites_of_calc={self.discrete_state_ticket(group)},
             )
-        self.DeclareStateOutputPort("force_reading", self._reading)
+        self.DeclareStateOutputPort("force_reading", reading)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         if p.input_period == 0.0:
             for channel in self.scan_order:
@@ -351,19 +354,19 @@ class StrainGaugeADC(LeafSystem):
         return sample
 
     def _initialize(self, context: Context, state: DiscreteValues) -> None:
-        self._convert(context, state, first=True, sample=True)
+        self._convert(context, state, True, True)
 
     def _read(self, context: Context, state: DiscreteValues) -> None:
-        self._convert(context, state, first=False, sample=False)
+        self._convert(context, state, False, False)
 
     def _sample_and_read(self, context: Context, state: DiscreteValues) -> None:
-        self._convert(context, state, first=False, sample=True)
+        self._convert(context, state, False, True)
 
     def _convert(self, context: Context, state: DiscreteValues, first: bool, sample: bool) -> None:
         """``adc_sample`` (every channel sampled now) or ``adc_convert`` (of the samples
         taken) at the read at the context's time."""
         t = context.get_time()
-        if self._params.noise_std > 0.0:
+        if self._noisy:
             noise, row = self._noise_row(int(round(t / self.period)))
         else:
             noise, row = self._no_noise, 0
