@@ -30,7 +30,14 @@ def test_ports():
     outputs = {dut.get_output_port(i).get_name(): dut.get_output_port(i).size()
                for i in range(dut.num_output_ports())}  # fmt: skip
     assert outputs == dict(
-        tau=9, valid=9, saturated=9, actuation=9, brake_state=20, brake_engaged=5, tau_brake=5
+        tau=9,
+        command_register=9,
+        valid=9,
+        saturated=9,
+        actuation=9,
+        brake_state=20,
+        brake_engaged=5,
+        tau_brake=5,
     )
     assert not dut.HasAnyDirectFeedthrough()
 
