@@ -80,7 +80,8 @@ def tool_wrench_message(
     others (``add_contact`` with ``force``, ``point``, ``sign``; none when ``sign`` is 0), then
     its ``wrench`` by ``wrench_about_tip`` (the other arguments as there) and its
     ``contact_force_W`` f_c [N]. One call a plant step whatever the number of contacts (one, on
-    the tasks), so one dispatch from Python."""
+    the tasks), so one dispatch from Python. ``sums`` is left zero for the next step's
+    contacts (so the caller need not clear it)."""
     if sign != 0.0:
         add_contact(sums, force, point, sign)
     wrench_about_tip(
@@ -88,6 +89,8 @@ def tool_wrench_message(
     )
     for k in range(3):
         message[TOOL_WRENCH_CONTACT_FORCE_W + k] = sums[k]
+    for k in range(CONTACT_SUMS_SIZE):
+        sums[k] = 0.0
 
 
 class ToolWrench(LeafSystem):
@@ -148,7 +151,11 @@ class ToolWrench(LeafSystem):
             "geometry_pose", Value(FramePoseVector())
         )
         self._f_disturbance = self.DeclareVectorInputPort("f_disturbance_W", 3)
-        # Kernel scratch, rewritten before every use (no state).
+        # The three input reads of every call, looked up once.
+        self._eval_contacts = self._contact_results.Eval
+        self._eval_poses = self._geometry_pose.Eval
+        self._eval_disturbance = self._f_disturbance.Eval
+        # Kernel scratch: zero between calls (the message kernel clears it after use).
         self._sums = np.zeros(CONTACT_SUMS_SIZE)
         self._no_contact = (np.zeros(3), np.zeros(3), 0.0)  # (force, point, sign): none
         # A function of the inputs only (not of time): evaluated once per change of the plant's
@@ -165,10 +172,9 @@ class ToolWrench(LeafSystem):
     def _calc_tool_wrench(self, context: Context, output: BasicVector) -> None:
         # The contacts on the tool: all but the last summed here by ``add_contact``, the last
         # one added by the message kernel itself.
-        results = self._contact_results.Eval(context)
+        results = self._eval_contacts(context)
         tool = self._tool
         sums = self._sums
-        sums.fill(0.0)
         last = self._no_contact
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
@@ -181,7 +187,7 @@ class ToolWrench(LeafSystem):
             if last[2] != 0.0:
                 self._add_contact(sums, *last)
             last = (info.contact_force(), info.contact_point(), sign)
-        poses = self._geometry_pose.Eval(context)
+        poses = self._eval_poses(context)
         X_WT = poses.value(self._tip_frame).GetAsMatrix34()
         X_WM = poses.value(self._micro_frame).GetAsMatrix34()
         self._tool_wrench_message(
@@ -190,6 +196,6 @@ class ToolWrench(LeafSystem):
             X_WT,
             X_WM,
             self._p_TipPad,
-            self._f_disturbance.Eval(context),
+            self._eval_disturbance(context),
             output.get_mutable_value(),
         )

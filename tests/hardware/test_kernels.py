@@ -87,8 +87,11 @@ def test_wrench_about_tip_matches_the_closed_form(values, rpy):
     moment = (
         np.cross(point - p_WT, force) - np.cross(point2 - p_WT, force2) + np.cross(p_WP - p_WT, f_d)
     )
-    np.testing.assert_allclose(sums[:3], force - force2, atol=1e-12)
-    np.testing.assert_array_equal(message[TOOL_WRENCH.slice("contact_force_W")], sums[:3])
+    np.testing.assert_allclose(
+        message[TOOL_WRENCH.slice("contact_force_W")], force - force2, atol=1e-12
+    )
+    # The scratch is left zero for the next step's contacts.
+    np.testing.assert_array_equal(sums, 0.0)
     np.testing.assert_allclose(wrench[3:], R_WM.T @ total_force, atol=1e-10)
     np.testing.assert_allclose(wrench[:3], R_WM.T @ moment, atol=1e-9)
 
