@@ -26,6 +26,7 @@ Phases (the ``phase`` index logged with every sample):
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import numpy as np
 
@@ -36,9 +37,9 @@ PHASE_NAMES = ("hold", "approach", "press", "slide", "leave", "done", "transfer"
 HOLD, APPROACH, PRESS, SLIDE, LEAVE, DONE, TRANSFER = range(7)
 
 
-@dataclasses.dataclass(frozen=True)
-class PlanSample:
-    """The plan at one instant, W frame, SI units."""
+class PlanSample(NamedTuple):
+    """The plan at one instant, W frame, SI units (immutable; a named tuple, built at every
+    planner tick)."""
 
     x: np.ndarray  # X_0, m
     xd: np.ndarray  # X_0', m/s
@@ -67,20 +68,21 @@ def cruise(t: float, length: float, speed: float, ramp: float) -> tuple[float, f
     speed = min(speed, length / ramp)
     total = length / speed + ramp
     t = min(max(t, 0.0), total)
-
-    def ramp_up(time: float) -> tuple[float, float, float]:
-        tau = time / ramp
-        s = speed * ramp * (tau**3 - 0.5 * tau**4)
-        v = speed * (3.0 * tau**2 - 2.0 * tau**3)
-        a = speed / ramp * (6.0 * tau - 6.0 * tau**2)
-        return s, v, a
-
     if t < ramp:
-        return ramp_up(t)
+        return _ramp_up(t, speed, ramp)
     if t > total - ramp:
-        s, v, a = ramp_up(total - t)
+        s, v, a = _ramp_up(total - t, speed, ramp)
         return length - s, v, -a
     return speed * ramp / 2.0 + speed * (t - ramp), speed, 0.0
+
+
+def _ramp_up(time: float, speed: float, ramp: float) -> tuple[float, float, float]:
+    """Distance, speed and acceleration ``time`` into a :func:`cruise` ramp up to ``speed``."""
+    tau = time / ramp
+    s = speed * ramp * (tau**3 - 0.5 * tau**4)
+    v = speed * (3.0 * tau**2 - 2.0 * tau**3)
+    a = speed / ramp * (6.0 * tau - 6.0 * tau**2)
+    return s, v, a
 
 
 def leg_duration(length: float, speed: float, ramp: float) -> float:

@@ -124,9 +124,11 @@ class TrajectoryPlanner(LeafSystem):
         paused = discrete_state.get_mutable_value(self._paused)
         tau = context.get_time() - paused[0]
         plan, impedance = self.plan.evaluate(tau), self.plan.impedance(tau)
-        targets, o_d, f_desired, phase = (
-            discrete_state.get_mutable_value(index) for index in self._indices
-        )
+        targets_index, o_d_index, f_desired_index, phase_index = self._indices
+        targets = discrete_state.get_mutable_value(targets_index)
+        o_d = discrete_state.get_mutable_value(o_d_index)
+        f_desired = discrete_state.get_mutable_value(f_desired_index)
+        phase = discrete_state.get_mutable_value(phase_index)
         self._write(plan, impedance, targets, o_d, f_desired, phase)
         if mode != MODE_RUN:
             paused[0] += self._params.period
