@@ -12,7 +12,7 @@ import scipy.sparse as sparse
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
 from mm_drake.dynamics.rotation import ROTATION_TOLERANCE, rotation_check
-from mm_drake.jit import kernel
+from mm_drake.jit import bind, kernel
 from mm_drake.layouts import (
     MACRO_STATE_R_WM,
     MACRO_STATE_SIZE,
@@ -321,6 +321,10 @@ class MacroTrajectoryGenerator(LeafSystem):
         self.a_max = self._params.acceleration_limit
         self.v_max = self._params.velocity_limit
         self._setup_qp()
+        # The kernels of every tick, bound to their compiled code (called on this system's own
+        # arrays and its inputs' values only).
+        bind(self, "_prepare", prepare)
+        bind(self, "_apply_move", apply_move)
 
         self._x_i = self.DeclareVectorInputPort("x_i", 3)
         self._macro_state = self.DeclareVectorInputPort("macro_state", MACRO_STATE_SIZE)
@@ -480,7 +484,7 @@ class MacroTrajectoryGenerator(LeafSystem):
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         target = discrete_state.get_mutable_value(self._target_state)
         q, lower, upper, start = self._q, self._lower, self._upper, self._start
-        ok = prepare(
+        ok = self._prepare(
             self._constants,
             self._matrices,
             target,
@@ -496,7 +500,7 @@ class MacroTrajectoryGenerator(LeafSystem):
             start,
         )
         solution = self._run_osqp(q, lower, upper, start).solution.x if ok else start
-        apply_move(
+        self._apply_move(
             self._constants,
             solution,
             self.horizon,
