@@ -392,10 +392,13 @@ class MacroKinematics:
         any q'' is then J q'' + J' q'."""
         model, data, frame = self.model, self.data, self.frame_id
         pin.forwardKinematics(model, data, q, q_dot, _NO_QDD)
-        pin.updateFramePlacements(model, data)
+        # The one frame's placement (oMi[parent] * placement, returned): the other frames'
+        # are not read, and the velocity, acceleration and Jacobian below take M's pose from
+        # oMi and the frame's placement themselves.
+        placement = pin.updateFramePlacement(model, data, frame)
         pin.computeJointJacobians(model, data)
         return (
-            data.oMf[frame],
+            placement,
             pin.getFrameVelocity(model, data, frame, _WORLD_ALIGNED),
             pin.getFrameClassicalAcceleration(model, data, frame, _WORLD_ALIGNED),
             pin.getFrameJacobian(model, data, frame, _WORLD_ALIGNED),
