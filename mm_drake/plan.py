@@ -90,6 +90,17 @@ def leg_duration(length: float, speed: float, ramp: float) -> float:
     return length / min(speed, length / ramp) + ramp
 
 
+def _constant(array: np.ndarray) -> np.ndarray:
+    """A read-only float copy of ``array``: a plan constant that
+    :meth:`EquilibriumPlan.evaluate` returns itself at every sample instead of a fresh copy."""
+    array = np.array(array, dtype=float)
+    array.flags.writeable = False
+    return array
+
+
+_ZERO = _constant(np.zeros(3))
+
+
 @dataclasses.dataclass(frozen=True)
 class _Segment:
     t0: float
@@ -236,7 +247,11 @@ class EquilibriumPlan:
         if segment.kind == "hold":
             n = d["n"]
             force = self._force(n) if segment.phase == PRESS else np.zeros(3)
-            return dict(x=np.array(self._point(d["at"], stiffness), copy=True), force=force)
+            return dict(
+                x=_constant(self._point(d["at"], stiffness)),
+                force=_constant(force),
+                axis=_constant(-n),
+            )
         if segment.kind == "blend":
             n, c = d["n"], d["c"]
             start = self._point(d["a"], stiffness)
@@ -246,8 +261,9 @@ class EquilibriumPlan:
                 delta=self._point(d["b"], stiffness) - start,
                 touch=touch,
                 full=float(n @ (touch - (c + self._offset(n, stiffness, edge=False)))),
-                press=self._force(n),
+                press=_constant(self._force(n)),
                 nominal=self._force(n, edge=False),
+                axis=_constant(-n),
             )
         compliance = 1.0 / self._k_contact + 1.0 / stiffness
         lever = self._reach - self._task.desired_force_N * compliance
@@ -257,9 +273,9 @@ class EquilibriumPlan:
         sample = self._surface.sample(d["uv0"], d["direction"], 0.0)
         return dict(
             lever=lever,
-            axis=-sample.n,
+            axis=_constant(-sample.n),
             offset=self._offset(sample.n, stiffness),
-            force=self._force(sample.n),
+            force=_constant(self._force(sample.n)),
             dx_ds=sample.dc + lever * sample.dn,
             ddx_ds=sample.ddc + lever * sample.ddn,
         )
@@ -275,10 +291,10 @@ class EquilibriumPlan:
         entry = self._entry(t)
         known = self._constants[index][entry]
         d = segment.data
+        # The constants (read-only) are returned as they are, not copied.
         if segment.kind == "hold":
-            zero = np.zeros(3)
             return PlanSample(
-                known["x"].copy(), zero, zero, -d["n"], known["force"].copy(), segment.phase
+                known["x"], _ZERO, _ZERO, known["axis"], known["force"], segment.phase
             )
         if segment.kind == "blend":
             duration = segment.t1 - segment.t0
@@ -286,7 +302,7 @@ class EquilibriumPlan:
             delta = known["delta"]
             x = known["start"] + s * delta
             if segment.phase == PRESS:
-                force = known["press"].copy()
+                force = known["press"]
             else:
                 # The force implied by X_0's depth below the touch point, F_des at full depth.
                 full = known["full"]
@@ -294,15 +310,13 @@ class EquilibriumPlan:
                 fraction = min(max(depth / full, 0.0), 1.0) if full > 0.0 else 0.0
                 force = fraction * known["nominal"]
             xd, xdd = ds / duration * delta, dds / duration**2 * delta
-            return PlanSample(x, xd, xdd, -d["n"], force, segment.phase)
+            return PlanSample(x, xd, xdd, known["axis"], force, segment.phase)
         s, v, a = cruise(t - segment.t0, d["length"], self._task.speed_m_s, self._task.ramp_s)
         if "offset" in known:
             x = self._surface.plate_point(d["uv0"], d["direction"], s) + known["offset"]
             dx_ds, ddx_ds = known["dx_ds"], known["ddx_ds"]
             xd, xdd = dx_ds * v, ddx_ds * v**2 + dx_ds * a
-            return PlanSample(
-                x, xd, xdd, known["axis"].copy(), known["force"].copy(), segment.phase
-            )
+            return PlanSample(x, xd, xdd, known["axis"], known["force"], segment.phase)
         sample = self._surface.sample(d["uv0"], d["direction"], s)
         if segment.phase == TRANSFER:
             lever = self._reach + self._task.start_height_m

@@ -218,3 +218,21 @@ def test_outside_run_the_task_pauses_and_resumes_where_it_paused(scenario):
     np.testing.assert_allclose(
         along_path(dut.GetOutputPort("x_eq").Eval(context)), along_path(expected), atol=1e-12
     )
+
+
+@pytest.mark.parametrize("phase", [HOLD, APPROACH, PRESS, SLIDE, LEAVE])
+def test_a_sample_cannot_change_the_plan(scenario, phase):
+    """evaluate returns the plan's constant vectors themselves (no copy a tick), read-only: a
+    caller writing into a sample raises instead of changing every later sample."""
+    plan = TrajectoryPlanner(scenario).plan
+    t0, t1 = plan.phase_times(phase)
+    t = 0.5 * (t0 + t1)
+    before = plan.evaluate(t)
+    expected = [np.array(v, copy=True) for v in before[:5]]
+    for vector in before[:5]:
+        try:
+            vector += 1.0
+        except ValueError:
+            pass  # a read-only constant
+    for vector, value in zip(plan.evaluate(t)[:5], expected, strict=True):
+        np.testing.assert_array_equal(vector, value)
