@@ -39,11 +39,15 @@ class QpResult:
     iterations: int
 
 
-_ACCEPTED = (
-    osqp.SolverStatus.OSQP_SOLVED,
-    osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
-    osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
+_ACCEPTED = frozenset(
+    int(status)
+    for status in (
+        osqp.SolverStatus.OSQP_SOLVED,
+        osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+        osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
+    )
 )
+"""The workspace's ``info.status_val`` (an int) of an answer that is used."""
 
 
 def double_integrator(step: float) -> tuple[np.ndarray, np.ndarray]:
@@ -450,7 +454,7 @@ class MacroTrajectoryGenerator(LeafSystem):
             failure).
         """
         workspace = self._workspace
-        workspace.update_data_vec(q=q, l=lower, u=upper)
+        workspace.update_data_vec(q, lower, upper)  # (q, l, u): positional, no keyword parsing
         workspace.warm_start(start, self._y0)
         workspace.solve()
         if workspace.info.status_val not in _ACCEPTED:
