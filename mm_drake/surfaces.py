@@ -58,9 +58,15 @@ class Surface:
         self._normal = self._R[:, 2].copy()
         self.flat = self.kind != "curved_surface"
         """True for the plates: along a leg only the point c moves (n, dc are constant)."""
+        self._uv0 = np.zeros(3)  # (u, v, 0): the plane point's argument, rewritten each call
 
     def _plane_point(self, u: float, v: float) -> np.ndarray:
-        return self._p0 + self._R @ np.array([u, v, 0.0])
+        # R.dot: the same BLAS product as R @ (bitwise), without the matmul ufunc's dispatch,
+        # which costs some 15 us a planner tick inside the running diagram.
+        uv0 = self._uv0
+        uv0[0] = u
+        uv0[1] = v
+        return self._p0 + self._R.dot(uv0)
 
     def plate_point(self, uv0: np.ndarray, direction: np.ndarray, s: float) -> np.ndarray:
         """The point c of :meth:`sample` on a plate (``flat``), without its derivatives."""
