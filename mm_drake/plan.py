@@ -306,7 +306,7 @@ class EquilibriumPlan:
             else:
                 # The force implied by X_0's depth below the touch point, F_des at full depth.
                 full = known["full"]
-                depth = float(d["n"] @ (known["touch"] - x))
+                depth = float(d["n"].dot(known["touch"] - x))  # (.dot: the product of @)
                 fraction = min(max(depth / full, 0.0), 1.0) if full > 0.0 else 0.0
                 force = fraction * known["nominal"]
             xd, xdd = ds / duration * delta, dds / duration**2 * delta
