@@ -553,8 +553,9 @@ def _line(entry: dict) -> str:
 
 
 def plot_table(entries: list[dict], traces: list, path: Path) -> None:
-    """Small multiples of |contact force| against time, one panel per run, the onset and the
-    force limit drawn."""
+    """Small multiples of |contact force| against time, one panel per run, the onset, the
+    first event, the force limit and, for a D/A or amplifier row, the instant its fault is
+    observable drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -573,6 +574,14 @@ def plot_table(entries: list[dict], traces: list, path: Path) -> None:
         ax.axvline(entry["onset_s"], color="0.4", lw=0.8, ls=":", label="onset")
         if entry["detection_s"] is not None:
             ax.axvline(entry["onset_s"] + entry["detection_s"], color="C1", lw=0.8, label="event")
+        if entry.get("observable_s") is not None:
+            ax.axvline(
+                entry["onset_s"] + entry["observable_s"],
+                color="C2",
+                lw=0.8,
+                ls="-.",
+                label="observable",
+            )
         ax.set_ylim(0.0, max(1.15 * entry["limit_N"], 1.05 * entry["peak_force_N"]))
         colour = "black" if entry["within_limit"] and entry["outcome_as_expected"] else "C3"
         ax.set_title(
@@ -586,7 +595,11 @@ def plot_table(entries: list[dict], traces: list, path: Path) -> None:
     for ax in axes[:, 0]:
         ax.set_ylabel("|contact force| [N]", fontsize=8)
     axes.flat[0].legend(fontsize=6, loc="upper left")
-    figure.suptitle(f"{SCENARIO}: faults injected mid-slide (dashed: force limit)", fontsize=10)
+    figure.suptitle(
+        f"{SCENARIO}: faults injected mid-slide (dashed red: force limit; dotted: onset; "
+        "orange: first safety event; dash-dot green: a D/A or amplifier fault observable)",
+        fontsize=10,
+    )
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
