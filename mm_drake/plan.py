@@ -26,7 +26,6 @@ Phases (the ``phase`` index logged with every sample):
 from __future__ import annotations
 
 import dataclasses
-from typing import NamedTuple
 
 import numpy as np
 
@@ -37,9 +36,9 @@ PHASE_NAMES = ("hold", "approach", "press", "slide", "leave", "done", "transfer"
 HOLD, APPROACH, PRESS, SLIDE, LEAVE, DONE, TRANSFER = range(7)
 
 
-class PlanSample(NamedTuple):
-    """The plan at one instant, W frame, SI units (immutable; a named tuple, built at every
-    planner tick)."""
+@dataclasses.dataclass(frozen=True, slots=True)
+class PlanSample:
+    """The plan at one instant, W frame, SI units (immutable; built at every planner tick)."""
 
     x: np.ndarray  # X_0, m
     xd: np.ndarray  # X_0', m/s

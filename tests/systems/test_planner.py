@@ -227,12 +227,14 @@ def test_a_sample_cannot_change_the_plan(scenario, phase):
     plan = TrajectoryPlanner(scenario).plan
     t0, t1 = plan.phase_times(phase)
     t = 0.5 * (t0 + t1)
-    before = plan.evaluate(t)
-    expected = [np.array(v, copy=True) for v in before[:5]]
-    for vector in before[:5]:
+    fields = ("x", "xd", "xdd", "o_d", "f_desired")
+    before = [getattr(plan.evaluate(t), name) for name in fields]
+    expected = [np.array(v, copy=True) for v in before]
+    for vector in before:
         try:
             vector += 1.0
         except ValueError:
             pass  # a read-only constant
-    for vector, value in zip(plan.evaluate(t)[:5], expected, strict=True):
+    after = plan.evaluate(t)
+    for vector, value in zip([getattr(after, name) for name in fields], expected, strict=True):
         np.testing.assert_array_equal(vector, value)
