@@ -378,21 +378,20 @@ def missing_torque(scenario: Scenario, log: dict, channel: int) -> np.ndarray:
     dac = DacAmplifier(scenario.hardware.dac, dac_gear_ratios(scenario.robot.macro.gear_ratio))
     command = np.concatenate([log["tau_command_macro"], log["tau_command_micro"]], axis=1)
     applied = np.concatenate([log["tau_macro"], log["tau_micro"]], axis=1)
-    lsb = dac.lsb[channel : channel + 1]
-    healthy = np.zeros(len(command))
-    healthy_channel = np.zeros(1)  # not stuck
-    flags = np.zeros(2)  # valid, saturated: not used
-    for row in range(len(command)):
-        dac_write(
-            command[row, channel : channel + 1],
-            healthy_channel,
-            lsb,
-            dac.code_min,
-            dac.code_max,
-            healthy[row : row + 1],
-            flags[:1],
-            flags[1:],
-        )
+    # One dac_write over the log's rows: each row is one "channel" of the kernel's loop, with
+    # this channel's LSB and none stuck.
+    rows = len(command)
+    healthy = np.zeros(rows)
+    dac_write(
+        np.ascontiguousarray(command[:, channel]),
+        np.zeros(rows),
+        np.full(rows, dac.lsb[channel]),
+        dac.code_min,
+        dac.code_max,
+        healthy,
+        np.zeros(rows),  # valid: not used
+        np.zeros(rows),  # saturated: not used
+    )
     return np.abs(healthy - applied[:, channel])
 
 
