@@ -16,10 +16,12 @@ figures (plain JSON data). The engine keeps, in ``out_dir``:
     cases/NAME/    the folder of each case
 
 A failing case is recorded and the others go on; a worker that dies (a crash in compiled
-code, a kill) is recorded as ``crash`` and replaced. results.csv and results.json are rewritten
-(atomically) after every finished case, so stopping a sweep (Ctrl-C, SIGTERM, a lost machine)
-loses only the cases that were running; with ``resume=True`` a case whose record is ``ok`` and
-whose folder still holds every file it wrote is not run again. A folder made for another
+code, a kill) is recorded as ``crash`` and replaced. results.json and then results.csv are
+rewritten after every finished case (each atomically, a Ctrl-C or SIGTERM held until both are
+written, so the two always list the same cases after a stop by signal), so stopping a sweep
+(Ctrl-C, SIGTERM, a lost machine) loses only the cases that were running; with
+``resume=True`` a case whose record is ``ok`` and whose folder still holds every file it wrote
+is not run again. A folder made for another
 ``spec``, or whose cases of the same name have other values, is refused.
 
 Backends:
@@ -218,14 +220,20 @@ def results_table(records: Sequence[CaseResult]) -> tuple[list[str], list[list[s
 
 
 def _save(out_dir: Path, records: Sequence[CaseResult]) -> None:
+    """Rewrites results.json (the records ``resume`` reads) and then results.csv, each
+    atomically. A Ctrl-C or SIGTERM arriving meanwhile is held until both are written
+    (``_INTERRUPTS``), so a sweep stopped by a signal leaves the two files listing the same
+    cases; after a hard kill between the two, results.csv lags by the last case until the
+    resume's first write."""
     header, rows = results_table(records)
     stream = io.StringIO()
     writer = csv.writer(stream, lineterminator="\n")
     writer.writerow(header)
     writer.writerows(rows)
-    _write_atomic(out_dir / RESULTS_CSV, stream.getvalue())
     data = [dataclasses.asdict(record) for record in records]
-    _write_atomic(out_dir / RESULTS_JSON, json.dumps(data, indent=1) + "\n")
+    with _INTERRUPTS.held():
+        _write_atomic(out_dir / RESULTS_JSON, json.dumps(data, indent=1) + "\n")
+        _write_atomic(out_dir / RESULTS_CSV, stream.getvalue())
 
 
 def load_results(out_dir: Path) -> list[CaseResult]:
@@ -493,24 +501,52 @@ def _check(cases: Sequence[Case], workers, backend: str) -> None:
         seen.add(case.name)
 
 
-@contextlib.contextmanager
-def _sigterm_as_interrupt():
-    """SIGTERM raises KeyboardInterrupt in the sweep's process (so the workers are stopped and
-    the records kept), when called from the main thread."""
-    import threading
+class _Interrupts:
+    """Ctrl-C and SIGTERM as KeyboardInterrupt in the sweep's process, held back while
+    ``held`` (the results files being written) and raised when it ends."""
 
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    def __init__(self) -> None:
+        self._holding = 0
+        self._pending: int | None = None
+
+    def handler(self, signum, frame) -> None:
+        """The signal handler: raises KeyboardInterrupt, or notes the signal while held."""
+        if self._holding:
+            self._pending = signum
+            return
+        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    @contextlib.contextmanager
+    def held(self):
+        """No KeyboardInterrupt from ``handler`` inside; one noted meanwhile is raised after."""
+        self._holding += 1
         try:
             yield
         finally:
-            signal.signal(signal.SIGTERM, previous)
-    else:
-        yield
+            self._holding -= 1
+            if not self._holding and self._pending is not None:
+                signum, self._pending = self._pending, None
+                raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+
+    @contextlib.contextmanager
+    def installed(self):
+        """``handler`` on SIGINT and SIGTERM inside, when called from the main thread (where
+        Python runs signal handlers); the previous handlers after."""
+        import threading
+
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+        previous = {number: signal.signal(number, self.handler) for number in _STOP_SIGNALS}
+        try:
+            yield
+        finally:
+            for number, handler in previous.items():
+                signal.signal(number, handler)
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_INTERRUPTS = _Interrupts()
 
 
 def run_cases(
@@ -623,7 +659,7 @@ def run_cases(
         bar.set_postfix_str(f"{case.name} {status}", refresh=True)
 
     try:
-        with _sigterm_as_interrupt():
+        with _INTERRUPTS.installed():
             if todo and backend == "local":
                 _run_local(todo, run_one, out_dir, workers, finish)
             elif todo:

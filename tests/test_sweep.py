@@ -163,6 +163,35 @@ if __name__ == "__main__":
 """
 
 
+def test_a_stop_signal_between_the_two_results_files_waits_until_both_are_written(
+    tmp_path, monkeypatch
+):
+    """A SIGTERM arriving after results.json is written and before results.csv is held: both
+    files are written and list the same case before the sweep's KeyboardInterrupt (before the
+    hold, the stop could land between them and a resume reran a case the CSV showed as ok)."""
+    import mm_drake.sweep as sweep
+
+    written = []
+    write = sweep._write_atomic
+
+    def write_then_stop(path, text):
+        write(path, text)
+        written.append(path.name)
+        if len(written) == 1:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(sweep, "_write_atomic", write_then_stop)
+    record = sweep.CaseResult("case0", {"k": 0}, "ok", None, {"triple": 0}, 0.1, {})
+    previous = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(KeyboardInterrupt, match="SIGTERM"):
+        with sweep._INTERRUPTS.installed():
+            sweep._save(tmp_path, [record])
+    assert written == ["results.json", "results.csv"]
+    assert [r.name for r in load_results(tmp_path)] == ["case0"]
+    assert [row["case"] for row in _csv(tmp_path / "results.csv")] == ["case0"]
+    assert signal.getsignal(signal.SIGTERM) == previous
+
+
 def test_stopped_sweep_resumes_without_rerunning_finished_cases(tmp_path):
     script = tmp_path / "triple.py"
     script.write_text(SCRIPT)
