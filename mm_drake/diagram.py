@@ -12,6 +12,10 @@ Two layers, in the style of Drake's hardware station:
                                spindle (the spindle channel is driven by the station's own
                                spindle drive when left unconnected: see ``spindle_command``)
              brake (5)         the macro's holding brakes, 1 = brake (unconnected: released)
+             macro_gate (10), micro_gate (6)   the safety monitor's gate on the D/A's macro
+                               and micro channels (layouts MACRO_GATE, MICRO_GATE: per
+                               channel closed, then the value written instead of the command;
+                               unconnected: no gate)
              f_disturbance_W (3)  an external force pushed onto the pad, N (truth, for tests)
     outputs  q, q_dot (5)      macro joints as the encoders / velocity unit read them
              theta, theta_dot (3)  micro arm joints, likewise
@@ -63,7 +67,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from mm_drake.animation import add_live_visualization
 from mm_drake.compute.apply import connect_with_latency, initialize_holds
-from mm_drake.compute.overrun import freeze_message, stalled_tasks
+from mm_drake.compute.overrun import MessageFreeze, freeze_message, stalled_tasks
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
 from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, periods, task
 from mm_drake.dispatch import skip_witness_lookup
@@ -123,10 +127,20 @@ GATED_COMMANDS = {
     ("macro_dac_write", "u0"): "macro_tau",
     ("joint_servos", "joint_target"): "joint_target",
 }
-"""The messages that pass through the safety monitor's gate, (receiver task, input port) ->
-the monitor's port: the message goes to the monitor's input of that name (with the message's
-latency) and the monitor's output of that name to the receiver's port: the D/A commands
+"""The messages the safety monitor gates, (receiver task, input port) -> the monitor's input
+of that name: the message reaches its receiver and, with the same latency, the monitor (which
+watches the commands), and the receiver applies the monitor's gate (GATES): the D/A commands
 (``tau_command``'s u1 micro, u0 macro) and the macro joint servos' target."""
+
+GATES = {
+    "micro_dac_write": "micro_gate",
+    "macro_dac_write": "macro_gate",
+    "joint_servos": "servo_gate",
+}
+"""The safety monitor's gate settings, receiver task -> the name of the monitor's state output
+and of the receiver's input: the D/A's (a station input; the D/A writes select the gated value
+per channel) and the joint servos'. They reach their receivers with no mailbox delay (the
+compute partition's reasoning, ``mm_drake.compute.task_graph``)."""
 
 MACRO_TRAJECTORY_SIGNALS = {
     "f_desired": ("planner", "f_desired"),
@@ -283,6 +297,8 @@ def MakeMacroMicroStation(scenario: Scenario, *, meshcat: Meshcat | None = None)
     )
     builder.ExportInput(dac.GetInputPort("tau_command"), "tau_command")
     builder.ExportInput(dac.GetInputPort("brake"), "brake")
+    for gate in ("macro_gate", "micro_gate"):
+        builder.ExportInput(dac.GetInputPort(gate), gate)
     macro_v = nq + np.array([joint.velocity_start() for joint in robot.macro_joints])
     shafts = builder.AddNamedSystem(
         "brake_shafts", MatrixGain(_selector(np.concatenate([robot.macro_q, macro_v]), nx))
@@ -415,13 +431,14 @@ def build_diagram(
     from the sender's output port to the receiver's input port of the same name, through the
     partition's latency when the two tasks are on different units
     (``mm_drake.compute.apply.connect_with_latency``); the D/A-write tasks are the
-    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive), the
-    macro and micro ones through the safety monitor's gate, as the joint servos' target
-    (GATED_COMMANDS): they arrive at the monitor's inputs with the latencies of their messages
-    and its gated outputs feed the receivers directly. The planner reads the monitor's mode
-    (its retreat). A message whose sender's unit overruns (``scenario.compute.overruns``)
-    passes a ``mm_drake.compute.overrun.MessageFreeze`` first, and so does a gated output when
-    the monitor's unit or its receiver's unit overruns.
+    ``tau_command`` Multiplexer's inputs (u0 macro, u1 micro, u2 the spindle drive). The
+    macro and micro ones and the joint servos' target pass the safety monitor's gate
+    (GATED_COMMANDS): each reaches its receiver and, from the same wire, the monitor's input,
+    and the receiver applies the gate the monitor writes (GATES: the station's D/A and the
+    servos). The planner reads the monitor's mode (its retreat). A message whose sender's unit
+    overruns (``scenario.compute.overruns``) passes a ``mm_drake.compute.overrun.MessageFreeze``
+    first, and a gated command and its gate each pass one more when the monitor's unit or the
+    receiver's unit overruns.
 
     Args:
       scenario: the validated scenario.
@@ -569,7 +586,10 @@ def build_diagram(
     stalled = stalled_tasks(scenario.compute)
     task_periods = periods(scenario)
 
-    def wire(sender: str, receiver: str, output, input_) -> None:
+    def wire(sender: str, receiver: str, output, input_):
+        """Connects ``output`` to ``input_`` as the message from ``sender`` to ``receiver``;
+        returns the port that reaches ``input_`` (after the sender's freeze and the latency
+        hold, when there are)."""
         if sender in stalled:
             output = freeze_message(
                 builder,
@@ -582,7 +602,7 @@ def build_diagram(
             interface is not None and interface in (systems[sender], systems[receiver])
         ):
             builder.Connect(output, input_)
-            return
+            return output
         hold = connect_with_latency(
             builder,
             report,
@@ -593,8 +613,10 @@ def build_diagram(
             exact=exact_holds,
             step=scenario.time_step,
         )
-        if hold is not None:
-            holds.append(hold)
+        if hold is None:
+            return output
+        holds.append(hold)
+        return hold.get_output_port()
 
     for message in MESSAGES:
         receiver = systems[message.receiver]
@@ -603,26 +625,38 @@ def build_diagram(
         if receiver is systems[message.sender]:
             continue  # inside one system: the commercial interface runs macro_ik and joint_servos
         input_port = message.input_port
-        gated = GATED_COMMANDS.get((message.receiver, input_port))
-        if gated is not None and safety is not None:
-            receiver, input_port = safety, gated
+        gated = GATED_COMMANDS.get((message.receiver, input_port)) if safety is not None else None
         direct = STATION_COMMANDS.get((message.receiver, input_port))
         if direct is not None:
             receiver, input_port = st, direct
         if not receiver.HasInputPort(input_port):
             continue
-        wire(
+        destination = receiver.GetInputPort(input_port)
+        # The receiver of a gated command selects with the monitor's gate, so where the
+        # receiver's or the monitor's unit stalls, the command freezes with the gate.
+        windows = stalled.get(message.receiver, []) + stalled.get("safety_monitor", [])
+        if gated is not None and windows:
+            freeze = builder.AddNamedSystem(
+                f"overrun_safety_monitor_{message.receiver}_{input_port}",
+                MessageFreeze(destination.size(), task_periods[message.receiver], windows),
+            )
+            builder.Connect(freeze.get_output_port(), destination)
+            destination = freeze.get_input_port()
+        delivered = wire(
             message.sender,
             message.receiver,
             systems[message.sender].GetOutputPort(message.port),
-            receiver.GetInputPort(input_port),
+            destination,
         )
-    for (receiver, port), name in GATED_COMMANDS.items():
-        if safety is None or not systems[receiver].HasInputPort(port):
+        if gated is not None:
+            builder.Connect(delivered, safety.GetInputPort(gated))
+    for receiver, port in GATES.items():
+        target = st if systems[receiver] is commands else systems[receiver]
+        if safety is None or target is None or not target.HasInputPort(port):
             continue
-        source = safety.GetOutputPort(name)
-        # The gated command is computed by the monitor and written by the receiver's task:
-        # it freezes when either unit stalls.
+        source = safety.GetOutputPort(port)
+        # The gate is written by the monitor and applied by the receiver's task: it freezes
+        # when either unit stalls.
         windows = stalled.get(receiver, []) + stalled.get("safety_monitor", [])
         if windows:
             source = freeze_message(
@@ -632,10 +666,10 @@ def build_diagram(
                 task_periods[receiver],
                 windows,
             )
-        builder.Connect(source, systems[receiver].GetInputPort(port))
+        builder.Connect(source, target.GetInputPort(port))
     if interface is not None and safety is not None:
         # A commercial controller keeps its joint target to itself: the monitor's hold target
-        # is the start pose (its gated joint_target output then reaches no servo).
+        # is the start pose (its servo_gate then reaches no servo: the interface has none).
         start = builder.AddNamedSystem("start_joint_target", _constant(JOINT_TARGET.pack(q_d=q0)))
         builder.Connect(start.get_output_port(), safety.GetInputPort("joint_target"))
     for name, (sender, port, layout) in MICRO_CONTROLLER_SIGNALS.items():

@@ -552,6 +552,21 @@ MACRO_FORCE_CONSTANTS_Z_MAX = MACRO_FORCE_CONSTANTS.offset("z_max")
 
 # --- brake (the macro's holding brakes: mm_drake.hardware.dac_amplifier.brake_update, the
 # safety monitor's brake command).
+MICRO_GATE = Layout("micro_gate", closed=3, value=3)
+"""The safety monitor's gate on the micro's three D/A channels, written at its tick for the
+writes until the next: per channel 1.0 when closed (the value is written instead of the
+command) and the value [N*m] (``safety_law.gate_settings``, ``safety_law.apply_gate``)."""
+MICRO_GATE_CLOSED = MICRO_GATE.offset("closed")
+MICRO_GATE_VALUE = MICRO_GATE.offset("value")
+MACRO_GATE = Layout("macro_gate", closed=5, value=5)
+"""The safety monitor's gate on the macro's five D/A channels (as MICRO_GATE) [-, N*m]."""
+MACRO_GATE_CLOSED = MACRO_GATE.offset("closed")
+MACRO_GATE_VALUE = MACRO_GATE.offset("value")
+SERVO_GATE = Layout("servo_gate", closed=10, value=10)
+"""The safety monitor's gate on the joint servos' target, per element of JOINT_TARGET (as
+MICRO_GATE) [-, rad and rad/s]."""
+SERVO_GATE_CLOSED = SERVO_GATE.offset("closed")
+SERVO_GATE_VALUE = SERVO_GATE.offset("value")
 BRAKE_COMMAND = Layout("brake_command", brake=5)
 """The safety monitor's brake command to the macro's holding brakes, one flag per macro joint
 (1.0 = brake: the coil is switched off and the springs apply the brake)."""

@@ -23,7 +23,13 @@ from mm_drake.layouts import PLANNER_TARGETS
 from mm_drake.run import collect_log
 from mm_drake.scenario import load_scenario
 
-STATION_INPUTS = {"tau_command": 9, "f_disturbance_W": 3, "brake": 5}
+STATION_INPUTS = {
+    "tau_command": 9,
+    "f_disturbance_W": 3,
+    "brake": 5,
+    "macro_gate": 10,
+    "micro_gate": 6,
+}
 STATION_OUTPUTS = {
     "q": 5,
     "q_dot": 5,
@@ -116,11 +122,9 @@ def test_controllers_never_read_ground_truth_along_any_path(robot):
 
 
 def _receiving_port(robot, message):
-    """The system and input port a message arrives at: the receiver's, or the safety
-    monitor's for the commands through its gate (GATED_COMMANDS)."""
-    gated = GATED_COMMANDS.get((message.receiver, message.input_port))
-    if gated is not None:
-        return robot.safety, gated
+    """The system and input port a message arrives at: the receiver's (a command through the
+    safety monitor's gate, GATED_COMMANDS, reaches the monitor's input too, from the same
+    wire), or the station's for a command of its own (STATION_COMMANDS)."""
     direct = STATION_COMMANDS.get((message.receiver, message.input_port))
     if direct is not None:
         return robot.station.diagram, direct
@@ -128,12 +132,15 @@ def _receiving_port(robot, message):
 
 
 def test_every_message_is_one_wire_between_its_tasks_systems(robot):
+    wires = _sources(robot.diagram)
     for message in MESSAGES:
         receiver, input_port = _receiving_port(robot, message)
         sender = robot.systems[message.sender]
-        source, port = _sources(robot.diagram)[
-            (receiver, int(receiver.GetInputPort(input_port).get_index()))
-        ]
+        source, port = wires[(receiver, int(receiver.GetInputPort(input_port).get_index()))]
+        gated = GATED_COMMANDS.get((message.receiver, message.input_port))
+        if gated is not None:  # the monitor watches what the receiver gets
+            monitor_input = int(robot.safety.GetInputPort(gated).get_index())
+            assert wires[(robot.safety, monitor_input)] == (source, port), message
         if source is not sender:  # a hold on the wire
             assert source in robot.holds, message
             source, port = _sources(robot.diagram)[(source, 0)]

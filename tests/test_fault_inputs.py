@@ -182,7 +182,7 @@ def test_amplifier_off_applies_no_torque_and_flags_nothing():
     dut = DacAmplifier(params)
     context = dut.CreateDefaultContext()
     command = np.full(9, 0.7)
-    dut.get_input_port().FixValue(context, command)
+    dut.GetInputPort("tau_command").FixValue(context, command)
     simulator = Simulator(dut, context)
     lsb = dut.lsb
     expected = lsb * np.clip(np.floor(command / lsb + 0.5), -2048, 2047)  # 12 bits

@@ -183,7 +183,9 @@ def safety_monitor_cost(monitor) -> TaskCost:
     micro arms' momentum residual observer: the checks of the macro state and R_WM, the static
     torque, the base-motion torque, M theta, J^T F_tip and its filters), on a tick in run with
     every check evaluated (the observer started and settled). Its memory
-    (timers, held commands) is plain floats: their few updates are not counted."""
+    (timers, held commands) is plain floats: their few updates are not counted, nor are the
+    gate's settings the tick copies from it (``gate_settings``) or the flag test per element
+    with which the D/A writes and the servos apply them (``apply_gate``)."""
     from mm_drake.dynamics.safety_law import safety_update
     from mm_drake.jit import interpreted
     from mm_drake.layouts import MICRO_SENSORS, POSITION_GROUP, SAFETY_MEMORY

@@ -26,9 +26,10 @@ Tasks (in data-flow order, which breaks rate-monotonic priority ties):
 
 The safety monitor (beyond the paper) runs at the force group's rate on its unit. Its gate on
 the D/A commands and the servos' target (``mm_drake.diagram.GATED_COMMANDS``) is modelled as
-computed outputs of its system, on the messages' own wires: the mode reaches the gate with no
-mailbox delay, which on the macro's unit is shorter than one D/A period and so unobservable
-there (``mm_drake.compute.apply``: L < gcd of the periods); it is not a message of its own.
+settings it writes at its tick and the receivers apply (``mm_drake.diagram.GATES``): they
+reach the receivers with no mailbox delay, which on the macro's unit is shorter than one D/A
+period and so unobservable there (``mm_drake.compute.apply``: L < gcd of the periods); they
+are not messages of their own.
 Its brake command is one: the macro's D/A write sets the holding brakes' coil drivers with
 the torques (``mm_drake.diagram.STATION_COMMANDS``: the station's ``brake`` input).
 

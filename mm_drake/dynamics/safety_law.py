@@ -62,11 +62,15 @@ from mm_drake.layouts import (
     FORCE_READING_F_VALID,
     JOINT_TARGET_Q_D,
     JOINT_TARGET_QD_D,
+    MACRO_GATE_CLOSED,
+    MACRO_GATE_VALUE,
     MACRO_STATE_OMEGA_WM,
     MACRO_STATE_OMEGADOT_WM,
     MACRO_STATE_R_WM,
     MACRO_STATE_SIZE,
     MACRO_STATE_XDD_A,
+    MICRO_GATE_CLOSED,
+    MICRO_GATE_VALUE,
     MICRO_MODEL_DAMPING,
     MICRO_MODEL_SIZE,
     MICRO_SENSORS_THETA,
@@ -116,6 +120,8 @@ from mm_drake.layouts import (
     SAFETY_MEMORY_STUCK_TIMER,
     SAFETY_MEMORY_TORQUE_FILTER,
     SAFETY_MEMORY_TORQUE_LAST,
+    SERVO_GATE_CLOSED,
+    SERVO_GATE_VALUE,
 )
 
 MODE_RUN, MODE_HOLD, MODE_RETREAT, MODE_STOP = 0, 1, 2, 3
@@ -517,47 +523,52 @@ def safety_update(
 
 
 @kernel
-def micro_gate(memory, command, out) -> None:
-    """The micro's D/A command (3) [N*m] through the gate: zero in stop, the safe torque while
-    the force is above its limit, else ``command``."""
+def gate_settings(memory, micro, macro, servo) -> None:
+    """The gate's settings from the monitor's ``memory`` (SAFETY_MEMORY, after its tick), in
+    place: per element 1.0 when closed and the value that then replaces the command
+    (``apply_gate``), held until the next tick:
+
+    * ``micro`` (MICRO_GATE, the micro's D/A channels): closed with 0 in stop, with the safe
+      torque while the force is above its limit [N*m];
+    * ``macro`` (MACRO_GATE): in hold and stop, closed on a channel whose encoder or velocity
+      went invalid (its servo is blind), with its last command of run or retreat [N*m];
+    * ``servo`` (SERVO_GATE, the joint servos' target): in hold and stop closed with the last
+      q_d of run or retreat and q_d' = 0 (the servos hold the macro where it was)."""
     mode = int(memory[SAFETY_MEMORY_MODE])
+    hold = mode == MODE_HOLD or mode == MODE_STOP
+    limp = memory[SAFETY_MEMORY_LIMP] > 0.5
     for k in range(3):
+        closed, value = 0.0, 0.0
         if mode == MODE_STOP:
-            out[k] = 0.0
-        elif memory[SAFETY_MEMORY_LIMP] > 0.5:
-            out[k] = memory[SAFETY_MEMORY_MICRO_SAFE_TAU + k]
-        else:
-            out[k] = command[k]
-
-
-@kernel
-def macro_gate(memory, command, out) -> None:
-    """The macro's D/A command (5) [N*m] through the gate: in hold and stop a channel whose
-    encoder or velocity went invalid sends its last command of run or retreat (its servo is
-    blind), else ``command``."""
-    mode = int(memory[SAFETY_MEMORY_MODE])
-    hold = mode == MODE_HOLD or mode == MODE_STOP
+            closed = 1.0
+        elif limp:
+            closed, value = 1.0, memory[SAFETY_MEMORY_MICRO_SAFE_TAU + k]
+        micro[MICRO_GATE_CLOSED + k] = closed
+        micro[MICRO_GATE_VALUE + k] = value
     for k in range(MACRO_CHANNELS):
+        closed, value = 0.0, 0.0
         if hold and memory[SAFETY_MEMORY_MACRO_BLIND + k] > 0.5:
-            out[k] = memory[SAFETY_MEMORY_MACRO_TAU + k]
-        else:
-            out[k] = command[k]
+            closed, value = 1.0, memory[SAFETY_MEMORY_MACRO_TAU + k]
+        macro[MACRO_GATE_CLOSED + k] = closed
+        macro[MACRO_GATE_VALUE + k] = value
+    for k in range(MACRO_CHANNELS):
+        closed = 1.0 if hold else 0.0
+        servo[SERVO_GATE_CLOSED + JOINT_TARGET_Q_D + k] = closed
+        servo[SERVO_GATE_CLOSED + JOINT_TARGET_QD_D + k] = closed
+        servo[SERVO_GATE_VALUE + JOINT_TARGET_Q_D + k] = (
+            memory[SAFETY_MEMORY_Q_D + k] if hold else 0.0
+        )
+        servo[SERVO_GATE_VALUE + JOINT_TARGET_QD_D + k] = 0.0
 
 
 @kernel
-def servo_gate(memory, joint_target, out) -> None:
-    """The joint servos' target (JOINT_TARGET) through the gate: in hold and stop the last q_d
-    of run or retreat with q_d' = 0 (the servos hold the macro where it was), else
-    ``joint_target``."""
-    mode = int(memory[SAFETY_MEMORY_MODE])
-    hold = mode == MODE_HOLD or mode == MODE_STOP
-    for k in range(MACRO_CHANNELS):
-        if hold:
-            out[JOINT_TARGET_Q_D + k] = memory[SAFETY_MEMORY_Q_D + k]
-            out[JOINT_TARGET_QD_D + k] = 0.0
-        else:
-            out[JOINT_TARGET_Q_D + k] = joint_target[JOINT_TARGET_Q_D + k]
-            out[JOINT_TARGET_QD_D + k] = joint_target[JOINT_TARGET_QD_D + k]
+def apply_gate(gate, command, start, out) -> None:
+    """A command through the gate, in place: for the n elements of ``gate`` (n closed flags,
+    then n values: MICRO_GATE, MACRO_GATE, SERVO_GATE), out[start + k] = the value where
+    closed, else command[start + k]; the other elements of ``out`` are left as they are."""
+    n = gate.shape[0] // 2
+    for k in range(n):
+        out[start + k] = gate[n + k] if gate[k] > 0.5 else command[start + k]
 
 
 @kernel

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from mm_drake.dynamics.safety_law import apply_gate
 from mm_drake.jit import bind, kernel
 from mm_drake.layouts import (
     BRAKE_COMMAND,
@@ -31,6 +32,8 @@ from mm_drake.layouts import (
     DAC_FLAGS,
     DAC_FLAGS_SATURATED,
     DAC_FLAGS_VALID,
+    MACRO_GATE,
+    MICRO_GATE,
     SHAFT_STATE,
     SHAFT_STATE_Q,
     SHAFT_STATE_V,
@@ -186,6 +189,18 @@ def dac_and_brakes_update(
     brake_update(brake_config, brake_command, shaft, brakes, tau, actuation)
 
 
+@kernel
+def gate_command(command, macro_gate, micro_gate, out) -> None:
+    """The command the D/A writes (9, in place into ``out``): ``command`` with the safety
+    monitor's gate applied to the macro channels 0-4 (``macro_gate``, MACRO_GATE) and the micro
+    channels 5-7 (``micro_gate``, MICRO_GATE) by ``safety_law.apply_gate``; the spindle
+    channel passes."""
+    for i in range(command.shape[0]):
+        out[i] = command[i]
+    apply_gate(macro_gate, command, 0, out)
+    apply_gate(micro_gate, command, MACRO_JOINTS, out)
+
+
 class DacAmplifier(LeafSystem):
     """Nine 12-bit D/A channels driving current amplifiers and motors, held between writes.
 
@@ -208,7 +223,10 @@ class DacAmplifier(LeafSystem):
     (``DacParams.amplifier_off``) applies tau = 0 while the D/A converts as usual: valid stays
     1, so only the motion shows it.
 
-    Input port:  tau_command (9) joint-side torque command, N*m.
+    Input ports: tau_command (9) joint-side torque command, N*m; macro_gate (10, MACRO_GATE),
+      micro_gate (6, MICRO_GATE) the safety monitor's gate on channels 0-4 and 5-7: a closed
+      channel writes the gate's value instead of its command (``gate_command``; unconnected:
+      no gate). The register and ``dac_write`` see the gated command.
     Output ports (from discrete state, no direct feedthrough):
       tau (9) N*m (a state output port);  valid (9) 1 if tau follows the command;
       saturated (9) 1 at a rail (slices of the flags); command_register (9) the command of
@@ -246,6 +264,7 @@ class DacAmplifier(LeafSystem):
         # The kernels this system calls at every tick, bound to their compiled code.
         bind(self, "_dac_update", dac_update)
         bind(self, "_dac_and_brakes_update", dac_and_brakes_update)
+        bind(self, "_gate_command", gate_command)
         self._params = copy.deepcopy(params if params is not None else DacParams())
         validate(self._params, prefix="dac.")
         if gear_ratio is None:
@@ -268,6 +287,10 @@ class DacAmplifier(LeafSystem):
         self._stuck = np.zeros(DAC_CHANNELS)
         self._off = np.zeros(DAC_CHANNELS)
         self._tau_command = self.DeclareVectorInputPort("tau_command", DAC_CHANNELS)
+        self._macro_gate = self.DeclareVectorInputPort("macro_gate", MACRO_GATE.size)
+        self._micro_gate = self.DeclareVectorInputPort("micro_gate", MICRO_GATE.size)
+        self._gated = np.zeros(DAC_CHANNELS)  # the gated command, rewritten at every write
+        self._open_macro, self._open_micro = np.zeros(MACRO_GATE.size), np.zeros(MICRO_GATE.size)
         self._constants = DAC_CONSTANTS.pack(
             lsb=self.lsb, code_min=self.code_min, code_max=self.code_max
         )
@@ -352,6 +375,21 @@ class DacAmplifier(LeafSystem):
             if window.start <= t < window.end:
                 mask[window.channel] = 1.0
 
+    def _command(self, context: Context) -> np.ndarray:
+        """tau_command through the safety monitor's gate (an unconnected gate input is open)."""
+        command = self._tau_command.Eval(context)
+        macro, micro = self._macro_gate, self._micro_gate
+        has_macro, has_micro = macro.HasValue(context), micro.HasValue(context)
+        if not (has_macro or has_micro):
+            return command
+        self._gate_command(
+            command,
+            macro.Eval(context) if has_macro else self._open_macro,
+            micro.Eval(context) if has_micro else self._open_micro,
+            self._gated,
+        )
+        return self._gated
+
     def _update(self, context: Context, state: DiscreteValues) -> None:
         if self._faults:
             self._mark_active(self._faults, context.get_time(), self._stuck)
@@ -359,7 +397,7 @@ class DacAmplifier(LeafSystem):
             self._mark_active(self._amplifier_off, context.get_time(), self._off)
         if self._brakes is None:
             self._dac_update(
-                self._tau_command.Eval(context),
+                self._command(context),
                 self._stuck,
                 self._off,
                 self._constants,
@@ -370,7 +408,7 @@ class DacAmplifier(LeafSystem):
             return
         command = self._brake_command
         self._dac_and_brakes_update(
-            self._tau_command.Eval(context),
+            self._command(context),
             self._stuck,
             self._off,
             self._constants,

@@ -7,6 +7,7 @@ import copy
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, DiscreteValues, LeafSystem
 
+from mm_drake.dynamics.safety_law import apply_gate
 from mm_drake.jit import bind, kernel
 from mm_drake.layouts import (
     JOINT_TARGET_Q_D,
@@ -15,6 +16,7 @@ from mm_drake.layouts import (
     MACRO_SENSORS_Q,
     MACRO_SENSORS_Q_DOT,
     MACRO_SENSORS_SIZE,
+    SERVO_GATE,
     SERVO_MEMORY,
     SERVO_MEMORY_INTEGRAL,
     SERVO_MEMORY_SETPOINT,
@@ -131,6 +133,8 @@ class JointServos(LeafSystem):
 
     Input ports:
       joint_target (10, JOINT_TARGET): q_d rad, qd_d rad/s, from the macro IK;
+      servo_gate (20, SERVO_GATE): the safety monitor's gate on the target, applied to it
+        (``safety_law.apply_gate``; unconnected: no gate);
       macro_sensors (10, MACRO_SENSORS): q rad as measured, q_dot rad/s as estimated.
     Output ports (sampled, from discrete state, no direct feedthrough):
       tau (5) joint-side torque command for the DAC, N*m;  fault (1) 1.0 on a bad input.
@@ -144,6 +148,7 @@ class JointServos(LeafSystem):
         super().__init__()
         # The kernels this system calls at every tick, bound to their compiled code.
         bind(self, "_servo_tick", servo_tick)
+        bind(self, "_apply_gate", apply_gate)
         self._params = copy.deepcopy(params if params is not None else JointServoParams())
         self._macro = copy.deepcopy(macro if macro is not None else MacroParams())
         validate(self._params, prefix="servo.")
@@ -165,6 +170,8 @@ class JointServos(LeafSystem):
         )
 
         self._joint_target = self.DeclareVectorInputPort("joint_target", JOINT_TARGET_SIZE)
+        self._servo_gate = self.DeclareVectorInputPort("servo_gate", SERVO_GATE.size)
+        self._gated = np.zeros(JOINT_TARGET_SIZE)  # the gated target, rewritten at every tick
         self._macro_sensors = self.DeclareVectorInputPort("macro_sensors", MACRO_SENSORS_SIZE)
         tau = self.DeclareDiscreteState(NUM_JOINTS)
         fault = self.DeclareDiscreteState(1)
@@ -200,9 +207,17 @@ class JointServos(LeafSystem):
         returns the fault flag)."""
         return servo_tick(joint_target, macro_sensors, now, self.constants, memory, tau)
 
+    def _target(self, context: Context) -> np.ndarray:
+        """joint_target through the safety monitor's gate (none while it is unconnected)."""
+        target = self._joint_target.Eval(context)
+        if not self._servo_gate.HasValue(context):
+            return target
+        self._apply_gate(self._servo_gate.Eval(context), target, 0, self._gated)
+        return self._gated
+
     def _update(self, context: Context, discrete_state: DiscreteValues) -> None:
         fault = self._servo_tick(
-            self._joint_target.Eval(context),
+            self._target(context),
             self._macro_sensors.Eval(context),
             context.get_time(),
             self.constants,

@@ -14,18 +14,18 @@ from mm_drake.dynamics.micro_dynamics import MicroDynamics
 from mm_drake.dynamics.safety_law import (
     MODE_NAMES,
     REASON_NAMES,
-    macro_gate,
-    micro_gate,
+    gate_settings,
     safety_update,
-    servo_gate,
 )
 from mm_drake.jit import bind
 from mm_drake.layouts import (
     BRAKE_COMMAND,
     FORCE_READING,
     JOINT_TARGET,
+    MACRO_GATE,
     MACRO_STATE,
     MACRO_TORQUE,
+    MICRO_GATE,
     MICRO_OFFSET,
     MICRO_SENSORS,
     MICRO_TORQUE,
@@ -35,6 +35,7 @@ from mm_drake.layouts import (
     SAFETY_MEMORY_MODE,
     SAFETY_MEMORY_REASON,
     SAFETY_MEMORY_SOURCE,
+    SERVO_GATE,
     VALID_FLAGS,
 )
 from mm_drake.params import RobotParams
@@ -71,14 +72,19 @@ class SafetyMonitor(LeafSystem):
     and the contact change), in stop on all five, kept to the end; off in run and retreat,
     so a hold that clears releases the brakes while the servos hold again.
 
-    The gate (computed outputs, direct feedthrough from the command inputs, so a run that
-    never leaves run sends the D/A exactly what it would without the monitor):
-      micro_tau = 0 in stop, the safe torque K_F theta - J^T M_T R^T g while the force is above
-        its limit, else the micro_tau input;
-      macro_tau = in hold and stop, on a channel whose encoder or velocity went invalid (its
-        servo is blind), the last macro_tau input of run or retreat; else the input;
-      joint_target = in hold and stop the last q_d input of run or retreat with q_d' = 0 (the
-        servos hold the macro where it was), else the joint_target input.
+    The gate, written at every tick as settings for the commands until the next (state output
+    ports; ``safety_law.gate_settings``) and applied by the receivers of the commands, the D/A
+    and the joint servos (``safety_law.apply_gate``: per element the setting's value where it
+    is closed, else the command, so a run that never leaves run sends the D/A exactly what it
+    would without the monitor):
+      micro_gate: closed with 0 in stop, with the safe torque K_F theta - J^T M_T R^T g while
+        the force is above its limit, else open;
+      macro_gate: in hold and stop, closed on a channel whose encoder or velocity went invalid
+        (its servo is blind) with the last macro_tau input of run or retreat, else open;
+      servo_gate: in hold and stop closed with the last q_d input of run or retreat and
+        q_d' = 0 (the servos hold the macro where it was), else open.
+    The commands reach the monitor's inputs from the wires that bring them to their receivers:
+    what it watches is what they get.
 
     Input ports: encoder_valid, velocity_valid (8 each, VALID_FLAGS); force_reading (10,
     FORCE_READING); micro_sensors (6, MICRO_SENSORS); f_desired (3, the plan's force, N);
@@ -88,8 +94,8 @@ class SafetyMonitor(LeafSystem):
     (5, the joint servos' command, N*m); joint_target (10, JOINT_TARGET, the macro IK's
     target).
     Output ports: mode, reason, source (1 each, state: the mode and reason codes of
-    ``safety_law`` and the channel, -1 for none); brake (5, state, BRAKE_COMMAND); micro_tau
-    (3), macro_tau (5) the gated commands, N*m; joint_target (10) the gated joint target.
+    ``safety_law`` and the channel, -1 for none); brake (5, state, BRAKE_COMMAND); micro_gate
+    (6, MICRO_GATE), macro_gate (10, MACRO_GATE), servo_gate (20, SERVO_GATE), state: the gate.
     """
 
     def __init__(
@@ -114,9 +120,7 @@ class SafetyMonitor(LeafSystem):
         """
         super().__init__()
         # The kernels this system calls at every tick, bound to their compiled code.
-        bind(self, "_micro_gate", micro_gate)
-        bind(self, "_macro_gate", macro_gate)
-        bind(self, "_servo_gate", servo_gate)
+        bind(self, "_gate_settings", gate_settings)
         self._params = copy.deepcopy(params if params is not None else SafetyParams())
         validate(self._params, prefix="safety.")
         if not (math.isfinite(period) and period > 0.0):
@@ -170,25 +174,13 @@ class SafetyMonitor(LeafSystem):
         self.DeclareStateOutputPort("source", self._source)
         self._brake = self.DeclareDiscreteState(BRAKE_COMMAND.size)
         self.DeclareStateOutputPort("brake", self._brake)
-        memory_ticket = {self.discrete_state_ticket(self._memory)}
-        self.DeclareVectorOutputPort(
-            "micro_tau",
-            MICRO_TORQUE.size,
-            self._calc_micro,
-            memory_ticket | {self.input_port_ticket(self._micro_tau.get_index())},
+        gates = tuple(
+            self.DeclareDiscreteState(layout.size)
+            for layout in (MICRO_GATE, MACRO_GATE, SERVO_GATE)
         )
-        self.DeclareVectorOutputPort(
-            "macro_tau",
-            MACRO_TORQUE.size,
-            self._calc_macro,
-            memory_ticket | {self.input_port_ticket(self._macro_tau.get_index())},
-        )
-        self.DeclareVectorOutputPort(
-            "joint_target",
-            JOINT_TARGET.size,
-            self._calc_joint_target,
-            memory_ticket | {self.input_port_ticket(self._joint_target.get_index())},
-        )
+        for name, group in zip(("micro_gate", "macro_gate", "servo_gate"), gates, strict=True):
+            self.DeclareStateOutputPort(name, group)
+        self._micro_gate, self._macro_gate, self._servo_gate = (int(group) for group in gates)
         indices = (self._memory, self._mode, self._reason, self._source, self._brake)
         (
             self._memory_index,
@@ -248,24 +240,9 @@ class SafetyMonitor(LeafSystem):
         discrete_state.get_mutable_value(self._reason_index)[0] = memory[SAFETY_MEMORY_REASON]
         discrete_state.get_mutable_value(self._source_index)[0] = memory[SAFETY_MEMORY_SOURCE]
         discrete_state.get_mutable_value(self._brake_index)[:] = memory[self._brake_rows]
-
-    def _calc_micro(self, context: Context, output: BasicVector) -> None:
-        self._micro_gate(
-            context.get_discrete_state(self._memory_index).get_value(),
-            self._micro_tau.Eval(context),
-            output.get_mutable_value(),
-        )
-
-    def _calc_macro(self, context: Context, output: BasicVector) -> None:
-        self._macro_gate(
-            context.get_discrete_state(self._memory_index).get_value(),
-            self._macro_tau.Eval(context),
-            output.get_mutable_value(),
-        )
-
-    def _calc_joint_target(self, context: Context, output: BasicVector) -> None:
-        self._servo_gate(
-            context.get_discrete_state(self._memory_index).get_value(),
-            self._joint_target.Eval(context),
-            output.get_mutable_value(),
+        self._gate_settings(
+            memory,
+            discrete_state.get_mutable_value(self._micro_gate),
+            discrete_state.get_mutable_value(self._macro_gate),
+            discrete_state.get_mutable_value(self._servo_gate),
         )

@@ -26,7 +26,7 @@ def test_ports():
     dut = DacAmplifier(brakes=BRAKES)
     inputs = {dut.get_input_port(i).get_name(): dut.get_input_port(i).size()
               for i in range(dut.num_input_ports())}  # fmt: skip
-    assert inputs == dict(tau_command=9, brake=5, shaft_state=10)
+    assert inputs == dict(tau_command=9, macro_gate=10, micro_gate=6, brake=5, shaft_state=10)
     outputs = {dut.get_output_port(i).get_name(): dut.get_output_port(i).size()
                for i in range(dut.num_output_ports())}  # fmt: skip
     assert outputs == dict(

@@ -10,7 +10,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, VectorLogSink
 
-from mm_drake.layouts import JOINT_TARGET, MACRO_SENSORS, SERVO_MEMORY
+from mm_drake.layouts import JOINT_TARGET, MACRO_SENSORS, SERVO_GATE, SERVO_MEMORY
 from mm_drake.params import RobotParams
 from mm_drake.params.macro_control import JointServoParams
 from mm_drake.params.robot import MacroParams
@@ -39,11 +39,9 @@ def _integral(dut, values):
 
 def test_structure():
     dut = JointServos()
-    assert [dut.get_input_port(i).get_name() for i in range(dut.num_input_ports())] == [
-        "joint_target",
-        "macro_sensors",
-    ]
-    assert all(dut.get_input_port(i).size() == 10 for i in range(2))
+    inputs = {dut.get_input_port(i).get_name(): dut.get_input_port(i).size()
+              for i in range(dut.num_input_ports())}  # fmt: skip
+    assert inputs == dict(joint_target=10, servo_gate=20, macro_sensors=10)
     assert dut.GetOutputPort("tau").size() == 5
     assert dut.GetOutputPort("fault").size() == 1
     assert dut.num_discrete_state_groups() == 3
@@ -86,6 +84,31 @@ def test_step_update_by_hand():
     expected_z = z0 + 1e-3 * np.array(q_d)
     np.testing.assert_allclose(_integral(dut, update), expected_z, rtol=1e-12)
     assert update.get_vector(dut.fault_state_index).get_value()[0] == 0.0
+
+
+def test_the_safety_gate_replaces_the_closed_elements_of_the_target():
+    """A gate closed on q_d of joints 2 and 4 and on every q_d': the tick is the one of the
+    ungated servos given the gate's values there; an open gate is no gate, bit for bit."""
+    target = dict(q_d=[0.001, -0.002, 0.0005, 0.01, -0.01], qd_d=[0.01, 0.02, 0.0, 0.1, 0.0])
+    sensors = dict(q=np.zeros(5), q_dot=[0.0, 0.02, 0.0, 0.0, 0.05])
+    closed = JOINT_TARGET.pack(q_d=[0, 1, 0, 1, 0], qd_d=np.ones(5))
+    value = JOINT_TARGET.pack(q_d=[0, 0.003, 0, -0.004, 0], qd_d=np.zeros(5))
+    held = dict(q_d=[0.001, 0.003, 0.0005, -0.004, -0.01], qd_d=np.zeros(5))
+
+    def tick(target, gate=None):
+        dut = JointServos()
+        context = dut.CreateDefaultContext()
+        _fix(dut, context, **target, **sensors)
+        if gate is not None:
+            dut.GetInputPort("servo_gate").FixValue(context, gate)
+        update = dut.EvalUniquePeriodicDiscreteUpdate(context)
+        return update.get_vector(dut.tau_state_index).get_value().copy()
+
+    gated = tick(target, SERVO_GATE.pack(closed=closed, value=value))
+    np.testing.assert_array_equal(gated, tick(held))
+    assert not np.array_equal(gated, tick(target))
+    open_gate = SERVO_GATE.pack(value=np.ones(10))
+    np.testing.assert_array_equal(tick(target, open_gate), tick(target))
 
 
 def test_saturation_at_effort_limit():

@@ -23,17 +23,21 @@ from mm_drake.dynamics.safety_law import (
     REASON_MICRO_STUCK,
     REASON_MICRO_VELOCITY,
     REASON_NONE,
+    apply_gate,
     retreat_distance,
     retreat_update,
 )
 from mm_drake.layouts import (
     FORCE_READING,
     JOINT_TARGET,
+    MACRO_GATE,
     MACRO_STATE,
+    MICRO_GATE,
     MICRO_SENSORS,
     PLANNER_TARGETS,
     POSITION_GROUP,
     RETREAT_STATE,
+    SERVO_GATE,
 )
 from mm_drake.params.safety import SafetyParams
 from mm_drake.scenario import load_scenario
@@ -85,17 +89,24 @@ def reading(f, valid=(1, 1, 1, 1, 1)) -> np.ndarray:
     return FORCE_READING.pack(f=f, f_valid=valid)
 
 
+GATED = {"micro_tau": "micro_gate", "macro_tau": "macro_gate", "joint_target": "servo_gate"}
+"""The commands the monitor watches -> its gate on them, which their receivers apply."""
+
+
 class Bench:
-    """A monitor with fixed inputs, stepped one periodic update at a time."""
+    """A monitor with fixed inputs, stepped one periodic update at a time; ``out`` of a gated
+    command is that input through the monitor's gate (``apply_gate``, as its receiver does)."""
 
     def __init__(self, params: SafetyParams | None = None, desired_force: float = F_D):
         self.dut = SafetyMonitor(params, period=PERIOD, desired_force=desired_force, model=MODEL)
         self.context = self.dut.CreateDefaultContext()
+        self.inputs: dict[str, np.ndarray] = {}
         self.set(**nominal_inputs())
 
     def set(self, **inputs) -> None:
         for name, value in inputs.items():
-            self.dut.GetInputPort(name).FixValue(self.context, np.asarray(value, dtype=float))
+            self.inputs[name] = np.asarray(value, dtype=float)
+            self.dut.GetInputPort(name).FixValue(self.context, self.inputs[name])
 
     def step(self, ticks: int = 1) -> None:
         for _ in range(ticks):
@@ -103,6 +114,11 @@ class Bench:
             self.context.get_mutable_discrete_state().SetFrom(values)
 
     def out(self, name: str) -> np.ndarray:
+        if name in GATED:
+            command = self.inputs[name]
+            gated = np.full_like(command, np.nan)
+            apply_gate(self.out(GATED[name]), command, 0, gated)
+            return gated
         return self.dut.GetOutputPort(name).Eval(self.context)
 
     @property
@@ -138,7 +154,13 @@ def test_ports():
     outputs = {dut.get_output_port(i).get_name(): dut.get_output_port(i).size()
                for i in range(dut.num_output_ports())}  # fmt: skip
     assert outputs == dict(
-        mode=1, reason=1, source=1, brake=5, micro_tau=3, macro_tau=5, joint_target=10
+        mode=1,
+        reason=1,
+        source=1,
+        brake=5,
+        micro_gate=MICRO_GATE.size,
+        macro_gate=MACRO_GATE.size,
+        servo_gate=SERVO_GATE.size,
     )
 
 
