@@ -21,8 +21,8 @@ rewritten after every finished case (each atomically, a Ctrl-C or SIGTERM held u
 written, so the two always list the same cases after a stop by signal), so stopping a sweep
 (Ctrl-C, SIGTERM, a lost machine) loses only the cases that were running; with
 ``resume=True`` a case whose record is ``ok`` and whose folder still holds every file it wrote
-is not run again. A folder made for another
-``spec``, or whose cases of the same name have other values, is refused.
+is not run again. A folder made for another ``spec``, or whose cases of the same name have
+other values, is refused.
 
 Backends:
 
@@ -514,7 +514,11 @@ class _Interrupts:
         if self._holding:
             self._pending = signum
             return
-        raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+        raise self._interrupt(signum)
+
+    @staticmethod
+    def _interrupt(signum: int) -> KeyboardInterrupt:
+        return KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
 
     @contextlib.contextmanager
     def held(self):
@@ -526,7 +530,7 @@ class _Interrupts:
             self._holding -= 1
             if not self._holding and self._pending is not None:
                 signum, self._pending = self._pending, None
-                raise KeyboardInterrupt(f"signal {signal.Signals(signum).name}")
+                raise self._interrupt(signum)
 
     @contextlib.contextmanager
     def installed(self):
