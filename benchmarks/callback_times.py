@@ -9,12 +9,13 @@ calls and moves the mean by tens of microseconds. A kernel call or a pybind11 ca
 times more here than in a loop (the plant's step evicts the caches between two calls), so these
 figures, not a ``timeit`` loop, say what a change to a callback buys.
 
-With ``--base DIR``, DIR holds a copy of another tree's package renamed ``mm_drake_base`` (its
-internal imports renamed too); both diagrams are built and advanced alternately in 50 ms
-chunks, and the ratio this tree / base is printed with whether the two logs are bitwise
-equal. The ratios of callbacks that did not change show the noise (a few percent).
+With ``--base REV``, the git revision REV is exported and its package renamed as
+``benchmarks/ab.py`` does (``ab.export_base``); both diagrams are built and advanced
+alternately in 50 ms chunks, and the ratio this tree / base is printed with whether the two
+logs are bitwise equal (``ab.logs_equal``). The ratios of callbacks that did not change show
+the noise (a few percent).
 
-  python benchmarks/callback_times.py --duration 4 [--base DIR]
+  python benchmarks/callback_times.py --duration 4 [--base REV]
 """
 
 from __future__ import annotations
@@ -23,10 +24,14 @@ import argparse
 import importlib
 import os
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from ab import BASE_PACKAGE, build, export_base, logs_equal  # noqa: E402
 
 CALLBACKS = (
     ("physics.tool_wrench", "ToolWrench", "_calc_tool_wrench"),
@@ -61,31 +66,39 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=4.0, help="timed simulated seconds")
     parser.add_argument("--start", type=float, default=0.5, help="untimed simulated seconds")
-    parser.add_argument("--base", help="directory holding a package mm_drake_base to compare")
+    parser.add_argument("--base", help="git revision to compare with (e.g. HEAD)")
     args = parser.parse_args()
+    for name in ("duration", "start"):
+        if not getattr(args, name) > 0.0:
+            parser.error(f"--{name} = {getattr(args, name)}: must be > 0 s")
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    packages = {"this": "mm_drake"}
-    if args.base:
-        sys.path.insert(0, args.base)
-        packages = {"base": "mm_drake_base", "this": "mm_drake"}
+    with tempfile.TemporaryDirectory(prefix="mm_drake_callbacks_") as folder:
+        packages = {"this": "mm_drake"}
+        if args.base:
+            try:
+                sys.path.insert(0, str(export_base(args.base, Path(folder))))
+            except ValueError as error:
+                parser.error(str(error))
+            packages = {"base": BASE_PACKAGE, "this": "mm_drake"}
+        run(packages, args.start, args.duration)
+
+
+def run(packages: dict[str, str], start: float, duration: float) -> None:
+    """Times the CALLBACKS of each package (tag -> package name) over ``duration`` simulated
+    seconds after ``start``, the diagrams advanced in turn, and prints the figures."""
     times: dict = {}
     timing = [False]
     simulators = {}
     for tag, package in packages.items():
         wrap(package, tag, times, timing)
-        diagram = importlib.import_module(f"{package}.diagram")
-        scenario = importlib.import_module(f"{package}.scenario")
-        built = diagram.build_diagram(scenario.load_scenario("approach_slide_leave"))
-        simulator = Simulator(built.diagram)
-        built.initialize(simulator.get_mutable_context())
-        simulator.Initialize()
-        simulator.AdvanceTo(args.start)
+        built, simulator = build(package, "approach_slide_leave")
+        simulator.AdvanceTo(start)
         simulators[tag] = (built, simulator)
     timing[0] = True
     tags = list(simulators)
-    for k in range(int(round(args.duration / CHUNK))):
+    for k in range(int(round(duration / CHUNK))):
         for tag in tags if k % 2 == 0 else tags[::-1]:
-            simulators[tag][1].AdvanceTo(args.start + (k + 1) * CHUNK)
+            simulators[tag][1].AdvanceTo(start + (k + 1) * CHUNK)
     for _, name, method in CALLBACKS:
         line = f"{name}.{method}"
         figures = {}
@@ -100,12 +113,7 @@ def main() -> None:
             line += f"  this/base median {m_new / m_old:.3f} p10 {p_new / p_old:.3f}"
         print(line)
     if "base" in simulators:
-        logs = [
-            simulators[tag][0].logger.FindLog(simulators[tag][1].get_context()).data()
-            for tag in ("base", "this")
-        ]
-        equal = logs[0].shape == logs[1].shape and np.array_equal(logs[0], logs[1])
-        print("logs bitwise equal", equal)
+        print("logs bitwise equal", logs_equal(simulators["base"], simulators["this"]))
 
 
 if __name__ == "__main__":
