@@ -67,7 +67,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from mm_drake.animation import add_live_visualization
 from mm_drake.compute.apply import connect_with_latency, initialize_holds
-from mm_drake.compute.overrun import MessageFreeze, freeze_message, stalled_tasks
+from mm_drake.compute.overrun import freeze_input, freeze_message, stalled_tasks
 from mm_drake.compute.partition import PartitionReport, analyse, default_tasks
 from mm_drake.compute.task_graph import MESSAGES, TAU_COMMAND_SIZES, periods, task
 from mm_drake.dispatch import skip_witness_lookup
@@ -636,12 +636,13 @@ def build_diagram(
         # receiver's or the monitor's unit stalls, the command freezes with the gate.
         windows = stalled.get(message.receiver, []) + stalled.get("safety_monitor", [])
         if gated is not None and windows:
-            freeze = builder.AddNamedSystem(
+            destination = freeze_input(
+                builder,
                 f"overrun_safety_monitor_{message.receiver}_{input_port}",
-                MessageFreeze(destination.size(), task_periods[message.receiver], windows),
+                destination,
+                task_periods[message.receiver],
+                windows,
             )
-            builder.Connect(freeze.get_output_port(), destination)
-            destination = freeze.get_input_port()
         delivered = wire(
             message.sender,
             message.receiver,

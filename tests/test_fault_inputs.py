@@ -10,11 +10,11 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
+from pydrake.systems.primitives import PassThrough, TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 
 from mm_drake import URDF_DIR
-from mm_drake.compute.overrun import MessageFreeze, stalled_tasks
+from mm_drake.compute.overrun import MessageFreeze, freeze_input, freeze_message, stalled_tasks
 from mm_drake.hardware.dac_amplifier import DacAmplifier
 from mm_drake.hardware.position_velocity_unit import PositionVelocityUnit
 from mm_drake.hardware.strain_gauge_adc import StrainGaugeADC
@@ -220,6 +220,41 @@ def test_message_freeze_holds_the_last_posted_value():
             assert posted == pytest.approx(first - period, abs=1e-12)
         else:
             assert posted == sent
+
+
+@pytest.mark.parametrize("side", ["sender", "receiver"])
+def test_a_freeze_put_on_either_end_of_a_wire_holds_what_the_receiver_reads(side):
+    # freeze_message wraps the sender's output port, freeze_input the receiver's input port:
+    # either way the receiver reads the sender's value frozen over the window, as the
+    # MessageFreeze alone does (the previous test).
+    period = 1.0e-3
+    window = UnitOverrun(unit="unit2", start=4.3e-3, end=9.0e-3)
+    builder = DiagramBuilder()
+    ramp = builder.AddSystem(
+        TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 1.0], [[0.0, 1.0]]))
+    )
+    sender = builder.AddSystem(ZeroOrderHold(period, 1))
+    receiver = builder.AddSystem(PassThrough(1))
+    builder.Connect(ramp.get_output_port(), sender.get_input_port())
+    if side == "sender":
+        output = freeze_message(builder, "freeze", sender.get_output_port(), period, [window])
+        builder.Connect(output, receiver.get_input_port())
+    else:
+        input_ = freeze_input(builder, "freeze", receiver.get_input_port(), period, [window])
+        builder.Connect(sender.get_output_port(), input_)
+    diagram = builder.Build()
+    assert isinstance(diagram.GetSubsystemByName("freeze"), MessageFreeze)
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    first = 5.0e-3
+    for t in np.arange(0.5e-3, 12.0e-3, 0.25e-3):
+        simulator.AdvanceTo(t)
+        read = receiver.get_output_port().Eval(receiver.GetMyContextFromRoot(root))[0]
+        sent = sender.get_output_port().Eval(sender.GetMyContextFromRoot(root))[0]
+        if first <= t < window.end:
+            assert read == pytest.approx(first - period, abs=1e-12)
+        else:
+            assert read == sent
 
 
 def test_stalled_tasks_are_the_units_tasks():

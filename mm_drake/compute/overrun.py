@@ -116,4 +116,12 @@ def freeze_message(builder, name: str, output_port, period: float, windows) -> o
     return block.get_output_port()
 
 
-__all__ = ["MessageFreeze", "freeze_message", "overrun_units", "stalled_tasks"]
+def freeze_input(builder, name: str, input_port, period: float, windows) -> object:
+    """Adds a :class:`MessageFreeze` named ``name`` that feeds ``input_port``; returns its input
+    port (to wire the message to in place of ``input_port``)."""
+    block = builder.AddNamedSystem(name, MessageFreeze(input_port.size(), period, windows))
+    builder.Connect(block.get_output_port(), input_port)
+    return block.get_input_port()
+
+
+__all__ = ["MessageFreeze", "freeze_input", "freeze_message", "overrun_units", "stalled_tasks"]
