@@ -68,9 +68,10 @@ def main() -> None:
     parser.add_argument("--start", type=float, default=0.5, help="untimed simulated seconds")
     parser.add_argument("--base", help="git revision to compare with (e.g. HEAD)")
     args = parser.parse_args()
-    for name in ("duration", "start"):
-        if not getattr(args, name) > 0.0:
-            parser.error(f"--{name} = {getattr(args, name)}: must be > 0 s")
+    if not args.duration > 0.0:
+        parser.error(f"--duration = {args.duration}: must be > 0 s")
+    if not args.start >= 0.0:
+        parser.error(f"--start = {args.start}: must be >= 0 s")
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     with tempfile.TemporaryDirectory(prefix="mm_drake_callbacks_") as folder:
         packages = {"this": "mm_drake"}
