@@ -195,31 +195,43 @@ def test_amplifier_off_applies_no_torque_and_flags_nothing():
         assert np.all(valid == 1.0)
 
 
-def test_message_freeze_holds_the_last_posted_value():
-    # A sender posting u_k = k T_s at t_k = k T_s (a ZeroOrderHold of the ramp t); an overrun
-    # on [start, end) with start between ticks: the first missed job is t_f = ceil(start/T_s)
-    # T_s, and the receivers read u(t_f - T_s) = t_f - T_s until end, then u again.
-    period = 1.0e-3
-    window = UnitOverrun(unit="unit2", start=4.3e-3, end=9.0e-3)
-    builder = DiagramBuilder()
+FREEZE_PERIOD = 1.0e-3
+FREEZE_WINDOW = UnitOverrun(unit="unit2", start=4.3e-3, end=9.0e-3)
+
+
+def _ramp_sender(builder: DiagramBuilder) -> ZeroOrderHold:
+    """A sender posting u_k = k T_s at t_k = k T_s: a ZeroOrderHold of the ramp t."""
     ramp = builder.AddSystem(
         TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 1.0], [[0.0, 1.0]]))
     )
-    sender = builder.AddSystem(ZeroOrderHold(period, 1))
-    freeze = builder.AddSystem(MessageFreeze(1, period, [window]))
+    sender = builder.AddSystem(ZeroOrderHold(FREEZE_PERIOD, 1))
     builder.Connect(ramp.get_output_port(), sender.get_input_port())
-    builder.Connect(sender.get_output_port(), freeze.get_input_port())
-    simulator = Simulator(builder.Build())
+    return sender
+
+
+def _assert_reads_frozen(diagram, sender, reader) -> None:
+    """Over FREEZE_WINDOW (start between ticks) the first missed job is t_f = ceil(start/T_s)
+    T_s, and ``reader`` reads u(t_f - T_s) = t_f - T_s until end; elsewhere what ``sender``
+    posts."""
+    simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
     first = 5.0e-3
     for t in np.arange(0.5e-3, 12.0e-3, 0.25e-3):
         simulator.AdvanceTo(t)
-        posted = freeze.get_output_port().Eval(freeze.GetMyContextFromRoot(root))[0]
+        read = reader.get_output_port().Eval(reader.GetMyContextFromRoot(root))[0]
         sent = sender.get_output_port().Eval(sender.GetMyContextFromRoot(root))[0]
-        if first <= t < window.end:
-            assert posted == pytest.approx(first - period, abs=1e-12)
+        if first <= t < FREEZE_WINDOW.end:
+            assert read == pytest.approx(first - FREEZE_PERIOD, abs=1e-12)
         else:
-            assert posted == sent
+            assert read == sent
+
+
+def test_message_freeze_holds_the_last_posted_value():
+    builder = DiagramBuilder()
+    sender = _ramp_sender(builder)
+    freeze = builder.AddSystem(MessageFreeze(1, FREEZE_PERIOD, [FREEZE_WINDOW]))
+    builder.Connect(sender.get_output_port(), freeze.get_input_port())
+    _assert_reads_frozen(builder.Build(), sender, freeze)
 
 
 @pytest.mark.parametrize("side", ["sender", "receiver"])
@@ -227,34 +239,19 @@ def test_a_freeze_put_on_either_end_of_a_wire_holds_what_the_receiver_reads(side
     # freeze_message wraps the sender's output port, freeze_input the receiver's input port:
     # either way the receiver reads the sender's value frozen over the window, as the
     # MessageFreeze alone does (the previous test).
-    period = 1.0e-3
-    window = UnitOverrun(unit="unit2", start=4.3e-3, end=9.0e-3)
     builder = DiagramBuilder()
-    ramp = builder.AddSystem(
-        TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 1.0], [[0.0, 1.0]]))
-    )
-    sender = builder.AddSystem(ZeroOrderHold(period, 1))
+    sender = _ramp_sender(builder)
     receiver = builder.AddSystem(PassThrough(1))
-    builder.Connect(ramp.get_output_port(), sender.get_input_port())
+    windows = [FREEZE_WINDOW]
     if side == "sender":
-        output = freeze_message(builder, "freeze", sender.get_output_port(), period, [window])
+        output = freeze_message(builder, "freeze", sender.get_output_port(), FREEZE_PERIOD, windows)
         builder.Connect(output, receiver.get_input_port())
     else:
-        input_ = freeze_input(builder, "freeze", receiver.get_input_port(), period, [window])
+        input_ = freeze_input(builder, "freeze", receiver.get_input_port(), FREEZE_PERIOD, windows)
         builder.Connect(sender.get_output_port(), input_)
     diagram = builder.Build()
     assert isinstance(diagram.GetSubsystemByName("freeze"), MessageFreeze)
-    simulator = Simulator(diagram)
-    root = simulator.get_mutable_context()
-    first = 5.0e-3
-    for t in np.arange(0.5e-3, 12.0e-3, 0.25e-3):
-        simulator.AdvanceTo(t)
-        read = receiver.get_output_port().Eval(receiver.GetMyContextFromRoot(root))[0]
-        sent = sender.get_output_port().Eval(sender.GetMyContextFromRoot(root))[0]
-        if first <= t < window.end:
-            assert read == pytest.approx(first - period, abs=1e-12)
-        else:
-            assert read == sent
+    _assert_reads_frozen(diagram, sender, receiver)
 
 
 def test_stalled_tasks_are_the_units_tasks():
